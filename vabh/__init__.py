@@ -1,0 +1,1 @@
+"""The `vabh` command line, on top of vabh_core and vabh_ros."""

@@ -1,0 +1,112 @@
+"""Per-structure modal damping (paper Section 3.1: "the damping matrix of each
+structure is built such that the considered resonance frequencies have all the
+same modal damping ratio").
+
+Construction (documented choice). For each structure separately, take its
+undamped modes ``Phi`` (mass-normalized) up to ``f_max_hz`` — the *considered*
+modes — and set
+
+    C = M Phi diag(2 xi_i omega_i) Phi^T M,
+
+so that ``Phi^T C Phi = diag(2 xi_i omega_i)`` and the modes above ``f_max_hz``
+stay undamped and uncoupled from the considered ones. Where a damping layer is
+present, ``xi_i`` is the modal-strain-energy mix of the structure's and the
+layer's ratios,
+
+    xi_i = (xi phi_i^T K_s phi_i + xi_d phi_i^T K_d phi_i) / (phi_i^T K phi_i),
+
+so a mode that strains the layer much (the thin part of the wedge) is damped
+near ``xi_d``, the mechanism behind the ABH effect. Rigid-body modes get none.
+``C`` is kept as its low-rank factor ``U diag(d) U^T`` (``U = M Phi``): it is
+symmetric positive semi-definite by construction, the mechanical system stays
+passive, and FRFs and feedback formulations never need the dense matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .modes import normal_modes
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class ModalDamping:
+    """Damping matrix ``C = U diag(d) U^T`` with the modes it was built from."""
+
+    U: Array
+    d: Array
+    omega: Array
+    xi: Array
+
+    def matrix(self) -> Array:
+        """The dense damping matrix."""
+        return (self.U * self.d) @ self.U.T
+
+    def restricted(self, rows: Array) -> ModalDamping:
+        """The same damping seen on a subset of DOFs (the others held at zero)."""
+        return ModalDamping(self.U[rows], self.d, self.omega, self.xi)
+
+
+def _per_mode(xi: float | Sequence[float], n: int, xi_rest: float | None) -> Array:
+    if np.isscalar(xi):
+        return np.full(n, float(xi))
+    xi = np.asarray(xi, dtype=float)
+    if len(xi) >= n:
+        return xi[:n]
+    if xi_rest is None:
+        raise ValueError(f"{len(xi)} modal damping ratios given for {n} modes and no xi_rest")
+    return np.concatenate([xi, np.full(n - len(xi), xi_rest)])
+
+
+def modal_damping(
+    M: sp.spmatrix,
+    K: sp.spmatrix,
+    *,
+    xi: float | Sequence[float],
+    f_max_hz: float,
+    K_layer: sp.spmatrix | None = None,
+    xi_layer: float = 0.0,
+    xi_rest: float | None = None,
+    rigid_tol_hz: float = 1e-3,
+) -> ModalDamping:
+    """Build the modal damping of one structure.
+
+    Parameters
+    ----------
+    M, K : sparse (n, n)
+        Mass and total stiffness of the structure with its own boundary conditions.
+    xi : float or sequence
+        Modal damping ratio of the structure's material, or one ratio per mode in
+        ascending frequency (then ``xi_rest`` for the modes beyond the list).
+    f_max_hz : float
+        Highest natural frequency that is damped (the considered modes).
+    K_layer, xi_layer : sparse, float
+        Stiffness part of a damping layer and its damping ratio (strain-energy mix).
+
+    Returns
+    -------
+    ModalDamping
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> M = sp.identity(2, format="csr"); K = sp.diags([1.0, 4.0]).tocsr()
+    >>> D = modal_damping(M, K, xi=0.1, f_max_hz=10.0)
+    >>> np.allclose(D.matrix(), np.diag([0.2, 0.4]))
+    True
+    """
+    omega, Phi = normal_modes(M, K, f_max_hz=f_max_hz)
+    ratios = _per_mode(xi, len(omega), xi_rest)
+    if K_layer is not None and K_layer.nnz:
+        e_layer = np.einsum("ij,ij->j", Phi, K_layer @ Phi)
+        e_total = np.einsum("ij,ij->j", Phi, K @ Phi)
+        frac = np.divide(e_layer, e_total, out=np.zeros_like(e_total), where=e_total > 0)
+        ratios = (1 - frac) * ratios + frac * xi_layer
+    ratios = np.where(omega < 2 * np.pi * rigid_tol_hz, 0.0, ratios)
+    return ModalDamping(U=M @ Phi, d=2 * ratios * omega, omega=omega, xi=ratios)

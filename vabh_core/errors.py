@@ -1,0 +1,24 @@
+"""Exceptions raised by vabh_core, one class per kind of failure."""
+
+from __future__ import annotations
+
+
+class VabhError(Exception):
+    """Base class of every error raised by vabh_core."""
+
+
+class ParamsError(VabhError, ValueError):
+    """A parameter file or value is malformed, unknown or out of range."""
+
+
+class UnstableLoopError(VabhError):
+    """The discrete closed loop plant + VABH + delay has a pole outside the unit circle."""
+
+    def __init__(self, reason: str, *, max_pole_magnitude: float) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.max_pole_magnitude = max_pole_magnitude
+
+
+class DesignError(VabhError):
+    """A controller cannot be synthesized from the given parameters."""

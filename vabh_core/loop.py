@@ -1,0 +1,262 @@
+"""The discrete closed loop plant + VABH with a loop delay of d samples.
+
+The plant is discretized exactly with a zero-order hold, mode by mode; the
+loop is ``f_n = f_exc,n - u_{n-d}`` with ``u = Q_d a`` (paper eq. 10 with the
+delay ``z^-d``). Everything here is evaluated on state spaces and modal sums:
+
+* stability from the eigenvalues of the closed-loop state matrix (plant,
+  controller and the d-sample delay line);
+* the loop's frequency response ``L = z^-d P Q`` from the modal forms, so the
+  margins never go through transfer-function polynomials (which break for
+  high-order systems: python-control's ``margin`` does);
+* gain, phase and delay margins located with brentq on ``Im L`` and
+  ``|L| - 1`` between grid points;
+* a block simulator that is the lockstep loop of the nodes, sample for sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+import scipy.signal as sig
+
+from .controller import DiscreteVabh
+from .errors import UnstableLoopError
+from .structures import PlantModal
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """ZOH-discretized modal plant: 2x2 blocks ``A_k``, ``B_k``; ``a = C x + D f``."""
+
+    A: Array  # (n_modes, 2, 2)
+    B: Array  # (n_modes, 2)
+    C: Array  # (n_modes, 2)
+    D: float
+    sample_rate_hz: float
+
+    def state_space(self) -> tuple[Array, Array, Array, Array]:
+        n = self.A.shape[0]
+        A = sla.block_diag(*self.A)
+        return A, self.B.reshape(2 * n, 1), self.C.reshape(1, 2 * n), np.array([[self.D]])
+
+    def freqresp(self, f_hz: Array) -> Array:
+        """Discrete accelerance on the unit circle (closed-form 2x2 inverses)."""
+        z = np.exp(2j * np.pi * np.asarray(f_hz, float)[:, None] / self.sample_rate_hz)
+        a, b = self.A[:, 0, 0], self.A[:, 0, 1]
+        c, d = self.A[:, 1, 0], self.A[:, 1, 1]
+        det = (z - a) * (z - d) - b * c
+        x0 = ((z - d) * self.B[:, 0] + b * self.B[:, 1]) / det
+        x1 = (c * self.B[:, 0] + (z - a) * self.B[:, 1]) / det
+        return self.D + np.sum(self.C[:, 0] * x0 + self.C[:, 1] * x1, axis=1)
+
+
+def discretize_plant(plant: PlantModal, sample_rate_hz: float) -> DiscretePlant:
+    """Exact ZOH discretization of each mode (cont2discrete on its 2x2 block)."""
+    dt = 1.0 / sample_rate_hz
+    n = len(plant.omega)
+    A = np.zeros((n, 2, 2))
+    B = np.zeros((n, 2))
+    C = np.zeros((n, 2))
+    for k, (w, z, b) in enumerate(zip(plant.omega, plant.xi, plant.b, strict=True)):
+        Ac = np.array([[0.0, 1.0], [-(w**2), -2 * z * w]])
+        Ad, Bd, *_ = sig.cont2discrete((Ac, np.array([[0.0], [b]]), np.eye(2), np.zeros((2, 1))),
+                                       dt, method="zoh")
+        A[k], B[k] = Ad, Bd[:, 0]
+        C[k] = b * Ac[1]
+    return DiscretePlant(A, B, C, float(np.sum(plant.b**2)), sample_rate_hz)
+
+
+# ----------------------------------------------------------------------------- stability
+def closed_loop_matrix(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> Array:
+    """State matrix of [x_plant, x_ctrl, u_{n-1} .. u_{n-d}] with ``delay >= 1``."""
+    if delay < 1:
+        raise ValueError("the loop delay must be at least one sample")
+    Ap, Bp, Cp, Dp = plant.state_space()
+    Ac, Bc, Cc, Dc = ctrl.state_space()
+    npl, nc = Ap.shape[0], Ac.shape[0]
+    n = npl + nc + delay
+    A = np.zeros((n, n))
+    last = n - 1
+    # a_n = Cp xp - Dp z_d ; u_n = Cc xc + Dc a_n
+    A[:npl, :npl] = Ap
+    A[:npl, last] = -Bp[:, 0]
+    A[npl:npl + nc, :npl] = Bc @ Cp
+    A[npl:npl + nc, npl:npl + nc] = Ac
+    A[npl:npl + nc, last] = -(Bc * Dp)[:, 0]
+    z0 = npl + nc
+    A[z0, :npl] = (Dc @ Cp)[0]
+    A[z0, npl:npl + nc] = Cc[0]
+    A[z0, last] += -(Dc * Dp)[0, 0]
+    for j in range(1, delay):
+        A[z0 + j, z0 + j - 1] = 1.0
+    return A
+
+
+def max_pole_magnitude(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(plant, ctrl, delay)))))
+
+
+# ----------------------------------------------------------------------------- margins
+@dataclass(frozen=True)
+class Margins:
+    """Loop margins; ``None`` where a margin is infinite (no crossing)."""
+
+    gain_margin_db: float | None
+    gain_margin_hz: float | None
+    phase_margin_deg: float | None
+    phase_margin_hz: float | None
+    delay_margin_s: float | None
+
+
+def loop_response(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, f_hz: Array) -> Array:
+    """Open loop ``L = z^-d P Q`` on the unit circle."""
+    f_hz = np.asarray(f_hz, float)
+    zd = np.exp(-2j * np.pi * f_hz * delay / plant.sample_rate_hz)
+    return zd * plant.freqresp(f_hz) * ctrl.freqresp(f_hz)
+
+
+def _roots(fun, grid: Array) -> Array:
+    vals = fun(grid)
+    idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
+    scalar = lambda x: float(fun(np.array([x]))[0])  # noqa: E731
+    return np.array([so.brentq(scalar, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-13)
+                     for i in idx])
+
+
+def margins(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, *, f_min_hz: float = 0.1,
+            n_grid: int = 20000) -> Margins:
+    """Gain, phase and delay margins of the discrete loop up to Nyquist.
+
+    Gain margin: smallest ``-20 log10 |L|`` where ``L`` crosses the negative
+    real axis with ``|L| < 1``. Phase margin: smallest ``180° + arg L`` where
+    ``|L| = 1``. Delay margin: smallest extra delay that brings a gain
+    crossover onto -1, ``((arg L + 180°) mod 360°) / ω``.
+    """
+    fs = plant.sample_rate_hz
+    grid = np.geomspace(f_min_hz, fs / 2 * (1 - 1e-9), n_grid)
+    L = lambda f: loop_response(plant, ctrl, delay, f)  # noqa: E731
+    gm = gm_f = pm = pm_f = dm = None
+    fp = _roots(lambda f: L(f).imag, grid)
+    if len(fp):
+        Lp = L(fp)
+        neg = (Lp.real < 0) & (np.abs(Lp) < 1)
+        if neg.any():
+            g = -20 * np.log10(np.abs(Lp[neg]))
+            i = int(np.argmin(g))
+            gm, gm_f = float(g[i]), float(fp[neg][i])
+    fg = _roots(lambda f: np.abs(L(f)) - 1.0, grid)
+    if len(fg):
+        ph = np.degrees(np.angle(L(fg)))
+        p = (ph + 180.0 + 180.0) % 360.0 - 180.0  # in (-180, 180]
+        i = int(np.argmin(np.abs(p)))
+        pm, pm_f = float(p[i]), float(fg[i])
+        lag = np.radians((ph + 180.0) % 360.0)
+        dm = float(np.min(lag / (2 * np.pi * fg)))
+    return Margins(gm, gm_f, pm, pm_f, dm)
+
+
+def check_stable(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> float:
+    """Return the largest closed-loop pole magnitude; raise UnstableLoopError if >= 1."""
+    r = max_pole_magnitude(plant, ctrl, delay)
+    if r >= 1.0:
+        raise UnstableLoopError(
+            f"closed loop unstable: a pole has |z| = {r:.6f} >= 1 with a loop delay of "
+            f"{delay} samples ({delay / plant.sample_rate_hz * 1e6:.0f} µs)",
+            max_pole_magnitude=r)
+    return r
+
+
+def closed_loop_response(plant: DiscretePlant, ctrl: DiscreteVabh | None, delay: int,
+                         f_hz: Array) -> Array:
+    """Excitation force → acceleration, ``P / (1 + z^-d P Q)`` (``P`` if no controller)."""
+    P = plant.freqresp(f_hz)
+    if ctrl is None:
+        return P
+    return P / (1 + loop_response(plant, ctrl, delay, f_hz))
+
+
+# ----------------------------------------------------------------------------- simulation
+class BlockFilter:
+    """A discrete SISO state space stepped one block at a time, state carried over.
+
+    Blocks are lifted: for a block of n samples, ``y = O x + T u`` and
+    ``x' = A^n x + G u``, precomputed per block length, so a block costs two
+    small matrix products and nothing is allocated but the output.
+    """
+
+    def __init__(self, A: Array, B: Array, C: Array, D: Array) -> None:
+        self.A, self.B, self.C, self.D = A, B, C, float(np.asarray(D).ravel()[0])
+        self.x = np.zeros(A.shape[0])
+        self._lifted: dict[int, tuple[Array, Array, Array, Array]] = {}
+
+    def reset(self) -> None:
+        self.x[:] = 0.0
+
+    def lifted(self, n: int) -> tuple[Array, Array, Array, Array]:
+        """(O, T, A^n, G) for blocks of ``n`` samples, cached."""
+        if n not in self._lifted:
+            ns = self.A.shape[0]
+            O = np.zeros((n, ns))  # noqa: E741 - observability rows C A^k
+            G = np.zeros((ns, n))  # columns A^(n-1-k) B
+            h = np.zeros(n)  # impulse response: D, C B, C A B, ...
+            h[0] = self.D
+            Ak = np.eye(ns)
+            AkB = self.B[:, 0].copy()
+            for k in range(n):
+                O[k] = self.C[0] @ Ak
+                G[:, n - 1 - k] = AkB
+                if k + 1 < n:
+                    h[k + 1] = self.C[0] @ AkB
+                Ak = self.A @ Ak
+                AkB = self.A @ AkB
+            self._lifted[n] = (O, sla.toeplitz(h, np.zeros(n)), Ak, G)
+        return self._lifted[n]
+
+    def step(self, u: Array) -> Array:
+        O, T, An, G = self.lifted(len(u))  # noqa: E741
+        y = O @ self.x + T @ u
+        self.x = An @ self.x + G @ u
+        return y
+
+
+def plant_filter(plant: DiscretePlant) -> BlockFilter:
+    return BlockFilter(*plant.state_space())
+
+
+def controller_filter(ctrl: DiscreteVabh) -> BlockFilter:
+    return BlockFilter(*ctrl.state_space())
+
+
+def simulate(plant: DiscretePlant, ctrl: DiscreteVabh | None, excitation: Array, *,
+             block_size: int, enabled: Array | None = None) -> tuple[Array, Array]:
+    """Lockstep loop, block by block: the force of block k is computed from the
+    acceleration of block k and applied in block k + 1 (delay = one block).
+
+    Returns (acceleration, control_force) per sample; ``enabled[k]`` False
+    makes block k's control force zero (the filter still runs).
+    """
+    n = len(excitation)
+    nb = -(-n // block_size)
+    P = plant_filter(plant)
+    Q = controller_filter(ctrl) if ctrl is not None else None
+    acc = np.zeros(n)
+    force = np.zeros(n)
+    u_prev = np.zeros(block_size)
+    for k in range(nb):
+        sl = slice(k * block_size, min(n, (k + 1) * block_size))
+        m = sl.stop - sl.start
+        acc[sl] = P.step(excitation[sl] - u_prev[:m])
+        if Q is not None:
+            u = Q.step(acc[sl])
+            if enabled is not None and not enabled[k]:
+                u = np.zeros(m)
+            force[sl] = u
+            u_prev = np.zeros(block_size)
+            u_prev[:m] = u
+    return acc, force

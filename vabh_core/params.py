@@ -1,0 +1,356 @@
+"""Load and validate ROS 2 parameter files (``node: ros__parameters: ...``).
+
+One YAML file holds the whole configuration; its ``/**`` section is shared by
+every node (beam, damping layer, plant, loop) and each node has its own
+section (``vabh_controller``, ``excitation_generator``). Nested keys are
+flattened with dots, exactly as ROS 2 names nested parameters
+(``abh.length_m``). Every key has a :class:`Spec` (default, range, unit,
+description) that is also the ROS parameter descriptor of the nodes, so the
+CLI and the nodes validate the same way. Unknown keys and bad values raise
+:class:`~vabh_core.errors.ParamsError` naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ParamsError
+
+SHARED = "/**"
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Descriptor of one parameter: default, inclusive range, unit and meaning."""
+
+    default: Any
+    description: str
+    unit: str = ""
+    lo: float | None = None
+    hi: float | None = None
+
+    def check(self, key: str, value: Any) -> Any:
+        """Return ``value`` converted to the default's type, or raise ParamsError."""
+        kind = type(self.default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ParamsError(f"{key}: expected a boolean, got {value!r}")
+            return value
+        if kind is str:
+            if not isinstance(value, str):
+                raise ParamsError(f"{key}: expected a string, got {value!r}")
+            return value
+        if kind is list:
+            if not isinstance(value, list | tuple) or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in value
+            ):
+                raise ParamsError(f"{key}: expected a list of numbers, got {value!r}")
+            vals = [float(v) for v in value]
+            for v in vals:
+                self._range(key, v)
+            return vals
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParamsError(f"{key}: expected a number, got {value!r}")
+        if kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ParamsError(f"{key}: expected an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+        self._range(key, value)
+        return value
+
+    def _range(self, key: str, v: float) -> None:
+        if not math.isfinite(v):
+            raise ParamsError(f"{key}: must be finite, got {v!r}")
+        if self.lo is not None and v < self.lo:
+            raise ParamsError(f"{key}: {v!r} is below the minimum {self.lo!r} {self.unit}".rstrip())
+        if self.hi is not None and v > self.hi:
+            raise ParamsError(f"{key}: {v!r} is above the maximum {self.hi!r} {self.unit}".rstrip())
+
+
+# ----------------------------------------------------------------------------- schema
+SHARED_SPECS: dict[str, Spec] = {
+    "beam.length_m": Spec(1.0, "host beam length L", "m", 1e-3, 100.0),
+    "beam.width_m": Spec(0.02, "beam and wedge width b", "m", 1e-4, 10.0),
+    "beam.thickness_m": Spec(0.006, "host beam thickness h0", "m", 1e-5, 1.0),
+    "beam.youngs_modulus_pa": Spec(210e9, "beam Young's modulus E_b", "Pa", 1e6, 1e14),
+    "beam.density_kg_m3": Spec(7800.0, "beam density rho_b", "kg/m^3", 1.0, 1e5),
+    "beam.damping_ratio": Spec(0.0005, "beam modal damping ratio xi_b", "", 0.0, 1.0),
+    "beam.n_elements": Spec(400, "finite elements on the host beam", "", 2, 20000),
+    "layer.thickness_m": Spec(0.0008, "damping layer thickness h_d (each face)", "m", 0.0, 0.1),
+    "layer.youngs_modulus_pa": Spec(5e9, "damping layer Young's modulus E_d", "Pa", 0.0, 1e14),
+    "layer.density_kg_m3": Spec(920.0, "damping layer density rho_d", "kg/m^3", 0.0, 1e5),
+    "layer.damping_ratio": Spec(0.03, "damping layer modal damping ratio xi_d", "", 0.0, 1.0),
+    "damping.f_max_hz": Spec(5000.0, "highest damped (considered) mode", "Hz", 1.0, 1e6),
+    "plant.head_mass_kg": Spec(0.06, "impedance head mass", "kg", 0.0, 100.0),
+    "plant.attach_offset_m": Spec(0.02, "shaker/head position from the free tip", "m", 0.0, 100.0),
+    "plant.shaker_mass_kg": Spec(0.15, "shaker moving mass (coil + accelerometer)", "kg",
+                                 1e-6, 100.0),
+    "plant.k_ground_n_m": Spec(6.5e3, "shaker suspension stiffness k_vg", "N/m", 0.0, 1e12),
+    "plant.k_stinger_n_m": Spec(4e5, "stinger stiffness k_vs", "N/m", 1e-3, 1e12),
+    "plant.modal_damping": Spec(
+        [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191],
+        "identified modal damping of the plant's modes in order (paper Table 2, "
+        "experimental modes 1, 2, 4, 5, 7, 9)", "", 0.0, 1.0),
+    "plant.modal_damping_rest": Spec(0.02, "damping ratio of the plant modes beyond the list",
+                                     "", 0.0, 1.0),
+    "plant.f_max_hz": Spec(20000.0, "highest plant mode kept in the simulator", "Hz", 10.0, 1e6),
+    "plant.force_gain_n_per_v": Spec(160.0, "shaker force per command volt", "N/V", 0.0, 1e6),
+    "loop.sample_rate_hz": Spec(100000.0, "sample rate of plant, controller and bags", "Hz",
+                                100.0, 1e7),
+    "loop.block_size": Spec(20, "samples per block; the loop delay is one block", "", 1, 100000),
+}
+
+CONTROLLER_SPECS: dict[str, Spec] = {
+    "abh.length_m": Spec(1.0, "virtual wedge length L_ABH", "m", 1e-3, 100.0),
+    "abh.exponent": Spec(2.0, "power-law exponent m of the thickness profile", "", 1.0, 10.0),
+    "abh.truncation_m": Spec(0.01, "truncation x0 of the wedge tip", "m", 1e-6, 100.0),
+    "abh.youngs_modulus_pa": Spec(210e9, "wedge Young's modulus E_ABH", "Pa", 1e6, 1e15),
+    "abh.density_kg_m3": Spec(7800.0, "wedge density rho_ABH", "kg/m^3", 1.0, 1e6),
+    "abh.damping_ratio": Spec(0.05, "modal damping ratio xi_ABH of the virtual wedge", "",
+                              0.0, 10.0),
+    "abh.n_elements": Spec(800, "finite elements on the wedge", "", 2, 20000),
+    "n_cb": Spec(20, "Craig-Bampton fixed-interface modes N_CB", "", 1, 400),
+    "f_lp_hz": Spec(800.0, "low-pass corner f_LP", "Hz", 1.0, 1e7),
+    "gain": Spec(1.0, "gain applied to the synthesized VABH force", "", 0.0, 1e3),
+    "enabled": Spec(True, "VABH force applied (false: zero force)"),
+    "prewarp": Spec(False, "prewarp Tustin at f_LP"),
+}
+
+EXCITATION_SPECS: dict[str, Spec] = {
+    "kind": Spec("multisine", "multisine | sine | sweep | noise | off"),
+    "f_min_hz": Spec(0.1, "lowest excited frequency", "Hz", 0.0, 1e7),
+    "f_max_hz": Spec(500.0, "highest excited frequency", "Hz", 0.0, 1e7),
+    "frequency_hz": Spec(50.0, "sine frequency", "Hz", 0.0, 1e7),
+    "amplitude_v": Spec(0.01, "command amplitude (multisine: per-line RMS scale)", "V", 0.0, 1e3),
+    "period_s": Spec(10.0, "multisine period / sweep duration", "s", 1e-4, 1e5),
+    "seed": Spec(0, "random seed (noise)", "", 0, 2**31 - 1),
+}
+
+NODE_SPECS: dict[str, dict[str, Spec]] = {
+    SHARED: SHARED_SPECS,
+    "vabh_controller": CONTROLLER_SPECS,
+    "excitation_generator": EXCITATION_SPECS,
+}
+
+
+# ----------------------------------------------------------------------------- typed views
+@dataclass(frozen=True)
+class BeamParams:
+    length_m: float
+    width_m: float
+    thickness_m: float
+    youngs_modulus_pa: float
+    density_kg_m3: float
+    damping_ratio: float
+    n_elements: int
+
+
+@dataclass(frozen=True)
+class LayerParams:
+    thickness_m: float
+    youngs_modulus_pa: float
+    density_kg_m3: float
+    damping_ratio: float
+
+
+@dataclass(frozen=True)
+class AbhParams:
+    length_m: float
+    exponent: float
+    truncation_m: float
+    youngs_modulus_pa: float
+    density_kg_m3: float
+    damping_ratio: float
+    n_elements: int
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    head_mass_kg: float
+    attach_offset_m: float
+    shaker_mass_kg: float
+    k_ground_n_m: float
+    k_stinger_n_m: float
+    modal_damping: tuple[float, ...]
+    modal_damping_rest: float
+    f_max_hz: float
+    force_gain_n_per_v: float
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    abh: AbhParams
+    n_cb: int
+    f_lp_hz: float
+    gain: float
+    enabled: bool
+    prewarp: bool
+
+
+@dataclass(frozen=True)
+class ExcitationParams:
+    kind: str
+    f_min_hz: float
+    f_max_hz: float
+    frequency_hz: float
+    amplitude_v: float
+    period_s: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything one params file says, typed and validated."""
+
+    beam: BeamParams
+    layer: LayerParams
+    damping_f_max_hz: float
+    plant: PlantParams
+    sample_rate_hz: float
+    block_size: int
+    controller: ControllerParams
+    excitation: ExcitationParams
+    raw: dict[str, dict[str, Any]] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def loop_delay_s(self) -> float:
+        """One block of delay (lockstep loop)."""
+        return self.block_size / self.sample_rate_hz
+
+    def with_controller(self, **changes: Any) -> Config:
+        """A copy with controller fields (dotted ``abh.*`` keys allowed) changed and validated."""
+        flat = {k: v for k, v in _flatten_controller(self.controller).items()}
+        for key, value in changes.items():
+            key = key.replace("__", ".")
+            if key not in CONTROLLER_SPECS:
+                raise ParamsError(f"vabh_controller: unknown parameter {key!r}")
+            flat[key] = CONTROLLER_SPECS[key].check(key, value)
+        ctrl = _controller_from_flat(flat)
+        _check_controller(ctrl)
+        return replace(self, controller=ctrl)
+
+
+def _group(cls, flat: dict[str, Any], prefix: str):
+    return cls(**{f.name: flat[f"{prefix}.{f.name}"] for f in fields(cls)})
+
+
+def _flatten_controller(c: ControllerParams) -> dict[str, Any]:
+    out = {f"abh.{f.name}": getattr(c.abh, f.name) for f in fields(AbhParams)}
+    out.update({k: getattr(c, k) for k in ("n_cb", "f_lp_hz", "gain", "enabled", "prewarp")})
+    return out
+
+
+def _controller_from_flat(flat: dict[str, Any]) -> ControllerParams:
+    return ControllerParams(
+        abh=_group(AbhParams, flat, "abh"), n_cb=flat["n_cb"], f_lp_hz=flat["f_lp_hz"],
+        gain=flat["gain"], enabled=flat["enabled"], prewarp=flat["prewarp"])
+
+
+def _check_controller(c: ControllerParams) -> None:
+    if c.abh.truncation_m >= c.abh.length_m:
+        raise ParamsError(
+            f"abh.truncation_m: {c.abh.truncation_m} must be shorter than abh.length_m "
+            f"{c.abh.length_m}")
+
+
+def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Flatten nested mappings to ROS 2 dotted parameter names."""
+    out: dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
+    """Check a node's flattened parameters against its specs; fill defaults."""
+    specs = NODE_SPECS.get(node)
+    if specs is None:
+        raise ParamsError(f"unknown node section {node!r} (known: {', '.join(NODE_SPECS)})")
+    out = {k: s.default for k, s in specs.items()}
+    for key, value in values.items():
+        if key not in specs:
+            raise ParamsError(f"{node}: unknown parameter {key!r}")
+        out[key] = specs[key].check(key, value)
+    return out
+
+
+def parse(text: str, *, source: str = "<string>") -> Config:
+    """Parse a params file's text into a :class:`Config`."""
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParamsError(f"{source}: not valid YAML: {exc}") from exc
+    doc = doc or {}
+    if not isinstance(doc, dict):
+        raise ParamsError(f"{source}: expected a mapping of node names at the top level")
+    sections: dict[str, dict[str, Any]] = {}
+    for node, body in doc.items():
+        node = str(node).lstrip("/") if node != SHARED else SHARED
+        if not isinstance(body, dict) or set(body) != {"ros__parameters"}:
+            raise ParamsError(f"{source}: section {node!r} must hold exactly 'ros__parameters'")
+        params = body["ros__parameters"] or {}
+        if not isinstance(params, dict):
+            raise ParamsError(f"{source}: {node}.ros__parameters must be a mapping")
+        try:
+            sections[node] = validate_node(node, flatten(params))
+        except ParamsError as exc:
+            raise ParamsError(f"{source}: {exc}") from exc
+    for node in NODE_SPECS:
+        sections.setdefault(node, validate_node(node, {}))
+    return _config(sections)
+
+
+def _config(sections: dict[str, dict[str, Any]]) -> Config:
+    s, c, e = sections[SHARED], sections["vabh_controller"], sections["excitation_generator"]
+    plant = _group(PlantParams, {**s, "plant.modal_damping": tuple(s["plant.modal_damping"])},
+                   "plant")
+    ctrl = _controller_from_flat(c)
+    _check_controller(ctrl)
+    beam = _group(BeamParams, s, "beam")
+    if plant.attach_offset_m >= beam.length_m:
+        raise ParamsError("plant.attach_offset_m must be shorter than beam.length_m")
+    ex = ExcitationParams(**c_subset(e, ExcitationParams))
+    if ex.kind not in ("multisine", "sine", "sweep", "noise", "off"):
+        raise ParamsError(f"excitation_generator: kind {ex.kind!r} is not one of "
+                          "multisine, sine, sweep, noise, off")
+    return Config(
+        beam=beam, layer=_group(LayerParams, s, "layer"), damping_f_max_hz=s["damping.f_max_hz"],
+        plant=plant, sample_rate_hz=s["loop.sample_rate_hz"], block_size=s["loop.block_size"],
+        controller=ctrl, excitation=ex, raw=sections)
+
+
+def c_subset(flat: dict[str, Any], cls) -> dict[str, Any]:
+    return {f.name: flat[f.name] for f in fields(cls)}
+
+
+def load(path: str | Path) -> Config:
+    """Load and validate a params file.
+
+    Examples
+    --------
+    >>> cfg = load("params/nominal.yaml")  # doctest: +SKIP
+    >>> cfg.controller.n_cb
+    20
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read: {exc.strerror}") from exc
+    return parse(text, source=str(path))
+
+
+def defaults() -> Config:
+    """The embedded defaults (the paper's nominal setup)."""
+    return parse("", source="<defaults>")
