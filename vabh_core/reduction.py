@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import DesignError
 from .fem import DOFS_PER_NODE, U, V, FrameModel
@@ -39,7 +38,7 @@ class CraigBampton:
     omega: Array
     L: Array
     xi: Array
-    psi_rigidity: float
+    psi_residual: float
 
     @property
     def n_cb(self) -> int:
@@ -84,15 +83,18 @@ def craig_bampton(fm: FrameModel, *, n_cb: int, xi: float) -> CraigBampton:
     M_II, K_II = M[np.ix_(I, I)].tocsc(), K[np.ix_(I, I)].tocsc()
     M_IB = M[I, B].toarray().ravel()
     K_IB = K[I, B].toarray().ravel()
-    psi = -spla.spsolve(K_II, K_IB)
+    # The constraint mode of v_B is the rigid translation (v = 1, φ = 0). Set it
+    # exactly: solving K_II psi = -K_IB loses ~1e-8 to the wedge's 1e18 stiffness
+    # contrast between base and tip.
+    psi = (I % DOFS_PER_NODE == V).astype(float)
     omega, Phi = normal_modes(M_II, K_II, f_max_hz=np.inf, n_max=n_cb)
     if len(omega) < n_cb:
         raise DesignError(f"only {len(omega)} fixed-interface modes found, {n_cb} asked")
     mass = float(M[B, B] + 2 * M_IB @ psi + psi @ (M_II @ psi))
     L = Phi.T @ (M_IB + M_II @ psi)
-    # Residual boundary stiffness of the constraint mode: zero for a rigid translation.
-    k_bb = float(K[B, B] + K_IB @ psi)
-    return CraigBampton(mass, omega, L, np.full(n_cb, float(xi)), k_bb / max(K[B, B], 1e-300))
+    # Residual elastic force of the rigid translation (round-off): recorded for tests.
+    resid = np.linalg.norm(K_II @ psi + K_IB) / np.linalg.norm(K_IB)
+    return CraigBampton(mass, omega, L, np.full(n_cb, float(xi)), float(resid))
 
 
 def fixed_interface_matrices(fm: FrameModel) -> tuple[sp.csc_matrix, sp.csc_matrix]:

@@ -1,0 +1,56 @@
+# The paper's experimental setup and nominal VABH (Quaegebeur et al., Sections 3-5).
+# ROS 2 parameter file: '/**' is shared by every node, then one section per node.
+# SI units; the unit is in each name where it could be doubted.
+/**:
+  ros__parameters:
+    beam:                     # host cantilever, Table 1
+      length_m: 1.0
+      width_m: 0.020
+      thickness_m: 0.006
+      youngs_modulus_pa: 210.0e+9
+      density_kg_m3: 7800.0
+      damping_ratio: 0.0005
+      n_elements: 400
+    layer:                    # damping layer on both faces, Table 1 (Section 3 models)
+      thickness_m: 0.0008
+      youngs_modulus_pa: 5.0e+9
+      density_kg_m3: 920.0
+      damping_ratio: 0.03
+    damping:
+      f_max_hz: 5000.0        # modes up to here get the structure's modal damping
+    plant:                    # experimental setup, Section 4
+      head_mass_kg: 0.060
+      attach_offset_m: 0.020
+      shaker_mass_kg: 0.150
+      k_ground_n_m: 6.5e+3
+      k_stinger_n_m: 4.0e+5
+      modal_damping: [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191]
+      modal_damping_rest: 0.02
+      f_max_hz: 20000.0
+      force_gain_n_per_v: 160.0
+    loop:
+      sample_rate_hz: 100000.0
+      block_size: 20          # 200 µs loop delay
+vabh_controller:
+  ros__parameters:
+    abh:                      # the virtual wedge, Table 1 with xi_ABH = 5 %
+      length_m: 1.0
+      exponent: 2.0
+      truncation_m: 0.010
+      youngs_modulus_pa: 210.0e+9
+      density_kg_m3: 7800.0
+      damping_ratio: 0.05
+      n_elements: 800
+    n_cb: 20
+    f_lp_hz: 800.0
+    gain: 1.0
+    enabled: true
+    prewarp: false
+excitation_generator:
+  ros__parameters:
+    kind: multisine
+    f_min_hz: 0.1
+    f_max_hz: 500.0
+    amplitude_v: 0.01
+    period_s: 10.0
+    seed: 0

@@ -1,0 +1,166 @@
+"""One VABH design: plant, controller, discrete loop, margins, predicted attenuation.
+
+This is what ``vabh design`` prints and what the controller node synthesizes
+on a parameter change; it raises :class:`~vabh_core.errors.UnstableLoopError`
+when the discrete loop with its delay is unstable.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from . import __version__
+from .controller import DiscreteVabh, synthesize
+from .indicators import f_cut
+from .loop import (DiscretePlant, Margins, check_stable, closed_loop_response, discretize_plant,
+                   margins)
+from .params import Config
+from .structures import PlantModal, experimental_plant
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class ModeAttenuation:
+    mode: int
+    frequency_hz: float
+    attenuation_db: float
+
+
+@dataclass(frozen=True)
+class Design:
+    cfg: Config
+    plant: PlantModal
+    plant_d: DiscretePlant
+    controller: DiscreteVabh
+    delay_samples: int
+    max_pole_magnitude: float
+    margins: Margins
+    attenuation: list[ModeAttenuation]
+
+    @property
+    def cut_on_hz(self) -> float:
+        a = self.cfg.controller.abh
+        return f_cut(self.cfg.beam.thickness_m, a.length_m, a.youngs_modulus_pa, a.density_kg_m3)
+
+
+def _bands(f_modes: Array) -> list[tuple[float, float]]:
+    """Band around each resonance: geometric midpoints to its neighbours."""
+    edges = np.sqrt(f_modes[1:] * f_modes[:-1])
+    lo = np.concatenate([[f_modes[0] / 1.5], edges])
+    hi = np.concatenate([edges, [f_modes[-1] * 1.1]])
+    return list(zip(lo, hi, strict=True))
+
+
+def attenuation(plant_d: DiscretePlant, plant: PlantModal, ctrl: DiscreteVabh, delay: int, *,
+                f_max_hz: float = 500.0, n_grid: int = 4000) -> list[ModeAttenuation]:
+    """Peak reduction ``20 log10(max|P| / max|T|)`` in a band around each plant resonance.
+
+    Peaks are the plant's natural frequencies up to ``f_max_hz``; a band runs
+    between the geometric midpoints to the neighbouring resonances, so a peak
+    that the controller shifts is still compared with its own.
+    """
+    fm = plant.frequency_hz[plant.frequency_hz <= f_max_hz]
+    out = []
+    for k, (lo, hi) in enumerate(_bands(fm)):
+        f = np.geomspace(lo, hi, n_grid)
+        P = np.abs(plant_d.freqresp(f)).max()
+        T = np.abs(closed_loop_response(plant_d, ctrl, delay, f)).max()
+        out.append(ModeAttenuation(k + 1, float(fm[k]), float(20 * np.log10(P / T))))
+    return out
+
+
+def design(cfg: Config, *, plant: PlantModal | None = None,
+           plant_d: DiscretePlant | None = None) -> Design:
+    """Synthesize and check the VABH of ``cfg`` (plant models may be passed in to reuse).
+
+    Examples
+    --------
+    >>> from vabh_core import params
+    >>> d = design(params.defaults())
+    >>> d.controller.order, d.delay_samples
+    (42, 20)
+    """
+    plant = experimental_plant(cfg) if plant is None else plant
+    plant_d = discretize_plant(plant, cfg.sample_rate_hz) if plant_d is None else plant_d
+    ctrl = synthesize(cfg)
+    delay = cfg.block_size
+    r = check_stable(plant_d, ctrl, delay)
+    m = margins(plant_d, ctrl, delay)
+    att = attenuation(plant_d, plant, ctrl, delay)
+    return Design(cfg, plant, plant_d, ctrl, delay, r, m, att)
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def to_json(d: Design) -> dict:
+    """The ``vabh design --json`` object."""
+    c = d.cfg
+    return {
+        "cut_on_hz": d.cut_on_hz,
+        "plant": {"modes": [{"frequency_hz": float(f), "damping_ratio": float(z)}
+                            for f, z in zip(d.plant.frequency_hz, d.plant.xi, strict=True)
+                            if f <= 2000.0]},
+        "controller": {
+            "order": d.controller.order, "stable": True,
+            "sample_rate_hz": c.sample_rate_hz, "loop_delay_s": c.loop_delay_s,
+            "max_pole_magnitude": d.max_pole_magnitude,
+            "gain_margin_db": _num(d.margins.gain_margin_db),
+            "phase_margin_deg": _num(d.margins.phase_margin_deg),
+            "delay_margin_s": _num(d.margins.delay_margin_s),
+            "gain_margin_hz": _num(d.margins.gain_margin_hz),
+            "phase_margin_hz": _num(d.margins.phase_margin_hz),
+            "wedge_mass_kg": d.controller.continuous.cb.mass,
+        },
+        "attenuation": [asdict(a) for a in d.attenuation],
+    }
+
+
+def controller_file(d: Design) -> dict:
+    """The exported controller: sample rate, sections, direct term and parameters."""
+    q, c = d.controller, d.cfg
+    return {
+        "format": "vabh-controller/1",
+        "generator": f"vabh {__version__}",
+        "generated": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "sample_rate_hz": q.sample_rate_hz,
+        "input": "acceleration (m/s^2)", "output": "force on the structure is -y (N)",
+        "structure": "y = d x + sum_k (b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) x",
+        "direct": q.d,
+        "sections": [{"b1": float(b1), "b2": float(b2), "a1": float(a1), "a2": float(a2)}
+                     for b1, b2, a1, a2 in zip(q.b1, q.b2, q.a1, q.a2, strict=True)],
+        "parameters": {**c.raw["vabh_controller"], "loop.sample_rate_hz": c.sample_rate_hz},
+    }
+
+
+def summary(d: Design) -> str:
+    """Human-readable design report."""
+    c, m = d.cfg, d.margins
+    fmt = lambda v, u: "inf" if v is None else f"{v:.3g} {u}"  # noqa: E731
+    a = c.controller.abh
+    lines = [
+        "VABH design",
+        f"  wedge        L_ABH = {a.length_m:g} m, m = {a.exponent:g}, x0 = {a.truncation_m:g} m, "
+        f"E = {a.youngs_modulus_pa:.3g} Pa, rho = {a.density_kg_m3:g} kg/m^3, "
+        f"xi = {a.damping_ratio:g}",
+        f"  cut-on       f_cut = {d.cut_on_hz:.2f} Hz",
+        f"  controller   N_CB = {c.controller.n_cb}, order {d.controller.order} "
+        f"({d.controller.n_sections} sections), f_LP = {c.controller.f_lp_hz:g} Hz, "
+        f"static gain {d.controller.dc_gain():.6g} kg (wedge mass "
+        f"{d.controller.continuous.cb.mass:.6g} kg)",
+        f"  loop         fs = {c.sample_rate_hz:g} Hz, delay {d.delay_samples} samples "
+        f"({c.loop_delay_s * 1e6:.0f} µs), stable (max |z| = {d.max_pole_magnitude:.8f})",
+        f"  margins      gain {fmt(m.gain_margin_db, 'dB')}, phase {fmt(m.phase_margin_deg, 'deg')}"
+        f", delay {fmt(None if m.delay_margin_s is None else m.delay_margin_s * 1e6, 'µs')}",
+        "  predicted attenuation of the plant resonances:",
+        "    mode  f (Hz)   attenuation (dB)",
+    ]
+    lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
+              for x in d.attenuation]
+    return "\n".join(lines)
