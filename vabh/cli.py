@@ -24,21 +24,21 @@ def _load(path: str | None) -> _params.Config:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from vabh_core import design as D
+    from vabh_core import design as vd
 
-    d = D.design(_load(args.params))
+    d = vd.design(_load(args.params))
     if args.out:
         from vabh_core.figures import design_figures
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "controller.json").write_text(json.dumps(D.controller_file(d), indent=2))
+        (out / "controller.json").write_text(json.dumps(vd.controller_file(d), indent=2))
         design_figures(d, out)
-        (out / "design.json").write_text(json.dumps(D.to_json(d), indent=2))
+        (out / "design.json").write_text(json.dumps(vd.to_json(d), indent=2))
     if args.json:
-        print(json.dumps(D.to_json(d)))
+        print(json.dumps(vd.to_json(d)))
     else:
-        print(D.summary(d))
+        print(vd.summary(d))
         if args.out:
             print(f"  wrote {args.out}/controller.json, design.json and figures")
     return 0

@@ -16,8 +16,14 @@ import numpy as np
 from . import __version__
 from .controller import DiscreteVabh, synthesize
 from .indicators import f_cut
-from .loop import (DiscretePlant, Margins, check_stable, closed_loop_response, discretize_plant,
-                   margins)
+from .loop import (
+    DiscretePlant,
+    Margins,
+    check_stable,
+    closed_loop_response,
+    discretize_plant,
+    margins,
+)
 from .params import Config
 from .structures import PlantModal, experimental_plant
 

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import DesignError
-from .fem import DOFS_PER_NODE, U, V, FrameModel
+from .fem import DOFS_PER_NODE, FrameModel, U, V
 from .modes import normal_modes
 
 Array = np.ndarray

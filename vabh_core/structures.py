@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .damping import ModalDamping, modal_damping
-from .fem import DOFS_PER_NODE, PHI, U, V, FrameModel, Layer, Section, abh_thickness, frame
+from .fem import DOFS_PER_NODE, PHI, FrameModel, Layer, Section, U, V, abh_thickness, frame
 from .fem import uniform_thickness as _uniform
 from .modes import normal_modes
 from .params import AbhParams, BeamParams, Config, LayerParams
