@@ -41,7 +41,7 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
                          delay_margin_s=d.margins.delay_margin_s, cut_on_hz=d.cut_on_hz)
             curves.append((v, np.abs(closed_loop_response(plant_d, d.controller,
                                                           d.delay_samples, f))))
-        except VabhError as exc:
+        except VabhError as exc:  # unstable or impossible: reported, not fatal
             entry.update(stable=False, reason=str(exc))
         rows.append(entry)
     result = {"param": param, "values": rows}

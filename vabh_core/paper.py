@@ -1,0 +1,188 @@
+"""``vabh paper``: the paper's numerical results of Sections 3-5, recomputed.
+
+Section 3: tip FRF, |R|, modal damping and Γ of no ABH, full ABH and VABH
+(paper mesh, Table 1 damping). Section 4: plant, loop with and without the
+low-pass, closed-loop FRF. Section 5: the four parametric studies. Writes PNGs
+and ``report.md``; returns a JSON-ready dict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from . import indicators as ind
+from . import structures as st
+from . import study
+from .controller import continuous_vabh, tustin
+from .design import design, to_json
+from .figures import plt
+from .loop import loop_response
+from .params import Config
+from .reduction import craig_bampton
+
+
+def _systems(cfg: Config) -> dict[str, st.Model]:
+    abh = replace(cfg.controller.abh, damping_ratio=cfg.beam.damping_ratio)
+    return {"no ABH": st.no_abh(cfg), "full ABH": st.beam_with_abh(cfg, abh),
+            "VABH": st.beam_with_abh(cfg, abh, vabh=True)}
+
+
+def feedback_equivalence_error(cfg: Config) -> float:
+    """Literal E/F/G/H feedback vs assembled beam+ABH, coarse mesh (10 + 20 elements)."""
+    from . import formulation as fo
+
+    c = replace(cfg, beam=replace(cfg.beam, n_elements=10))
+    abh = replace(cfg.controller.abh, n_elements=20, damping_ratio=cfg.beam.damping_ratio)
+    beam = st.beam_part(c.beam, None, f_max_hz=c.damping_f_max_hz)
+    wedge = st.wedge_part(c.beam, abh, c.layer, f_max_hz=c.damping_f_max_hz)
+    fb = beam.free
+    sub = lambda A, i: A[np.ix_(i, i)]  # noqa: E731
+    P = fo.plant_state_space(sub(beam.frame.M.toarray(), fb), sub(beam.damping.matrix(), fb),
+                             sub(beam.frame.K.toarray(), fb))
+    Q = fo.wedge_feedback(wedge.frame.M.toarray(), wedge.damping.matrix(),
+                          wedge.frame.K.toarray(), np.array([0, 1, 2]))
+    b = np.searchsorted(fb, 3 * c.beam.n_elements + np.array([0, 1, 2]))
+    cl = fo.close_loop(P, Q, b, len(fb))
+    m = st.beam_with_abh(c, abh)
+    f = np.geomspace(1.0, 1000.0, 60)
+    X = ind.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
+    H = cl.freqresp(f, rows=[b[1]], cols=[b[1]])[:, 0, 0]
+    return float(np.max(np.abs(H - X)) / np.max(np.abs(X)))
+
+
+def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    steps = tqdm(total=7, desc="vabh paper", disable=not progress, leave=False)
+    f = np.geomspace(1.0, 1000.0, 1500)
+    a = cfg.controller.abh
+    fcut = ind.f_cut(cfg.beam.thickness_m, a.length_m, a.youngs_modulus_pa, a.density_kg_m3)
+    systems, sols, frf, modes = _systems(cfg), {}, {}, {}
+    for name, m in systems.items():
+        sols[name] = ind.modal_solution(m, f_basis_hz=10000.0)
+        frf[name] = np.abs(sols[name].response(m.dofs["tip"], [m.dofs["tip"]], f)[:, 0])
+        fr, xi = sols[name].damped(1000.0)
+        modes[name] = {"frequency_hz": fr[:12].tolist(), "damping_ratio": xi[:12].tolist()}
+    steps.update()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for ax, other in zip(axes, ("full ABH", "VABH"), strict=True):
+        for name in ("no ABH", other):
+            ax.loglog(f, frf[name], label=name)
+        ax.axvline(fcut, ls="--", color="k", lw=0.8)
+        ax.set_ylabel("|x_tip / f| (m/N)")
+        ax.legend()
+    axes[1].set_xlabel("frequency (Hz)")
+    _save(fig, out / "fig7_frf.png")
+    # |R| (Denis et al.): excite at 0.1 L, fit waves on [0.3 L, 0.8 L] of the host beam
+    b, ly = cfg.beam, cfg.layer
+    EI = b.youngs_modulus_pa * b.width_m * b.thickness_m**3 / 12
+    rA = b.density_kg_m3 * b.width_m * b.thickness_m
+    EI_l = EI + 2 * ly.youngs_modulus_pa * b.width_m * (
+        ly.thickness_m**3 / 12 + ly.thickness_m * (b.thickness_m / 2 + ly.thickness_m / 2) ** 2)
+    rA_l = rA + 2 * ly.density_kg_m3 * b.width_m * ly.thickness_m
+    fR = np.geomspace(5.0, 1000.0, 300)
+    L = b.length_m
+    fig, ax = plt.subplots(figsize=(7, 4))
+    R = {}
+    for name, m in systems.items():
+        ei, ra = (EI_l, rA_l) if name == "no ABH" else (EI, rA)
+        R[name] = ind.reflection_coefficient(m, sols[name], fR, EI=ei, rhoA=ra, x_exc=0.1 * L,
+                                             x_meas=(0.3 * L, 0.8 * L))
+        ax.semilogx(fR, R[name], label=name)
+    ax.axvline(fcut, ls="--", color="k", lw=0.8)
+    ax.set_ylabel("|R|")
+    ax.set_xlabel("frequency (Hz)")
+    ax.legend()
+    _save(fig, out / "fig8_reflection.png")
+    steps.update()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name in systems:
+        ax.semilogx(modes[name]["frequency_hz"], np.array(modes[name]["damping_ratio"]) * 100,
+                    "o-", label=name)
+    ax.axvline(fcut, ls="--", color="k", lw=0.8)
+    ax.set_ylabel("modal damping ratio (%)")
+    ax.set_xlabel("frequency (Hz)")
+    ax.legend()
+    _save(fig, out / "fig9_damping.png")
+    # Γ: the no-ABH reference is a uniform beam of length L + L_ABH
+    long = st.no_abh(cfg, length_m=L + a.length_m)
+    sol_long = ind.modal_solution(long, f_basis_hz=10000.0)
+    fG = np.geomspace(5.0, 1000.0, 300)
+    gam = {"no ABH": ind.energy_ratio(long, sol_long, long.dofs["tip"], fG, x_split=L)}
+    for name in ("full ABH", "VABH"):
+        gam[name] = ind.energy_ratio(systems[name], sols[name], systems[name].dofs["tip"], fG)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, g in gam.items():
+        ax.semilogx(fG, g, label=name)
+    ax.axvline(fcut, ls="--", color="k", lw=0.8)
+    ax.set_ylabel("Γ (dB)")
+    ax.set_xlabel("frequency (Hz)")
+    ax.legend()
+    _save(fig, out / "fig10_energy_ratio.png")
+    steps.update()
+    # Section 4: loop with and without the low-pass, closed loop
+    d = design(cfg)
+    cb = craig_bampton(st.wedge_frame(cfg.beam, a, None), n_cb=cfg.controller.n_cb,
+                       xi=a.damping_ratio)
+    no_lp = tustin(continuous_vabh(cb, f_lp_hz=np.inf), sample_rate_hz=cfg.sample_rate_hz)
+    fl = np.geomspace(1.0, cfg.sample_rate_hz / 2 * 0.999, 4000)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.loglog(fl, np.abs(loop_response(d.plant_d, no_lp, d.delay_samples, fl)), label="no low-pass")
+    ax.loglog(fl, np.abs(loop_response(d.plant_d, d.controller, d.delay_samples, fl)),
+              label=f"low-pass {cfg.controller.f_lp_hz:g} Hz")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_ylabel("|z^-d P Q|")
+    ax.set_xlabel("frequency (Hz)")
+    ax.legend()
+    _save(fig, out / "fig14_open_loop.png")
+    from .figures import design_figures
+
+    design_figures(d, out / "design")
+    steps.update()
+    studies = {}
+    for param in study.PAPER_VALUES:
+        studies[param] = study.run(cfg, param, None, out, progress=False)
+        steps.update()
+    err = feedback_equivalence_error(cfg)
+    result = {"cut_on_hz": fcut, "systems": modes, "feedback_equivalence_error": err,
+              "feedback_equivalence_mesh": "beam 10 + wedge 20 elements (literal dense E, F, G, H)",
+              "design": to_json(d), "studies": studies, "out": str(out)}
+    steps.close()
+    (out / "report.md").write_text(report(result))
+    return result
+
+
+def _save(fig, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def report(r: dict) -> str:
+    lines = ["# vabh paper — recomputed results", "",
+             f"f_cut = {r['cut_on_hz']:.2f} Hz; feedback formulation vs assembled structure: "
+             f"{r['feedback_equivalence_error']:.1e} ({r['feedback_equivalence_mesh']}).", "",
+             "## Natural frequencies (Hz) and modal damping (%) — Section 3", ""]
+    for name, m in r["systems"].items():
+        pairs = ", ".join(f"{f:.1f} ({100 * z:.2f})" for f, z in
+                          zip(m["frequency_hz"][:8], m["damping_ratio"][:8], strict=True))
+        lines.append(f"- **{name}**: {pairs}")
+    lines += ["", "## Nominal VABH — Sections 4-5", ""]
+    c = r["design"]["controller"]
+    lines.append(f"order {c['order']}, gain margin {c['gain_margin_db']} dB, phase margin "
+                 f"{c['phase_margin_deg']} deg, delay margin {c['delay_margin_s']} s")
+    lines += ["", "| mode | f (Hz) | attenuation (dB) |", "|---|---|---|"]
+    lines += [f"| {a['mode']} | {a['frequency_hz']:.2f} | {a['attenuation_db']:.2f} |"
+              for a in r["design"]["attenuation"]]
+    lines += ["", "## Parametric studies", ""]
+    lines += [study.summary(s) for s in r["studies"].values()]
+    lines += ["", "Figures: fig7_frf.png, fig8_reflection.png, fig9_damping.png, "
+              "fig10_energy_ratio.png, fig14_open_loop.png, design/, study_*.png"]
+    return "\n".join(lines) + "\n"
+
+
+def summary(r: dict) -> str:
+    return report(r)
