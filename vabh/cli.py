@@ -3,6 +3,7 @@
 ``vabh design --params FILE [--json] [--out DIR]``
 ``vabh paper --out DIR [--json]``
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--out DIR] [--json]``
+``vabh export --params FILE --format c|json --out DIR [--float32]``
 """
 
 from __future__ import annotations
@@ -62,6 +63,25 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from vabh_core import export as ex
+    from vabh_core.controller import synthesize
+
+    cfg = _load(args.params)
+    q = synthesize(cfg)
+    paths = ex.export(cfg, q, Path(args.out), fmt=args.format, float32=args.float32)
+    for p in paths:
+        print(f"wrote {p}")
+    if args.float32:
+        err = ex.float32_error(q)
+        print(f"float32 realization: relative RMS error {err:.2e} on a random acceleration")
+        if err > ex.FLOAT32_BOUND:
+            print(f"vabh: warning: float32 error {err:.2e} exceeds {ex.FLOAT32_BOUND:g}: the "
+                  f"poles sit close to z = 1 at {cfg.sample_rate_hz:g} Hz; prefer double",
+                  file=sys.stderr)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -83,6 +103,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/study")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study)
+    e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
+    e.add_argument("--params")
+    e.add_argument("--format", choices=("c", "json"), default="c")
+    e.add_argument("--out", required=True)
+    e.add_argument("--float32", action="store_true", help="single-precision coefficients")
+    e.set_defaults(func=cmd_export)
     return p
 
 

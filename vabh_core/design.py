@@ -128,21 +128,31 @@ def to_json(d: Design) -> dict:
     }
 
 
-def controller_file(d: Design) -> dict:
-    """The exported controller: sample rate, sections, direct term and parameters."""
-    q, c = d.controller, d.cfg
+def controller_doc(q: DiscreteVabh, parameters: dict) -> dict:
+    """Sample rate, sections, direct term and parameters of a discrete VABH (JSON-ready)."""
     return {
         "format": "vabh-controller/1",
         "generator": f"vabh {__version__}",
         "generated": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "sample_rate_hz": q.sample_rate_hz,
-        "input": "acceleration (m/s^2)", "output": "force on the structure is -y (N)",
+        "input": "acceleration (m/s^2)", "output": "control force on the structure -y (N)",
         "structure": "y = d x + sum_k (b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) x",
         "direct": q.d,
         "sections": [{"b1": float(b1), "b2": float(b2), "a1": float(a1), "a2": float(a2)}
                      for b1, b2, a1, a2 in zip(q.b1, q.b2, q.a1, q.a2, strict=True)],
-        "parameters": {**c.raw["vabh_controller"], "loop.sample_rate_hz": c.sample_rate_hz},
+        "parameters": parameters,
     }
+
+
+def controller_parameters(cfg: Config) -> dict:
+    """The controller's parameters with the loop's sample rate and block size."""
+    return {**cfg.raw["vabh_controller"], "loop.sample_rate_hz": cfg.sample_rate_hz,
+            "loop.block_size": cfg.block_size}
+
+
+def controller_file(d: Design) -> dict:
+    """The ``controller.json`` written by ``vabh design --out``."""
+    return controller_doc(d.controller, controller_parameters(d.cfg))
 
 
 def summary(d: Design) -> str:

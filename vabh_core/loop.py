@@ -12,6 +12,10 @@ delay ``z^-d``). Everything here is evaluated on state spaces and modal sums:
 * gain, phase and delay margins located with brentq on ``Im L`` and
   ``|L| - 1`` between grid points;
 * a block simulator that is the lockstep loop of the nodes, sample for sample.
+
+Sign convention: the controller's output ``u = Q a`` is the force the virtual
+wedge asks of the structure; the *control force* applied to the structure
+(topic ``control_force``, ``vabh_step``) is ``-u``.
 """
 
 from __future__ import annotations
@@ -235,28 +239,31 @@ def controller_filter(ctrl: DiscreteVabh) -> BlockFilter:
 
 def simulate(plant: DiscretePlant, ctrl: DiscreteVabh | None, excitation: Array, *,
              block_size: int, enabled: Array | None = None) -> tuple[Array, Array]:
-    """Lockstep loop, block by block: the force of block k is computed from the
-    acceleration of block k and applied in block k + 1 (delay = one block).
+    """Lockstep loop, block by block: the control force of block k is computed from
+    the acceleration of block k and applied in block k + 1 (delay = one block).
 
-    Returns (acceleration, control_force) per sample; ``enabled[k]`` False
-    makes block k's control force zero (the filter still runs).
+    ``excitation`` and the returned control force are forces on the structure
+    (N); the plant is driven by their sum, and the control force is ``-Q a``.
+    ``enabled[k]`` False makes block k's control force zero (the filter runs on).
+
+    Returns
+    -------
+    acceleration, control_force : arrays of ``len(excitation)`` samples
     """
     n = len(excitation)
-    nb = -(-n // block_size)
     P = plant_filter(plant)
     Q = controller_filter(ctrl) if ctrl is not None else None
     acc = np.zeros(n)
     force = np.zeros(n)
-    u_prev = np.zeros(block_size)
-    for k in range(nb):
-        sl = slice(k * block_size, min(n, (k + 1) * block_size))
+    pending = np.zeros(block_size)
+    for k, start in enumerate(range(0, n, block_size)):
+        sl = slice(start, min(n, start + block_size))
         m = sl.stop - sl.start
-        acc[sl] = P.step(excitation[sl] - u_prev[:m])
+        acc[sl] = P.step(excitation[sl] + pending[:m])
+        pending = np.zeros(block_size)
         if Q is not None:
-            u = Q.step(acc[sl])
-            if enabled is not None and not enabled[k]:
-                u = np.zeros(m)
-            force[sl] = u
-            u_prev = np.zeros(block_size)
-            u_prev[:m] = u
+            u = -Q.step(acc[sl])
+            if enabled is None or enabled[k]:
+                force[sl] = u
+                pending[:m] = u
     return acc, force
