@@ -47,8 +47,12 @@ def test_c_double_equals_core(tmp_path, cfg):
     imp[0] = 1.0
     x = np.concatenate([x, imp])
     y_c = step(x)
+    y_core = ex.reference_step(q, x)  # vabh_core's difference equations, double
+    assert np.max(np.abs(y_c - y_core)) <= 1e-12 * np.max(np.abs(y_core))
+    # an independent filter (scipy lfilter per section, other summation order): the
+    # poles within 1e-3..1e-4 of z = 1 amplify rounding by ~1e4, hence 1e-10 here
     y_ref = _reference(q, x)
-    assert np.max(np.abs(y_c - y_ref)) <= 1e-12 * np.max(np.abs(y_ref))
+    assert np.max(np.abs(y_c - y_ref)) <= 1e-10 * np.max(np.abs(y_ref))
     # the header carries the sample rate and parameters as macros
     h = (tmp_path / "vabh_controller.h").read_text()
     assert "#define VABH_SAMPLE_RATE_HZ 100000.0" in h and "#define VABH_N_CB 20" in h
