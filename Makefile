@@ -10,11 +10,14 @@ OUT    ?= out/demo
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt pyproject.toml
+MSGS := $(wildcard msg_defs/vabh_msgs/msg/*.msg) msg_defs/vabh_msgs/CMakeLists.txt
+
+$(STAMP): requirements.txt pyproject.toml $(MSGS) tools/build_msgs.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip==24.3.1
 	$(PY) -m pip install --quiet -r requirements.txt
 	$(PY) -m pip install --quiet --no-deps -e .
+	tools/build_msgs.sh $(VENV)
 	touch $(STAMP)
 
 demo: setup

@@ -237,33 +237,45 @@ def controller_filter(ctrl: DiscreteVabh) -> BlockFilter:
     return BlockFilter(*ctrl.state_space())
 
 
-def simulate(plant: DiscretePlant, ctrl: DiscreteVabh | None, excitation: Array, *,
-             block_size: int, enabled: Array | None = None) -> tuple[Array, Array]:
+Schedule = list[tuple[int, "DiscreteVabh | None"]]
+
+
+def simulate(plant: DiscretePlant, controller: DiscreteVabh | None | Schedule,
+             excitation: Array, *, block_size: int) -> tuple[Array, Array]:
     """Lockstep loop, block by block: the control force of block k is computed from
     the acceleration of block k and applied in block k + 1 (delay = one block).
 
+    ``controller`` is one controller (or None: off) for the whole run, or a
+    schedule ``[(start_sample, controller or None), ...]`` of configurations
+    starting at block boundaries. Rule for a new configuration: its filter
+    starts from zero state at its first sample (as the controller node does).
     ``excitation`` and the returned control force are forces on the structure
     (N); the plant is driven by their sum, and the control force is ``-Q a``.
-    ``enabled[k]`` False makes block k's control force zero (the filter runs on).
 
     Returns
     -------
     acceleration, control_force : arrays of ``len(excitation)`` samples
     """
+    schedule = controller if isinstance(controller, list) else [(0, controller)]
+    starts = [s for s, _ in schedule]
+    if starts != sorted(starts) or any(s % block_size for s in starts):
+        raise ValueError("schedule starts must be ascending block boundaries")
     n = len(excitation)
     P = plant_filter(plant)
-    Q = controller_filter(ctrl) if ctrl is not None else None
     acc = np.zeros(n)
     force = np.zeros(n)
     pending = np.zeros(block_size)
-    for k, start in enumerate(range(0, n, block_size)):
+    seg, Q = -1, None
+    for start in range(0, n, block_size):
+        while seg + 1 < len(schedule) and schedule[seg + 1][0] <= start:
+            seg += 1
+            ctrl = schedule[seg][1]
+            Q = controller_filter(ctrl) if ctrl is not None else None
         sl = slice(start, min(n, start + block_size))
         m = sl.stop - sl.start
         acc[sl] = P.step(excitation[sl] + pending[:m])
         pending = np.zeros(block_size)
         if Q is not None:
-            u = -Q.step(acc[sl])
-            if enabled is None or enabled[k]:
-                force[sl] = u
-                pending[:m] = u
+            force[sl] = -Q.step(acc[sl])
+            pending[:m] = force[sl]
     return acc, force

@@ -133,10 +133,29 @@ EXCITATION_SPECS: dict[str, Spec] = {
     "seed": Spec(0, "random seed (noise)", "", 0, 2**31 - 1),
 }
 
+EXCITATION_NODE_SPECS: dict[str, Spec] = {
+    **EXCITATION_SPECS,
+    "publish_samples": Spec(1000, "samples per published excitation block", "", 1, 10**7),
+    "lead_samples": Spec(4000, "largest lead over the plant's time", "samples", 1, 10**8),
+}
+
+PLANT_SPECS: dict[str, Spec] = {
+    "real_time_factor": Spec(0.0, "1 paces to the wall clock, 0 as fast as possible", "",
+                             0.0, 1000.0),
+    "duration_s": Spec(0.0, "stop after this much simulated time (0: never)", "s", 0.0, 1e7),
+}
+
+RECORDER_SPECS: dict[str, Spec] = {
+    "bag_path": Spec("bags/run", "folder of the new bag (must not exist)"),
+    "storage": Spec("mcap", "mcap | sqlite3"),
+}
+
 NODE_SPECS: dict[str, dict[str, Spec]] = {
     SHARED: SHARED_SPECS,
     "vabh_controller": CONTROLLER_SPECS,
-    "excitation_generator": EXCITATION_SPECS,
+    "excitation_generator": EXCITATION_NODE_SPECS,
+    "plant_simulator": PLANT_SPECS,
+    "bag_recorder": RECORDER_SPECS,
 }
 
 
@@ -354,3 +373,13 @@ def load(path: str | Path) -> Config:
 def defaults() -> Config:
     """The embedded defaults (the paper's nominal setup)."""
     return parse("", source="<defaults>")
+
+
+def config_from_nodes(sections: dict[str, dict[str, Any]]) -> Config:
+    """A Config from flattened per-node values (missing nodes and keys take defaults).
+
+    ``sections`` maps ``"/**"``, ``"vabh_controller"`` and ``"excitation_generator"``
+    to dotted-name values, as ROS nodes hold them.
+    """
+    full = {node: validate_node(node, sections.get(node, {})) for node in NODE_SPECS}
+    return _config(full)

@@ -1,0 +1,180 @@
+"""Analysis of a run's bag: segments by controller configuration, FRF
+excitation → acceleration per segment, attenuation of each plant resonance
+against the baseline, next to vabh_core's prediction for the same
+configuration and loop delay.
+
+For a periodic multisine the FRF is the per-line ratio of the DFTs averaged
+over whole periods (settling dropped first): exact for a linear periodic
+steady state, no window, no leakage.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.signal as sig
+
+from .bags import ControllerState, Run, read_run
+from .controller import synthesize
+from .design import _bands
+from .excitation import multisine_lines
+from .loop import closed_loop_response, discretize_plant
+from .params import Config, defaults
+from .structures import experimental_plant
+
+Array = np.ndarray
+
+
+@dataclass
+class SegmentFRF:
+    state: ControllerState
+    start: int
+    stop: int
+    periods: int
+    f_hz: Array
+    H: Array
+
+
+def segments(run: Run, *, n_total: int) -> list[tuple[ControllerState, int, int]]:
+    """(state, first sample, end sample) of each configuration, in order."""
+    st = run.states
+    out = []
+    for i, s in enumerate(st):
+        end = st[i + 1].effective_from_sample if i + 1 < len(st) else n_total
+        if end > s.effective_from_sample:
+            out.append((s, s.effective_from_sample, end))
+    return out
+
+
+def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array) -> tuple[Array, int]:
+    """Per-line ratio of period-averaged DFTs over the whole periods of the record."""
+    n_per = len(exc) // n_period
+    if n_per < 1:
+        return np.full(len(lines), np.nan + 0j), 0
+    use = n_per * n_period
+    X = np.fft.rfft(exc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
+    Y = np.fft.rfft(acc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
+    return Y[lines] / X[lines], n_per
+
+
+def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
+    """Resonance peaks of the baseline FRF up to ``f_max_hz`` (prominent local maxima)."""
+    mag = 20 * np.log10(np.abs(H))
+    keep = f <= f_max_hz
+    idx, _ = sig.find_peaks(mag[keep], prominence=3.0)
+    return f[keep][idx]
+
+
+def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
+                settle_s: float = 1.0, f_max_hz: float = 500.0) -> dict:
+    """Segments, FRFs and attenuation per mode of a recorded run (see module doc)."""
+    cfg = cfg or defaults()
+    run = read_run(bag)
+    exc, acc = run.signals["excitation"], run.signals["acceleration"]
+    fs = acc.sample_rate
+    n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
+    e = exc.data[acc.first_sample - exc.first_sample:][:n]
+    a = acc.data[:n]
+    n_period = int(round(cfg.excitation.period_s * fs))
+    lines = multisine_lines(cfg.excitation)
+    f = lines / cfg.excitation.period_s
+    n_settle = int(round(settle_s * fs))
+    segs = []
+    for state, s0, s1 in segments(run, n_total=n):
+        start = min(s0 + n_settle, s1)
+        H, per = multisine_frf(e[start:s1], a[start:s1], n_period=n_period, lines=lines)
+        segs.append(SegmentFRF(state, start, s1, per, f, H))
+    base = next((s for s in segs if not s.state.enabled and s.periods), None)
+    result = {"bag": str(bag), "warnings": run.warnings,
+              "gaps": {t: s.gaps for t, s in run.signals.items()},
+              "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "segments": []}
+    if base is None:
+        result["warnings"].append("no baseline segment (controller off) with a whole period")
+        return result
+    peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
+    bands = _bands(peaks) if len(peaks) else []
+    plant_d = discretize_plant(experimental_plant(cfg), fs)
+    P_lines = plant_d.freqresp(f)
+    for s in segs:
+        entry = {"config": s.state.config_id, "enabled": s.state.enabled,
+                 "parameters": s.state.parameters, "start_sample": s.start,
+                 "periods": s.periods, "attenuation": []}
+        if s.periods and s is not base:
+            T = P_lines
+            if s.state.enabled:
+                q = synthesize(cfg.with_controller(**s.state.parameters))
+                T = closed_loop_response(plant_d, q, cfg.block_size, f)
+            for k, (lo, hi) in enumerate(bands):
+                band = (f >= lo) & (f < hi)
+                meas = 20 * np.log10(np.abs(base.H[band]).max() / np.abs(s.H[band]).max())
+                pred = 20 * np.log10(np.abs(P_lines[band]).max() / np.abs(T[band]).max())
+                entry["attenuation"].append({"mode": k + 1, "frequency_hz": float(peaks[k]),
+                                             "attenuation_db": float(meas),
+                                             "predicted_db": float(pred)})
+        result["segments"].append(entry)
+    if out is not None:
+        _write(Path(out), result, segs, cfg, plant_d)
+    return result
+
+
+def _write(out: Path, result: dict, segs: list[SegmentFRF], cfg: Config, plant_d) -> None:
+    from .figures import plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    for s in segs:
+        if not s.periods:
+            continue
+        lab = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
+        (line,) = a1.semilogy(s.f_hz, np.abs(s.H), lw=0.8, label=lab)
+        a2.plot(s.f_hz, np.degrees(np.angle(s.H)), lw=0.6, color=line.get_color())
+        T = plant_d.freqresp(s.f_hz)
+        if s.state.enabled:
+            q = synthesize(cfg.with_controller(**s.state.parameters))
+            T = closed_loop_response(plant_d, q, cfg.block_size, s.f_hz)
+        a1.semilogy(s.f_hz, np.abs(T), "--", lw=0.8, color=line.get_color())
+    a1.set_ylabel("|a / f| (m/s² / N)")
+    a1.legend(fontsize=8)
+    a2.set_ylabel("phase (deg)")
+    a2.set_xlabel("frequency (Hz)")
+    fig.tight_layout()
+    fig.savefig(out / "frf.png", dpi=120)
+    plt.close(fig)
+    rows = ["# Run analysis", "", f"bag: `{result['bag']}`", ""]
+    for w in result["warnings"]:
+        rows.append(f"- warning: {w}")
+    for seg in result["segments"]:
+        if not seg["attenuation"]:
+            continue
+        rows += ["", f"## config {seg['config']} ({seg['periods']} periods)", "",
+                 "| mode | f (Hz) | measured (dB) | predicted (dB) |", "|---|---|---|---|"]
+        rows += [f"| {a['mode']} | {a['frequency_hz']:.2f} | {a['attenuation_db']:.2f} | "
+                 f"{a['predicted_db']:.2f} |" for a in seg["attenuation"]]
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        k = np.arange(len(seg["attenuation"]))
+        ax.bar(k - 0.2, [a["attenuation_db"] for a in seg["attenuation"]], 0.4, label="measured")
+        ax.bar(k + 0.2, [a["predicted_db"] for a in seg["attenuation"]], 0.4, label="predicted")
+        ax.set_xticks(k, [f"{a['frequency_hz']:.0f} Hz" for a in seg["attenuation"]])
+        ax.set_ylabel("attenuation (dB)")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / f"attenuation_config{seg['config']}.png", dpi=120)
+        plt.close(fig)
+    (out / "report.md").write_text("\n".join(rows) + "\n")
+    (out / "analysis.json").write_text(json.dumps(result, indent=2, default=str))
+
+
+def table(result: dict) -> str:
+    lines = []
+    for seg in result["segments"]:
+        if not seg["attenuation"]:
+            continue
+        lines.append(f"config {seg['config']} ({'on' if seg['enabled'] else 'off'}), "
+                     f"{seg['periods']} periods:")
+        lines.append("  mode  f (Hz)   measured (dB)  predicted (dB)")
+        lines += [f"  {a['mode']:>4}  {a['frequency_hz']:7.2f}  {a['attenuation_db']:13.2f}  "
+                  f"{a['predicted_db']:14.2f}" for a in seg["attenuation"]]
+    return "\n".join(lines)

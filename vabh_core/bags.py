@@ -1,0 +1,228 @@
+"""rosbag2 bags of a run, written and read with ``rosbags`` (no rclpy needed).
+
+Topics: ``excitation``, ``acceleration``, ``control_force`` (vabh_msgs/SignalBlock)
+and ``controller_state`` (vabh_msgs/ControllerState). MCAP storage by default,
+readable by ``ros2 bag``, Foxglove and PlotJuggler. The message definitions
+are embedded here (and checked against ``msg_defs/`` by the tests) so that
+the core reads and writes bags on machines without the built interfaces.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from .errors import VabhError
+
+Array = np.ndarray
+
+SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
+CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
+SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
+STATE_TOPIC = "controller_state"
+
+SIGNAL_BLOCK_MSG = """\
+std_msgs/Header header
+uint64 first_sample
+float64 sample_rate
+float64[] data
+"""
+CONTROLLER_STATE_MSG = """\
+std_msgs/Header header
+uint32 config_id
+bool enabled
+string parameters
+uint32 order
+float64 gain_margin_db
+float64 phase_margin_deg
+float64 delay_margin_s
+uint64 effective_from_sample
+string status
+"""
+
+
+class BagError(VabhError):
+    """A bag cannot be read, or lacks what is needed."""
+
+
+def typestore():
+    """Jazzy's types plus vabh_msgs."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    types.update(get_types_from_msg(SIGNAL_BLOCK_MSG, SIGNAL_BLOCK))
+    types.update(get_types_from_msg(CONTROLLER_STATE_MSG, CONTROLLER_STATE))
+    ts.register(types)
+    return ts
+
+
+def _stamp(ts, t_s: float):
+    Time = ts.types["builtin_interfaces/msg/Time"]
+    sec = math.floor(t_s)
+    return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
+
+
+class BagWriter:
+    """Write SignalBlock and ControllerState messages (or raw CDR) to a new bag."""
+
+    def __init__(self, path: str | Path, *, storage: str = "mcap") -> None:
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self.ts = typestore()
+        self._w = Writer(Path(path), version=9, storage_plugin=plugin)
+        self._w.open()
+        self._conns: dict[str, object] = {}
+
+    def connection(self, topic: str, msgtype: str):
+        if topic not in self._conns:
+            self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
+        return self._conns[topic]
+
+    def write_raw(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        self._w.write(self.connection(topic, msgtype), t_ns, data)
+
+    def write_block(self, topic: str, first_sample: int, sample_rate: float, data: Array) -> None:
+        T = self.ts.types
+        t = first_sample / sample_rate
+        msg = T[SIGNAL_BLOCK](header=T["std_msgs/msg/Header"](stamp=_stamp(self.ts, t),
+                                                                 frame_id=""),
+                              first_sample=int(first_sample), sample_rate=float(sample_rate),
+                              data=np.asarray(data, np.float64))
+        self.write_raw(topic, SIGNAL_BLOCK, int(round(t * 1e9)),
+                       self.ts.serialize_cdr(msg, SIGNAL_BLOCK))
+
+    def write_state(self, state: ControllerState, sample_rate: float) -> None:
+        T = self.ts.types
+        t = state.effective_from_sample / sample_rate
+        nan = float("nan")
+        msg = T[CONTROLLER_STATE](
+            header=T["std_msgs/msg/Header"](stamp=_stamp(self.ts, t), frame_id=""),
+            config_id=state.config_id, enabled=state.enabled,
+            parameters=json.dumps(state.parameters), order=state.order,
+            gain_margin_db=nan if state.gain_margin_db is None else state.gain_margin_db,
+            phase_margin_deg=nan if state.phase_margin_deg is None else state.phase_margin_deg,
+            delay_margin_s=nan if state.delay_margin_s is None else state.delay_margin_s,
+            effective_from_sample=state.effective_from_sample, status=state.status)
+        self.write_raw(STATE_TOPIC, CONTROLLER_STATE, int(round(t * 1e9)),
+                       self.ts.serialize_cdr(msg, CONTROLLER_STATE))
+
+    def close(self) -> None:
+        self._w.close()
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass
+class ControllerState:
+    config_id: int
+    enabled: bool
+    parameters: dict
+    order: int
+    effective_from_sample: int
+    gain_margin_db: float | None = None
+    phase_margin_deg: float | None = None
+    delay_margin_s: float | None = None
+    status: str = "ok"
+
+
+@dataclass
+class Signal:
+    """A signal rebuilt from its blocks, with what was wrong in the stream."""
+
+    first_sample: int
+    data: Array
+    sample_rate: float
+    n_blocks: int
+    gaps: list[tuple[int, int]] = field(default_factory=list)
+    duplicates: int = 0
+    block_starts: Array = field(default_factory=lambda: np.zeros(0, int))
+
+
+@dataclass
+class Run:
+    signals: dict[str, Signal]
+    states: list[ControllerState]
+    warnings: list[str]
+
+
+def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
+    blocks.sort(key=lambda b: b[0])
+    starts = np.array([b[0] for b in blocks], int)
+    gaps, dups = [], 0
+    out: list[Array] = []
+    pos = blocks[0][0] if blocks else 0
+    first = pos
+    for s, d in blocks:
+        if s + len(d) <= pos:
+            dups += 1
+            continue
+        if s > pos:
+            gaps.append((pos, s))
+            out.append(np.full(s - pos, np.nan))
+        out.append(d[pos - s:] if s < pos else d)
+        pos = s + len(d)
+    data = np.concatenate(out) if out else np.zeros(0)
+    return Signal(first, data, rate, len(blocks), gaps, dups, starts)
+
+
+def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> Run:
+    """Read a run's bag: signals rebuilt from ``first_sample``, controller states.
+
+    Gaps are filled with NaN and reported; duplicated blocks are dropped and
+    counted. Raises :class:`BagError` naming the missing topics or types.
+    """
+    ts = typestore()
+    warnings: list[str] = []
+    try:
+        reader = Reader(Path(path))
+        reader.open()
+    except Exception as exc:  # rosbags raises several kinds for unreadable bags
+        raise BagError(f"{path}: cannot open bag: {exc}") from exc
+    try:
+        conns = {c.topic: c for c in reader.connections}
+        missing = [t for t in require if t not in conns]
+        if missing:
+            raise BagError(f"{path}: missing topic(s) {', '.join(missing)} "
+                           f"(has: {', '.join(sorted(conns)) or 'none'})")
+        for t in require:
+            if conns[t].msgtype != SIGNAL_BLOCK:
+                raise BagError(f"{path}: topic {t} has type {conns[t].msgtype}, "
+                               f"expected {SIGNAL_BLOCK}")
+        blocks: dict[str, list[tuple[int, Array]]] = {t: [] for t in conns}
+        rates: dict[str, float] = {}
+        states: list[ControllerState] = []
+        wanted = [c for c in reader.connections
+                  if c.msgtype in (SIGNAL_BLOCK, CONTROLLER_STATE)]
+        try:
+            for conn, _, raw in reader.messages(connections=wanted):
+                msg = ts.deserialize_cdr(raw, conn.msgtype)
+                if conn.msgtype == SIGNAL_BLOCK:
+                    blocks[conn.topic].append((int(msg.first_sample), np.array(msg.data)))
+                    rates[conn.topic] = float(msg.sample_rate)
+                else:
+                    states.append(_state(msg))
+        except BagError:
+            raise
+        except Exception as exc:
+            warnings.append(f"bag cut short: read up to the last whole message ({exc})")
+    finally:
+        reader.close()
+    signals = {t: _rebuild(b, rates.get(t, math.nan)) for t, b in blocks.items() if b}
+    states.sort(key=lambda s: s.effective_from_sample)
+    return Run(signals, states, warnings)
+
+
+def _state(msg) -> ControllerState:
+    fin = lambda v: None if not math.isfinite(v) else float(v)  # noqa: E731
+    return ControllerState(int(msg.config_id), bool(msg.enabled), json.loads(msg.parameters),
+                           int(msg.order), int(msg.effective_from_sample),
+                           fin(msg.gain_margin_db), fin(msg.phase_margin_deg),
+                           fin(msg.delay_margin_s), str(msg.status))

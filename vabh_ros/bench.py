@@ -1,0 +1,209 @@
+"""``vabh bench``: the nodes as separate processes (or composed in one), a
+schedule of segments set through the parameter services, every block
+recorded into a rosbag2 MCAP bag, clean stop, then the analysis of the bag.
+
+Everything that speaks DDS runs inside a loopback-only network namespace
+(``unshare -n``, re-executing this command inside it when needed), with a
+random ``ROS_DOMAIN_ID`` and ``ROS_LOG_DIR`` inside the run's folder.
+
+A schedule is a YAML list of segments::
+
+    - {name: plant, set: {enabled: false}, settle_s: 1.0, periods: 1}
+    - {name: nominal, set: {enabled: true}, settle_s: 1.0, periods: 1}
+
+The first segment's ``set`` is written into the controller's start-up
+parameters; each later one is sent with ``set_parameters`` when the plant's
+simulated time reaches the end of the previous segment, as a user would.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from vabh_core import params as P
+from vabh_core.errors import VabhError
+
+NODES = ("vabh_controller", "plant_simulator", "excitation_generator", "bag_recorder")
+NETNS_FLAG = "VABH_NETNS"
+
+
+class BenchError(VabhError):
+    """The bench could not run to its end (a node died, a set was refused, ...)."""
+
+
+@dataclass
+class Segment:
+    name: str
+    set: dict = field(default_factory=dict)
+    settle_s: float = 1.0
+    periods: int = 1
+
+
+def load_schedule(path: str | Path | None, cfg: P.Config) -> list[Segment]:
+    """The schedule file, or the default: controller off, then the configured VABH."""
+    if path is None:
+        settle = 1.0
+        return [Segment("plant", {"enabled": False}, settle, 1),
+                Segment("vabh", {"enabled": True}, settle, 1)]
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise P.ParamsError(f"{path}: cannot read schedule: {exc}") from exc
+    if not isinstance(doc, list) or not doc:
+        raise P.ParamsError(f"{path}: a schedule is a non-empty list of segments")
+    segs = []
+    for i, item in enumerate(doc):
+        unknown = set(item) - {"name", "set", "settle_s", "periods"}
+        if unknown:
+            raise P.ParamsError(f"{path}: segment {i}: unknown key(s) {', '.join(sorted(unknown))}")
+        for k, v in (item.get("set") or {}).items():
+            if k not in P.CONTROLLER_SPECS:
+                raise P.ParamsError(f"{path}: segment {i}: unknown controller parameter {k!r}")
+            P.CONTROLLER_SPECS[k].check(k, v)
+        segs.append(Segment(str(item.get("name", f"segment{i}")), dict(item.get("set") or {}),
+                            float(item.get("settle_s", 1.0)), int(item.get("periods", 1))))
+    return segs
+
+
+def segment_samples(seg: Segment, cfg: P.Config) -> int:
+    fs = cfg.sample_rate_hz
+    n_period = int(round(cfg.excitation.period_s * fs))
+    n_settle = -(-int(round(seg.settle_s * fs)) // cfg.block_size) * cfg.block_size
+    return n_settle + seg.periods * n_period
+
+
+def in_loopback_netns() -> bool:
+    """True when this process sees no network interface but loopback."""
+    try:
+        names = os.listdir("/sys/class/net")
+    except OSError:
+        return False
+    return os.environ.get(NETNS_FLAG) == "1" and names == ["lo"]
+
+
+def netns_command(argv: list[str]) -> list[str]:
+    """Wrap ``argv`` so that it runs in a new loopback-only network namespace."""
+    unshare = shutil.which("unshare")
+    if unshare is None:
+        raise BenchError("no 'unshare' command: cannot make a loopback-only network namespace")
+    pre = [unshare, "-n"] if os.geteuid() == 0 else [unshare, "-rn"]
+    return [*pre, "sh", "-c", 'ip link set lo up 2>/dev/null || true; exec "$@"', "_", *argv]
+
+
+def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({NETNS_FLAG: "1", "ROS_DOMAIN_ID": str(domain_id or random.randint(1, 100)),
+                "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "ROS_LOG_DIR": str(out / "ros_logs"), "PYTHONUNBUFFERED": "1"})
+    return env
+
+
+def run_params_file(params_file: Path, cfg: P.Config, schedule: list[Segment], out: Path,
+                    *, total_samples: int) -> Path:
+    """The params file the nodes start with: the user's, plus the run's own keys."""
+    doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
+    doc = doc or {}
+    ctrl = doc.setdefault("vabh_controller", {}).setdefault("ros__parameters", {})
+    for k, v in schedule[0].set.items():
+        _set_nested(ctrl, k, v)
+    plant = doc.setdefault("plant_simulator", {}).setdefault("ros__parameters", {})
+    plant["duration_s"] = total_samples / cfg.sample_rate_hz
+    rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
+    rec["bag_path"] = str(out / "bag")
+    path = out / "run_params.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def _set_nested(d: dict, dotted: str, value) -> None:
+    *parents, leaf = dotted.split(".")
+    for p in parents:
+        d = d.setdefault(p, {})
+    d[leaf] = value
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen
+    log: Path
+
+
+def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool) -> list[Proc]:
+    (out / "ros_logs").mkdir(parents=True, exist_ok=True)
+    mods = ["vabh_ros.composed"] if composed else [f"vabh_ros.{n}" for n in NODES]
+    procs = []
+    for mod in mods:
+        name = mod.split(".")[-1]
+        log = out / "ros_logs" / f"{name}.log"
+        fh = open(log, "w")  # noqa: SIM115 - lives as long as the process
+        cmd = [sys.executable, "-m", mod, "--ros-args", "--params-file", str(run_params)]
+        procs.append(Proc(name, subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT),
+                          log))
+    return procs
+
+
+def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
+    """SIGINT every node (the recorder last, so it drains), then collect exit codes."""
+    codes = {}
+    order = sorted(procs, key=lambda p: p.name == "bag_recorder")
+    for p in order:
+        if p.popen.poll() is None:
+            p.popen.send_signal(signal.SIGINT)
+        try:
+            codes[p.name] = p.popen.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            p.popen.kill()
+            codes[p.name] = p.popen.wait()
+    return codes
+
+
+def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
+        composed: bool = False, progress: bool = True, analyze: bool = True) -> dict:
+    """Run the bench (inside a loopback-only namespace) and return its summary."""
+    cfg = P.load(params_file)
+    schedule = load_schedule(schedule_file, cfg)
+    out = Path(out).resolve()
+    if (out / "bag").exists():
+        raise BenchError(f"{out / 'bag'} exists: choose a new --out")
+    out.mkdir(parents=True, exist_ok=True)
+    bounds, n = [], 0
+    for seg in schedule:
+        n += segment_samples(seg, cfg)
+        bounds.append(n)
+    run_params = run_params_file(params_file, cfg, schedule, out, total_samples=n)
+    env = ros_env(out)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                            "ROS_LOG_DIR")})
+    from .runner import drive  # rclpy only past this point, inside the namespace
+
+    t0 = time.monotonic()
+    procs = start_nodes(run_params, env, out, composed=composed)
+    try:
+        events = drive(cfg, schedule, bounds, procs, progress=progress)
+    finally:
+        codes = stop_nodes(procs)
+    wall = time.monotonic() - t0
+    summary = {"bag": str(out / "bag"), "samples": n, "simulated_s": n / cfg.sample_rate_hz,
+               "wall_s": wall, "real_time_factor": n / cfg.sample_rate_hz / wall,
+               "events": events, "exit_codes": codes, "composed": composed}
+    failed = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
+    if failed or events.get("died"):
+        summary["error"] = f"node(s) failed: {events.get('died') or failed}"
+    if analyze and "error" not in summary:
+        from vabh_core.analysis import analyze_bag
+
+        summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg)
+    (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary

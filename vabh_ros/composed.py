@@ -1,0 +1,49 @@
+"""All four nodes in one process on one executor (ROS 2 composition).
+
+Same nodes, same parameters, same topics as the separate processes; on these
+machines several times more blocks a second (no inter-process hops). The
+controller's re-synthesis then runs on the shared executor thread, pausing
+the lockstep loop while it lasts (simulated time simply waits).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+
+from vabh_core import params as P
+
+from .bag_recorder import BagRecorder
+from .common import StartupError, init, spin
+from .excitation_generator import ExcitationGenerator
+from .plant_simulator import PlantSimulator
+from .vabh_controller import VabhController
+
+
+def main() -> int:
+    stopper = init()
+    nodes = []
+    try:
+        for cls in (BagRecorder, VabhController, PlantSimulator, ExcitationGenerator):
+            nodes.append(cls())
+    except (StartupError, P.ParamsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+        return 2
+    try:
+        ctrl = nodes[1]
+        spin([n for n in nodes if n is not ctrl] + [ctrl.io], stopper, background=[ctrl])
+    finally:
+        nodes[0].close()
+        nodes[1].io.destroy_node()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

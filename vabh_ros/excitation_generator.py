@@ -1,0 +1,78 @@
+"""excitation_generator: the excitation force (N) in blocks, ahead of the plant.
+
+Outside the loop: it publishes blocks of ``publish_samples`` while it is less
+than ``lead_samples`` ahead of the plant's simulated time (``/clock``), so the
+plant never waits for it and nothing piles up (reliable QoS, flow control).
+Excitation parameters can be changed at runtime; the new signal continues at
+the next sample index.
+"""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import SignalBlock
+
+from vabh_core import params as P
+from vabh_core.errors import VabhError
+from vabh_core.excitation import Excitation
+
+from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node
+
+OWN = {k: P.EXCITATION_NODE_SPECS[k] for k in ("publish_samples", "lead_samples")}
+
+
+class ExcitationGenerator(Node):
+    def __init__(self, **kw) -> None:
+        super().__init__("excitation_generator", **kw)
+        shared = declare(self, P.SHARED_SPECS)
+        ex = declare(self, P.EXCITATION_SPECS)
+        own = declare(self, OWN)
+        check_overrides(self, set(P.SHARED_SPECS) | set(P.EXCITATION_SPECS) | set(OWN))
+        self.cfg = P.config_from_nodes({P.SHARED: shared, "excitation_generator": ex})
+        self.fs = self.cfg.sample_rate_hz
+        self.gain = self.cfg.plant.force_gain_n_per_v
+        self.flat = ex
+        self.source = Excitation(self.cfg.excitation, self.fs)
+        self.n_pub, self.lead = own["publish_samples"], max(own["lead_samples"],
+                                                             own["publish_samples"])
+        self.plant_at = 0
+        self.pub = self.create_publisher(SignalBlock, "excitation", BLOCK_QOS)
+        self.create_subscription(Clock, "/clock", self.on_clock, CLOCK_QOS)
+        self.add_on_set_parameters_callback(self.on_set)
+        # Keep offering the first blocks until the plant shows up (discovery).
+        self.create_timer(0.05, self.fill)
+
+    def on_clock(self, c: Clock) -> None:
+        self.plant_at = int(round((c.clock.sec + c.clock.nanosec * 1e-9) * self.fs))
+        self.fill()
+
+    def fill(self) -> None:
+        while self.source.position - self.plant_at < self.lead:
+            start = self.source.position
+            x = self.source.next(self.n_pub)
+            self.pub.publish(block(start, self.fs, self.gain * x))
+
+    def on_set(self, parameters) -> SetParametersResult:
+        flat = dict(self.flat)
+        try:
+            for p in parameters:
+                if p.name not in P.EXCITATION_SPECS:
+                    raise P.ParamsError(f"{p.name} cannot be changed while running")
+                flat[p.name] = P.EXCITATION_SPECS[p.name].check(p.name, p.value)
+            cfg = P.config_from_nodes({P.SHARED: self.cfg.raw[P.SHARED],
+                                       "excitation_generator": flat})
+            src = Excitation(cfg.excitation, self.fs, position=self.source.position)
+        except VabhError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.flat, self.source = flat, src
+        return SetParametersResult(successful=True)
+
+
+def main() -> int:
+    return run_node(ExcitationGenerator)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""plant_simulator: the experimental plant, stepped in lockstep; owns simulated time.
+
+Block k (samples kB .. kB+B-1) is computed only when the excitation for block
+k and the control force of block k-1 are in (block -1: zero), so the loop
+delay is exactly one block whatever the wall clock does. Publishes
+``acceleration`` and ``/clock``; ``real_time_factor`` 0 runs as fast as
+possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
+simulated time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import SignalBlock
+
+from vabh_core import params as P
+from vabh_core.loop import discretize_plant, plant_filter
+from vabh_core.structures import experimental_plant
+
+from .common import (BLOCK_QOS, CLOCK_QOS, block, block_data, check_overrides, declare,
+                     run_node)
+
+OWN = P.PLANT_SPECS
+
+
+class PlantSimulator(Node):
+    def __init__(self, **kw) -> None:
+        super().__init__("plant_simulator", **kw)
+        shared = declare(self, P.SHARED_SPECS)
+        own = declare(self, OWN)
+        check_overrides(self, set(P.SHARED_SPECS) | set(OWN))
+        cfg = P.config_from_nodes({P.SHARED: shared})
+        self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
+        self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
+        self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
+        self.k = 0
+        self._exc = np.zeros(0)  # excitation samples from index _exc_start on
+        self._exc_start = 0
+        self._ctrl: dict[int, np.ndarray] = {}
+        self._t0 = None
+        self.pub = self.create_publisher(SignalBlock, "acceleration", BLOCK_QOS)
+        self.clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.create_subscription(SignalBlock, "excitation", self.on_excitation, BLOCK_QOS)
+        self.create_subscription(SignalBlock, "control_force", self.on_control, BLOCK_QOS)
+        self.add_on_set_parameters_callback(self.on_set)
+        self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
+                               f"block {self.B} samples")
+
+    def on_set(self, parameters) -> SetParametersResult:
+        """duration_s and real_time_factor may change while running (the bench ends runs so)."""
+        new = {}
+        for p in parameters:
+            if p.name not in OWN:
+                return SetParametersResult(successful=False,
+                                           reason=f"{p.name} cannot be changed while running")
+            try:
+                new[p.name] = OWN[p.name].check(p.name, p.value)
+            except P.ParamsError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        if "duration_s" in new:
+            self.n_end = int(round(new["duration_s"] * self.fs))
+        if "real_time_factor" in new:
+            self.rtf, self._t0 = new["real_time_factor"], None
+        return SetParametersResult(successful=True)
+
+    def done(self) -> bool:
+        return self.n_end > 0 and self.k * self.B >= self.n_end
+
+    def on_excitation(self, m: SignalBlock) -> None:
+        first, d = int(m.first_sample), block_data(m)
+        end = self._exc_start + len(self._exc)
+        if first != end:
+            self.get_logger().warn(f"excitation block at {first} while expecting {end}: dropped")
+            return
+        used = self.k * self.B - self._exc_start  # consumed samples are trimmed here
+        self._exc = np.concatenate([self._exc[used:], d])
+        self._exc_start += used
+        self.step()
+
+    def on_control(self, m: SignalBlock) -> None:
+        self._ctrl[int(m.first_sample)] = block_data(m)
+        self.step()
+
+    def step(self) -> None:
+        while not self.done():
+            start = self.k * self.B
+            off = start - self._exc_start
+            if off + self.B > len(self._exc):
+                return
+            f_exc = self._exc[off:off + self.B]
+            prev = start - self.B
+            if prev >= 0 and prev not in self._ctrl:
+                return
+            u = self._ctrl.pop(prev, None)
+            f = f_exc + u if u is not None else f_exc
+            if self.rtf > 0:
+                self._pace(start)
+            a = self.filter.step(f)
+            self.pub.publish(block(start, self.fs, a))
+            self.k += 1
+            t = self.k * self.B / self.fs
+            c = Clock()
+            c.clock.sec = int(t)
+            c.clock.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+            self.clock.publish(c)
+
+    def _pace(self, start: int) -> None:
+        now = time.monotonic()
+        if self._t0 is None:
+            self._t0 = now - start / self.fs / self.rtf
+        lag = self._t0 + start / self.fs / self.rtf - now
+        if lag > 0:
+            time.sleep(lag)
+
+
+def main() -> int:
+    return run_node(PlantSimulator)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,119 @@
+"""The bench's own node: follows /clock, sets the controller's parameters at the
+segment boundaries through the parameter services, ends the plant's run."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import rclpy
+import rclpy.executors
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rosgraph_msgs.msg import Clock
+from tqdm import tqdm
+from vabh_msgs.msg import ControllerState
+
+from vabh_core import params as P
+
+from .common import CLOCK_QOS, STATE_QOS
+
+STALL_S = 60.0
+
+
+def _typed(name: str, value):
+    spec = P.CONTROLLER_SPECS.get(name) or P.PLANT_SPECS.get(name)
+    return spec.check(name, value) if spec else value
+
+
+class _Driver:
+    def __init__(self, cfg: P.Config) -> None:
+        self.fs = cfg.sample_rate_hz
+        self.node = rclpy.create_node("vabh_bench")
+        self.now = 0
+        self.states: list[ControllerState] = []
+        self.node.create_subscription(Clock, "/clock", self._clock, CLOCK_QOS)
+        self.node.create_subscription(ControllerState, "controller_state", self.states.append,
+                                      STATE_QOS)
+        self.ctrl = AsyncParameterClient(self.node, "vabh_controller")
+        self.plant = AsyncParameterClient(self.node, "plant_simulator")
+        self.ex = rclpy.executors.SingleThreadedExecutor()
+        self.ex.add_node(self.node)
+
+    def _clock(self, c: Clock) -> None:
+        self.now = int(round((c.clock.sec + c.clock.nanosec * 1e-9) * self.fs))
+
+    def spin_until(self, cond, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > end:
+                return False
+            self.ex.spin_once(timeout_sec=0.02)
+        return True
+
+    def set(self, client: AsyncParameterClient, values: dict) -> list:
+        fut = client.set_parameters([Parameter(k, value=_typed(k, v)) for k, v in values.items()])
+        if not self.spin_until(fut.done, 30.0):
+            return [(False, "no answer from the parameter service in 30 s")]
+        return [(r.successful, r.reason) for r in fut.result().results]
+
+
+def drive(cfg: P.Config, schedule, bounds: list[int], procs, *, progress: bool) -> dict:
+    """Run the schedule; return the events (sets and their results, deaths, stalls)."""
+    stop = {"flag": False}
+    prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
+    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    from .bench import segment_samples
+
+    d = _Driver(cfg)
+    events: dict = {"sets": []}
+    bar = tqdm(total=round(bounds[-1] / d.fs, 3), unit="sim s", disable=not progress,
+               desc="bench", leave=False)
+    try:
+        ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
+                          or any(p.popen.poll() is not None for p in procs), 60.0)
+        if not ok:
+            events["died"] = "nodes did not come up within 60 s"
+            return events
+        end = bounds[0]
+        seg = 0
+        last_progress, last_now = time.monotonic(), -1
+        while not stop["flag"]:
+            d.ex.spin_once(timeout_sec=0.02)
+            dead = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
+            if dead:
+                events["died"] = dead
+                break
+            if d.now != last_now:
+                bar.update(round(d.now / d.fs - bar.n, 3))
+                last_progress, last_now = time.monotonic(), d.now
+            elif time.monotonic() - last_progress > STALL_S:
+                events["stalled_at_sample"] = d.now
+                break
+            if d.now < end:
+                continue
+            if seg + 1 >= len(schedule):
+                break
+            seg += 1
+            n_states = len(d.states)
+            res = d.set(d.ctrl, schedule[seg].set)
+            accepted = all(ok for ok, _ in res)
+            if accepted:
+                d.spin_until(lambda n=n_states: len(d.states) > n, 30.0)
+            start = d.states[-1].effective_from_sample if accepted and d.states else d.now
+            end = start + segment_samples(schedule[seg], cfg)
+            events["sets"].append({"segment": schedule[seg].name, "set": schedule[seg].set,
+                                   "accepted": accepted, "reasons": [r for _, r in res if r],
+                                   "effective_from_sample": start})
+            if seg + 1 == len(schedule):
+                d.set(d.plant, {"duration_s": end / d.fs})
+                bar.total = round(end / d.fs, 3)
+        if stop["flag"]:
+            events["interrupted"] = True
+        events["end_sample"] = d.now
+    finally:
+        bar.close()
+        d.node.destroy_node()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGINT, prev)
+    return events
