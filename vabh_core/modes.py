@@ -2,7 +2,8 @@
 
 Small pencils are solved densely; large ones with ARPACK in shift-invert mode
 about a slightly negative shift, which factors K + |σ| M even when K is
-singular (free-free structures with rigid-body modes).
+singular (free-free structures with rigid-body modes). ARPACK starts from a
+fixed vector so that every process computes the same modes, bit for bit.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 Array = np.ndarray
-DENSE_LIMIT = 600
+DENSE_LIMIT = 1000  # dense LAPACK below: exact to round-off and fast enough
 
 
 def normal_modes(
@@ -59,7 +60,9 @@ def _sparse_modes(M: sp.csc_matrix, K: sp.csc_matrix, w2_max: float, n_max: int 
     lu = spla.splu((K - sigma * M).tocsc())
     op = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
     while True:
-        lam, Phi = spla.eigsh(K, k=k, M=M, sigma=sigma, OPinv=op, which="LM")
+        # fixed start vector: ARPACK's random one makes runs (and processes) differ
+        lam, Phi = spla.eigsh(K, k=k, M=M, sigma=sigma, OPinv=op, which="LM",
+                              v0=np.ones(n) / np.sqrt(n), tol=1e-14)
         order = np.argsort(lam)
         lam, Phi = lam[order], Phi[:, order]
         enough = lam[-1] > w2_max or (n_max is not None and k >= n_max)

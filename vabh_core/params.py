@@ -133,8 +133,14 @@ EXCITATION_SPECS: dict[str, Spec] = {
     "seed": Spec(0, "random seed (noise)", "", 0, 2**31 - 1),
 }
 
+WAIT_SPEC = Spec(1, "publish only once this many nodes subscribe (the peer, + the recorder)",
+                 "", 0, 100)
+
+CONTROLLER_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, "wait_for_subscribers": WAIT_SPEC}
+
 EXCITATION_NODE_SPECS: dict[str, Spec] = {
     **EXCITATION_SPECS,
+    "wait_for_subscribers": WAIT_SPEC,
     "publish_samples": Spec(1000, "samples per published excitation block", "", 1, 10**7),
     "lead_samples": Spec(4000, "largest lead over the plant's time", "samples", 1, 10**8),
 }
@@ -143,6 +149,8 @@ PLANT_SPECS: dict[str, Spec] = {
     "real_time_factor": Spec(0.0, "1 paces to the wall clock, 0 as fast as possible", "",
                              0.0, 1000.0),
     "duration_s": Spec(0.0, "stop after this much simulated time (0: never)", "s", 0.0, 1e7),
+    "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
+                                 "acceleration (controller, recorder)", "", 0, 100),
 }
 
 RECORDER_SPECS: dict[str, Spec] = {
@@ -152,7 +160,7 @@ RECORDER_SPECS: dict[str, Spec] = {
 
 NODE_SPECS: dict[str, dict[str, Spec]] = {
     SHARED: SHARED_SPECS,
-    "vabh_controller": CONTROLLER_SPECS,
+    "vabh_controller": CONTROLLER_NODE_SPECS,
     "excitation_generator": EXCITATION_NODE_SPECS,
     "plant_simulator": PLANT_SPECS,
     "bag_recorder": RECORDER_SPECS,
@@ -331,7 +339,8 @@ def parse(text: str, *, source: str = "<string>") -> Config:
 
 
 def _config(sections: dict[str, dict[str, Any]]) -> Config:
-    s, c, e = sections[SHARED], sections["vabh_controller"], sections["excitation_generator"]
+    s, e = sections[SHARED], sections["excitation_generator"]
+    c = {k: v for k, v in sections["vabh_controller"].items() if k in CONTROLLER_SPECS}
     plant = _group(PlantParams, {**s, "plant.modal_damping": tuple(s["plant.modal_damping"])},
                    "plant")
     ctrl = _controller_from_flat(c)

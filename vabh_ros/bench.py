@@ -117,8 +117,13 @@ def run_params_file(params_file: Path, cfg: P.Config, schedule: list[Segment], o
     ctrl = doc.setdefault("vabh_controller", {}).setdefault("ros__parameters", {})
     for k, v in schedule[0].set.items():
         _set_nested(ctrl, k, v)
+    # every publisher of the loop waits for its peer and the recorder: no block unrecorded
+    ctrl["wait_for_subscribers"] = 2
+    gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
+    gen["wait_for_subscribers"] = 2
     plant = doc.setdefault("plant_simulator", {}).setdefault("ros__parameters", {})
     plant["duration_s"] = total_samples / cfg.sample_rate_hz
+    plant["wait_for_subscribers"] = 2  # the controller and the recorder
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
     path = out / "run_params.yaml"

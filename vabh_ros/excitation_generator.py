@@ -20,7 +20,8 @@ from vabh_core.excitation import Excitation
 
 from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node
 
-OWN = {k: P.EXCITATION_NODE_SPECS[k] for k in ("publish_samples", "lead_samples")}
+OWN = {k: P.EXCITATION_NODE_SPECS[k]
+       for k in ("publish_samples", "lead_samples", "wait_for_subscribers")}
 
 
 class ExcitationGenerator(Node):
@@ -38,6 +39,7 @@ class ExcitationGenerator(Node):
         self.n_pub, self.lead = own["publish_samples"], max(own["lead_samples"],
                                                              own["publish_samples"])
         self.plant_at = 0
+        self.n_subs = own["wait_for_subscribers"]
         self.pub = self.create_publisher(SignalBlock, "excitation", BLOCK_QOS)
         self.create_subscription(Clock, "/clock", self.on_clock, CLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
@@ -49,6 +51,8 @@ class ExcitationGenerator(Node):
         self.fill()
 
     def fill(self) -> None:
+        if self.pub.get_subscription_count() < self.n_subs:
+            return
         while self.source.position - self.plant_at < self.lead:
             start = self.source.position
             x = self.source.next(self.n_pub)
@@ -58,7 +62,7 @@ class ExcitationGenerator(Node):
         flat = dict(self.flat)
         try:
             for p in parameters:
-                if p.name not in P.EXCITATION_SPECS:
+                if p.name not in P.EXCITATION_SPECS:  # flow-control keys are start-up only
                     raise P.ParamsError(f"{p.name} cannot be changed while running")
                 flat[p.name] = P.EXCITATION_SPECS[p.name].check(p.name, p.value)
             cfg = P.config_from_nodes({P.SHARED: self.cfg.raw[P.SHARED],

@@ -22,8 +22,7 @@ from vabh_core import params as P
 from vabh_core.loop import discretize_plant, plant_filter
 from vabh_core.structures import experimental_plant
 
-from .common import (BLOCK_QOS, CLOCK_QOS, block, block_data, check_overrides, declare,
-                     run_node)
+from .common import BLOCK_QOS, CLOCK_QOS, block, block_data, check_overrides, declare, run_node
 
 OWN = P.PLANT_SPECS
 
@@ -37,6 +36,8 @@ class PlantSimulator(Node):
         cfg = P.config_from_nodes({P.SHARED: shared})
         self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
+        self.n_subs = own["wait_for_subscribers"]
+        self.started = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
         self._exc = np.zeros(0)  # excitation samples from index _exc_start on
@@ -48,6 +49,7 @@ class PlantSimulator(Node):
         self.create_subscription(SignalBlock, "excitation", self.on_excitation, BLOCK_QOS)
         self.create_subscription(SignalBlock, "control_force", self.on_control, BLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
+        self._wait_timer = self.create_timer(0.05, self.step)  # until subscribers match
         self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
                                f"block {self.B} samples")
 
@@ -64,6 +66,8 @@ class PlantSimulator(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
         if "duration_s" in new:
             self.n_end = int(round(new["duration_s"] * self.fs))
+        if "wait_for_subscribers" in new:
+            self.n_subs = new["wait_for_subscribers"]
         if "real_time_factor" in new:
             self.rtf, self._t0 = new["real_time_factor"], None
         return SetParametersResult(successful=True)
@@ -87,6 +91,11 @@ class PlantSimulator(Node):
         self.step()
 
     def step(self) -> None:
+        if not self.started:
+            if self.pub.get_subscription_count() < self.n_subs:
+                return
+            self.started = True
+            self._wait_timer.cancel()
         while not self.done():
             start = self.k * self.B
             off = start - self._exc_start

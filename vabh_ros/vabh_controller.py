@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,12 +30,19 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 from vabh_core import params as P
 from vabh_core.controller import DiscreteVabh, synthesize
 from vabh_core.errors import VabhError
-from vabh_core.loop import (BlockFilter, check_stable, controller_filter, discretize_plant,
-                            margins)
+from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
 from vabh_core.structures import experimental_plant
 
-from .common import (BLOCK_QOS, STATE_QOS, StartupError, block, block_data, check_overrides,
-                     declare, run_node)
+from .common import (
+    BLOCK_QOS,
+    STATE_QOS,
+    StartupError,
+    block,
+    block_data,
+    check_overrides,
+    declare,
+    run_node,
+)
 
 
 @dataclass
@@ -51,7 +59,8 @@ class VabhController(Node):
         super().__init__("vabh_controller", **kw)
         shared = declare(self, P.SHARED_SPECS)
         flat = declare(self, P.CONTROLLER_SPECS)
-        check_overrides(self, set(P.SHARED_SPECS) | set(P.CONTROLLER_SPECS))
+        self.n_subs = declare(self, {"wait_for_subscribers": P.WAIT_SPEC})["wait_for_subscribers"]
+        check_overrides(self, set(P.SHARED_SPECS) | set(P.CONTROLLER_NODE_SPECS))
         self.cfg = P.config_from_nodes({P.SHARED: shared, "vabh_controller": flat})
         self.fs = self.cfg.sample_rate_hz
         self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
@@ -89,7 +98,7 @@ class VabhController(Node):
 
     def on_set(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
-        ro = sorted(set(changes) & set(P.SHARED_SPECS))
+        ro = sorted(set(changes) & (set(P.SHARED_SPECS) | {"wait_for_subscribers"}))
         if ro:
             return SetParametersResult(successful=False,
                                        reason=f"read-only while running: {', '.join(ro)}")
@@ -134,8 +143,16 @@ class VabhController(Node):
             self.get_logger().error(self.status)
         else:
             y = -c.filter.step(a)
+        if self.n_blocks == 0:
+            self._await_subscribers()
         self.pub.publish(block(first, m.sample_rate, y))
         self.n_blocks += 1
+
+    def _await_subscribers(self, timeout_s: float = 30.0) -> None:
+        """Once, before the first block: hold the loop until plant and recorder listen."""
+        end = time.monotonic() + timeout_s
+        while self.pub.get_subscription_count() < self.n_subs and time.monotonic() < end:
+            time.sleep(0.01)
 
     # ------------------------------------------------------------------ status
     def publish_state(self) -> None:
