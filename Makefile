@@ -21,11 +21,12 @@ $(STAMP): requirements.txt pyproject.toml $(MSGS) tools/build_msgs.sh
 	touch $(STAMP)
 
 demo: setup
-	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)
+	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
+	$(VENV)/bin/vabh bench --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
 test: setup
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q tests
+	tools/in_netns.sh $(PY) -m pytest -q tests
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -9,7 +9,8 @@ SRC=$(cd "$(dirname "$0")/../msg_defs/vabh_msgs" && pwd)
 BUILD="$VENV/.build/vabh_msgs"
 PY_INC=$("$PY" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')
 NP_INC=$("$PY" -c 'import numpy; print(numpy.get_include())')
-grep -rl "/opt/python/cp311-cp311" "$VENV/share" --include='*.cmake' 2>/dev/null | while read -r f; do
+{ grep -rl "/opt/python/cp311-cp311" "$VENV/share" --include='*.cmake' 2>/dev/null || true; } |
+while read -r f; do
   sed -i -e "s#/opt/python/cp311-cp311/include/python3.11#$PY_INC#g" \
          -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/[a-z_/]*include#$NP_INC#g" "$f"
 done

@@ -4,6 +4,10 @@
 ``vabh paper --out DIR [--json]``
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--out DIR] [--json]``
 ``vabh export --params FILE --format c|json --out DIR [--float32]``
+``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed]``
+``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
+``vabh analyze BAG [--out DIR] [--json]``
+``vabh param list|get|set NODE [NAME [VALUE]]``
 """
 
 from __future__ import annotations
@@ -82,6 +86,83 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _in_netns_or_reexec() -> int | None:
+    """Re-run this command inside a loopback-only network namespace unless already in one."""
+    from vabh_ros import bench
+
+    if bench.in_loopback_netns():
+        return None
+    import os
+    import subprocess
+
+    env = dict(os.environ, **{bench.NETNS_FLAG: "1"})
+    cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *sys.argv[1:]])
+    return subprocess.run(cmd, env=env).returncode
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    code = _in_netns_or_reexec()
+    if code is not None:
+        return code
+    from vabh_core.analysis import table
+    from vabh_ros import bench
+
+    params_file = Path(args.params) if args.params else DEFAULT_PARAMS
+    s = bench.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
+                  out=Path(args.out), composed=args.composed, progress=not args.json)
+    if args.json:
+        print(json.dumps(s, default=str))
+    else:
+        print(f"bench: {s['simulated_s']:.2f} s simulated in {s['wall_s']:.1f} s wall "
+              f"({s['real_time_factor']:.2f}x real time, "
+              f"{'composed' if s['composed'] else 'separate processes'}); bag {s['bag']}")
+        for e in s["events"].get("sets", []):
+            verdict = "accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"])
+            print(f"  set {e['set']} ({e['segment']}): {verdict}, from sample "
+                  f"{e['effective_from_sample']}")
+        if "analysis" in s:
+            print(table(s["analysis"]))
+    if "error" in s:
+        print(f"vabh: error: {s['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from vabh_core import simulate
+    from vabh_core.analysis import analyze_bag, table
+    from vabh_core.schedule import load_schedule
+
+    cfg = _load(args.params)
+    out = Path(args.out)
+    if (out / "bag").exists():
+        raise VabhError(f"{out / 'bag'} exists: choose a new --out")
+    out.mkdir(parents=True, exist_ok=True)
+    schedule = load_schedule(args.schedule, cfg)
+    s = simulate.run(cfg, schedule, out / "bag", progress=not args.json)
+    s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
+                                settle_s=min(seg.settle_s for seg in schedule))
+    print(json.dumps(s, default=str) if args.json else table(s["analysis"]))
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from vabh_core.analysis import analyze_bag, table
+
+    r = analyze_bag(Path(args.bag), out=Path(args.out) if args.out else None,
+                    cfg=_load(args.params), settle_s=args.settle_s)
+    for w in r["warnings"]:
+        print(f"vabh: warning: {w}", file=sys.stderr)
+    print(json.dumps(r, default=str) if args.json else table(r))
+    return 0
+
+
+def cmd_param(args: argparse.Namespace) -> int:
+    from vabh_ros.param_tool import main as param_main
+
+    return param_main(args.action, args.node, args.name, args.value)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -103,6 +184,32 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/study")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study)
+    b = sub.add_parser("bench", help="run the nodes over ROS 2 in lockstep, record, analyze")
+    b.add_argument("--params")
+    b.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
+    b.add_argument("--out", default="out/bench")
+    b.add_argument("--composed", action="store_true", help="all nodes in one process")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench)
+    sm = sub.add_parser("simulate", help="the bench's schedule offline (no ROS), same bag")
+    sm.add_argument("--params")
+    sm.add_argument("--schedule")
+    sm.add_argument("--out", default="out/simulate")
+    sm.add_argument("--json", action="store_true")
+    sm.set_defaults(func=cmd_simulate)
+    an = sub.add_parser("analyze", help="FRFs and attenuation per segment of a bag")
+    an.add_argument("bag")
+    an.add_argument("--params", help="params of the run (excitation period, plant)")
+    an.add_argument("--out")
+    an.add_argument("--settle-s", type=float, default=1.0, dest="settle_s")
+    an.add_argument("--json", action="store_true")
+    an.set_defaults(func=cmd_analyze)
+    pa = sub.add_parser("param", help="list/get/set node parameters (standard services)")
+    pa.add_argument("action", choices=("list", "get", "set"))
+    pa.add_argument("node")
+    pa.add_argument("name", nargs="?")
+    pa.add_argument("value", nargs="?")
+    pa.set_defaults(func=cmd_param)
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
     e.add_argument("--params")
     e.add_argument("--format", choices=("c", "json"), default="c")

@@ -12,20 +12,20 @@ import time
 from rclpy.node import Node
 from vabh_msgs.msg import ControllerState, SignalBlock
 
-from vabh_core import params as P
+from vabh_core import params as vp
 from vabh_core.bags import CONTROLLER_STATE, SIGNAL_BLOCK, SIGNAL_TOPICS, STATE_TOPIC, BagWriter
 
 from .common import BLOCK_QOS, STATE_QOS, check_overrides, declare, run_node
 
-OWN = P.RECORDER_SPECS
+OWN = vp.RECORDER_SPECS
 
 
 class BagRecorder(Node):
     def __init__(self, **kw) -> None:
         super().__init__("bag_recorder", **kw)
-        declare(self, P.SHARED_SPECS)
+        declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
-        check_overrides(self, set(P.SHARED_SPECS) | set(OWN))
+        check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
         self.writer = BagWriter(own["bag_path"], storage=own["storage"])
         self.counts = dict.fromkeys((*SIGNAL_TOPICS, STATE_TOPIC), 0)
         for topic in SIGNAL_TOPICS:

@@ -6,14 +6,10 @@ Everything that speaks DDS runs inside a loopback-only network namespace
 (``unshare -n``, re-executing this command inside it when needed), with a
 random ``ROS_DOMAIN_ID`` and ``ROS_LOG_DIR`` inside the run's folder.
 
-A schedule is a YAML list of segments::
-
-    - {name: plant, set: {enabled: false}, settle_s: 1.0, periods: 1}
-    - {name: nominal, set: {enabled: true}, settle_s: 1.0, periods: 1}
-
-The first segment's ``set`` is written into the controller's start-up
-parameters; each later one is sent with ``set_parameters`` when the plant's
-simulated time reaches the end of the previous segment, as a user would.
+A schedule (:mod:`vabh_core.schedule`) is a list of segments. The first
+segment's ``set`` is written into the controller's start-up parameters; each
+later one is sent with ``set_parameters`` when the plant's simulated time
+reaches the end of the previous segment, as a user would.
 """
 
 from __future__ import annotations
@@ -26,13 +22,14 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from vabh_core import params as P
+from vabh_core import params as vp
 from vabh_core.errors import VabhError
+from vabh_core.schedule import Segment, load_schedule, segment_samples
 
 NODES = ("vabh_controller", "plant_simulator", "excitation_generator", "bag_recorder")
 NETNS_FLAG = "VABH_NETNS"
@@ -42,53 +39,13 @@ class BenchError(VabhError):
     """The bench could not run to its end (a node died, a set was refused, ...)."""
 
 
-@dataclass
-class Segment:
-    name: str
-    set: dict = field(default_factory=dict)
-    settle_s: float = 1.0
-    periods: int = 1
-
-
-def load_schedule(path: str | Path | None, cfg: P.Config) -> list[Segment]:
-    """The schedule file, or the default: controller off, then the configured VABH."""
-    if path is None:
-        settle = 1.0
-        return [Segment("plant", {"enabled": False}, settle, 1),
-                Segment("vabh", {"enabled": True}, settle, 1)]
-    try:
-        doc = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise P.ParamsError(f"{path}: cannot read schedule: {exc}") from exc
-    if not isinstance(doc, list) or not doc:
-        raise P.ParamsError(f"{path}: a schedule is a non-empty list of segments")
-    segs = []
-    for i, item in enumerate(doc):
-        unknown = set(item) - {"name", "set", "settle_s", "periods"}
-        if unknown:
-            raise P.ParamsError(f"{path}: segment {i}: unknown key(s) {', '.join(sorted(unknown))}")
-        for k, v in (item.get("set") or {}).items():
-            if k not in P.CONTROLLER_SPECS:
-                raise P.ParamsError(f"{path}: segment {i}: unknown controller parameter {k!r}")
-            P.CONTROLLER_SPECS[k].check(k, v)
-        segs.append(Segment(str(item.get("name", f"segment{i}")), dict(item.get("set") or {}),
-                            float(item.get("settle_s", 1.0)), int(item.get("periods", 1))))
-    return segs
-
-
-def segment_samples(seg: Segment, cfg: P.Config) -> int:
-    fs = cfg.sample_rate_hz
-    n_period = int(round(cfg.excitation.period_s * fs))
-    n_settle = -(-int(round(seg.settle_s * fs)) // cfg.block_size) * cfg.block_size
-    return n_settle + seg.periods * n_period
-
-
 def in_loopback_netns() -> bool:
     """True when this process sees no network interface but loopback."""
-    try:
-        names = os.listdir("/sys/class/net")
+    try:  # /proc/net/dev is per network namespace (/sys/class/net is not remounted)
+        lines = Path("/proc/net/dev").read_text().splitlines()[2:]
     except OSError:
         return False
+    names = [ln.split(":")[0].strip() for ln in lines]
     return os.environ.get(NETNS_FLAG) == "1" and names == ["lo"]
 
 
@@ -109,7 +66,7 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
-def run_params_file(params_file: Path, cfg: P.Config, schedule: list[Segment], out: Path,
+def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
                     *, total_samples: int) -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
@@ -122,7 +79,8 @@ def run_params_file(params_file: Path, cfg: P.Config, schedule: list[Segment], o
     gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
     gen["wait_for_subscribers"] = 2
     plant = doc.setdefault("plant_simulator", {}).setdefault("ros__parameters", {})
-    plant["duration_s"] = total_samples / cfg.sample_rate_hz
+    # runs until the bench sets the end, once the last segment's start is known
+    plant["duration_s"] = 0.0
     plant["wait_for_subscribers"] = 2  # the controller and the recorder
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
@@ -177,7 +135,7 @@ def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         composed: bool = False, progress: bool = True, analyze: bool = True) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary."""
-    cfg = P.load(params_file)
+    cfg = vp.load(params_file)
     schedule = load_schedule(schedule_file, cfg)
     out = Path(out).resolve()
     if (out / "bag").exists():
@@ -209,6 +167,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     if analyze and "error" not in summary:
         from vabh_core.analysis import analyze_bag
 
-        summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg)
+        summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
+                                          settle_s=min(seg.settle_s for seg in schedule))
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary

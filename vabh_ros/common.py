@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from vabh_msgs.msg import SignalBlock
 
-from vabh_core import params as P
+from vabh_core import params as vp
 
 # Transient local: a node that is discovered late (the plant, the controller or the
 # recorder) still gets the blocks published before it matched, so start-up order
@@ -34,11 +34,11 @@ class StartupError(Exception):
     """A node cannot start with the parameters it was given."""
 
 
-def descriptor(name: str, spec: P.Spec) -> ParameterDescriptor:
+def descriptor(name: str, spec: vp.Spec) -> ParameterDescriptor:
     """ROS parameter descriptor (range, unit, description) from a vabh_core Spec."""
     d = ParameterDescriptor(name=name, description=f"{spec.description}"
                             + (f" [{spec.unit}]" if spec.unit else ""))
-    if isinstance(spec.default, bool) or isinstance(spec.default, str | list):
+    if isinstance(spec.default, bool | str | list):
         return d
     if isinstance(spec.default, int):
         lo = int(spec.lo) if spec.lo is not None else -(2**63)
@@ -51,7 +51,7 @@ def descriptor(name: str, spec: P.Spec) -> ParameterDescriptor:
     return d
 
 
-def declare(node: Node, specs: dict[str, P.Spec]) -> dict[str, Any]:
+def declare(node: Node, specs: dict[str, vp.Spec]) -> dict[str, Any]:
     """Declare ``specs`` on ``node`` and return their validated values.
 
     Raises StartupError naming the key for an override of an unknown name or a bad value.
@@ -64,7 +64,7 @@ def declare(node: Node, specs: dict[str, P.Spec]) -> dict[str, Any]:
         try:
             values[name] = spec.check(name, list(v) if isinstance(v, tuple | list | np.ndarray)
                                       else v)
-        except P.ParamsError as exc:
+        except vp.ParamsError as exc:
             raise StartupError(f"{node.get_name()}: {exc}") from exc
     return values
 
@@ -146,7 +146,7 @@ def run_node(factory, *, split_io: bool = False) -> int:
     stopper = init()
     try:
         node = factory()
-    except (StartupError, P.ParamsError) as exc:
+    except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
@@ -166,4 +166,4 @@ def run_node(factory, *, split_io: bool = False) -> int:
     return 0
 
 
-SHARED_KEYS = set(P.SHARED_SPECS)
+SHARED_KEYS = set(vp.SHARED_SPECS)

@@ -12,7 +12,7 @@ import sys
 
 import rclpy
 
-from vabh_core import params as P
+from vabh_core import params as vp
 
 from .bag_recorder import BagRecorder
 from .common import StartupError, init, spin
@@ -27,7 +27,7 @@ def main() -> int:
     try:
         for cls in (BagRecorder, VabhController, PlantSimulator, ExcitationGenerator):
             nodes.append(cls())
-    except (StartupError, P.ParamsError) as exc:
+    except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         for n in nodes:
             n.destroy_node()

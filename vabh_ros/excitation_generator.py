@@ -14,24 +14,24 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import SignalBlock
 
-from vabh_core import params as P
+from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.excitation import Excitation
 
 from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node
 
-OWN = {k: P.EXCITATION_NODE_SPECS[k]
+OWN = {k: vp.EXCITATION_NODE_SPECS[k]
        for k in ("publish_samples", "lead_samples", "wait_for_subscribers")}
 
 
 class ExcitationGenerator(Node):
     def __init__(self, **kw) -> None:
         super().__init__("excitation_generator", **kw)
-        shared = declare(self, P.SHARED_SPECS)
-        ex = declare(self, P.EXCITATION_SPECS)
+        shared = declare(self, vp.SHARED_SPECS)
+        ex = declare(self, vp.EXCITATION_SPECS)
         own = declare(self, OWN)
-        check_overrides(self, set(P.SHARED_SPECS) | set(P.EXCITATION_SPECS) | set(OWN))
-        self.cfg = P.config_from_nodes({P.SHARED: shared, "excitation_generator": ex})
+        check_overrides(self, set(vp.SHARED_SPECS) | set(vp.EXCITATION_SPECS) | set(OWN))
+        self.cfg = vp.config_from_nodes({vp.SHARED: shared, "excitation_generator": ex})
         self.fs = self.cfg.sample_rate_hz
         self.gain = self.cfg.plant.force_gain_n_per_v
         self.flat = ex
@@ -62,10 +62,10 @@ class ExcitationGenerator(Node):
         flat = dict(self.flat)
         try:
             for p in parameters:
-                if p.name not in P.EXCITATION_SPECS:  # flow-control keys are start-up only
-                    raise P.ParamsError(f"{p.name} cannot be changed while running")
-                flat[p.name] = P.EXCITATION_SPECS[p.name].check(p.name, p.value)
-            cfg = P.config_from_nodes({P.SHARED: self.cfg.raw[P.SHARED],
+                if p.name not in vp.EXCITATION_SPECS:  # flow-control keys are start-up only
+                    raise vp.ParamsError(f"{p.name} cannot be changed while running")
+                flat[p.name] = vp.EXCITATION_SPECS[p.name].check(p.name, p.value)
+            cfg = vp.config_from_nodes({vp.SHARED: self.cfg.raw[vp.SHARED],
                                        "excitation_generator": flat})
             src = Excitation(cfg.excitation, self.fs, position=self.source.position)
         except VabhError as exc:

@@ -18,22 +18,22 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import SignalBlock
 
-from vabh_core import params as P
+from vabh_core import params as vp
 from vabh_core.loop import discretize_plant, plant_filter
 from vabh_core.structures import experimental_plant
 
 from .common import BLOCK_QOS, CLOCK_QOS, block, block_data, check_overrides, declare, run_node
 
-OWN = P.PLANT_SPECS
+OWN = vp.PLANT_SPECS
 
 
 class PlantSimulator(Node):
     def __init__(self, **kw) -> None:
         super().__init__("plant_simulator", **kw)
-        shared = declare(self, P.SHARED_SPECS)
+        shared = declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
-        check_overrides(self, set(P.SHARED_SPECS) | set(OWN))
-        cfg = P.config_from_nodes({P.SHARED: shared})
+        check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
+        cfg = vp.config_from_nodes({vp.SHARED: shared})
         self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
         self.n_subs = own["wait_for_subscribers"]
@@ -62,7 +62,7 @@ class PlantSimulator(Node):
                                            reason=f"{p.name} cannot be changed while running")
             try:
                 new[p.name] = OWN[p.name].check(p.name, p.value)
-            except P.ParamsError as exc:
+            except vp.ParamsError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         if "duration_s" in new:
             self.n_end = int(round(new["duration_s"] * self.fs))

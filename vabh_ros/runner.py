@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock
 from tqdm import tqdm
 from vabh_msgs.msg import ControllerState
 
-from vabh_core import params as P
+from vabh_core import params as vp
 
 from .common import CLOCK_QOS, STATE_QOS
 
@@ -22,12 +22,12 @@ STALL_S = 60.0
 
 
 def _typed(name: str, value):
-    spec = P.CONTROLLER_SPECS.get(name) or P.PLANT_SPECS.get(name)
+    spec = vp.CONTROLLER_SPECS.get(name) or vp.PLANT_SPECS.get(name)
     return spec.check(name, value) if spec else value
 
 
 class _Driver:
-    def __init__(self, cfg: P.Config) -> None:
+    def __init__(self, cfg: vp.Config) -> None:
         self.fs = cfg.sample_rate_hz
         self.node = rclpy.create_node("vabh_bench")
         self.now = 0
@@ -58,7 +58,7 @@ class _Driver:
         return [(r.successful, r.reason) for r in fut.result().results]
 
 
-def drive(cfg: P.Config, schedule, bounds: list[int], procs, *, progress: bool) -> dict:
+def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool) -> dict:
     """Run the schedule; return the events (sets and their results, deaths, stalls)."""
     stop = {"flag": False}
     prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
@@ -77,6 +77,8 @@ def drive(cfg: P.Config, schedule, bounds: list[int], procs, *, progress: bool) 
             return events
         end = bounds[0]
         seg = 0
+        if len(schedule) == 1:
+            d.set(d.plant, {"duration_s": end / d.fs})
         last_progress, last_now = time.monotonic(), -1
         while not stop["flag"]:
             d.ex.spin_once(timeout_sec=0.02)
@@ -96,15 +98,20 @@ def drive(cfg: P.Config, schedule, bounds: list[int], procs, *, progress: bool) 
                 break
             seg += 1
             n_states = len(d.states)
+            t_set = time.monotonic()
             res = d.set(d.ctrl, schedule[seg].set)
+            t_answer = time.monotonic() - t_set
             accepted = all(ok for ok, _ in res)
-            if accepted:
-                d.spin_until(lambda n=n_states: len(d.states) > n, 30.0)
-            start = d.states[-1].effective_from_sample if accepted and d.states else d.now
+            if accepted and not d.spin_until(lambda n=n_states: len(d.states) > n, 30.0):
+                events["died"] = f"accepted set of {schedule[seg].name!r} never took effect"
+                break
+            start = d.states[-1].effective_from_sample if accepted else d.now
             end = start + segment_samples(schedule[seg], cfg)
             events["sets"].append({"segment": schedule[seg].name, "set": schedule[seg].set,
                                    "accepted": accepted, "reasons": [r for _, r in res if r],
-                                   "effective_from_sample": start})
+                                   "effective_from_sample": start,
+                                   "answer_s": round(t_answer, 3),
+                                   "landed_s": round(time.monotonic() - t_set, 3)})
             if seg + 1 == len(schedule):
                 d.set(d.plant, {"duration_s": end / d.fs})
                 bar.total = round(end / d.fs, 3)

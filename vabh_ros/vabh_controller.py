@@ -27,7 +27,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from vabh_msgs.msg import ControllerState, SignalBlock
 
-from vabh_core import params as P
+from vabh_core import params as vp
 from vabh_core.controller import DiscreteVabh, synthesize
 from vabh_core.errors import VabhError
 from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
@@ -57,11 +57,11 @@ class Config:
 class VabhController(Node):
     def __init__(self, **kw) -> None:
         super().__init__("vabh_controller", **kw)
-        shared = declare(self, P.SHARED_SPECS)
-        flat = declare(self, P.CONTROLLER_SPECS)
-        self.n_subs = declare(self, {"wait_for_subscribers": P.WAIT_SPEC})["wait_for_subscribers"]
-        check_overrides(self, set(P.SHARED_SPECS) | set(P.CONTROLLER_NODE_SPECS))
-        self.cfg = P.config_from_nodes({P.SHARED: shared, "vabh_controller": flat})
+        shared = declare(self, vp.SHARED_SPECS)
+        flat = declare(self, vp.CONTROLLER_SPECS)
+        self.n_subs = declare(self, {"wait_for_subscribers": vp.WAIT_SPEC})["wait_for_subscribers"]
+        check_overrides(self, set(vp.SHARED_SPECS) | set(vp.CONTROLLER_NODE_SPECS))
+        self.cfg = vp.config_from_nodes({vp.SHARED: shared, "vabh_controller": flat})
         self.fs = self.cfg.sample_rate_hz
         self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
         self._lock = threading.Lock()
@@ -98,7 +98,7 @@ class VabhController(Node):
 
     def on_set(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
-        ro = sorted(set(changes) & (set(P.SHARED_SPECS) | {"wait_for_subscribers"}))
+        ro = sorted(set(changes) & (set(vp.SHARED_SPECS) | {"wait_for_subscribers"}))
         if ro:
             return SetParametersResult(successful=False,
                                        reason=f"read-only while running: {', '.join(ro)}")
@@ -107,9 +107,9 @@ class VabhController(Node):
             flat = dict(base.flat)
         try:
             for name, value in changes.items():
-                spec = P.CONTROLLER_SPECS.get(name)
+                spec = vp.CONTROLLER_SPECS.get(name)
                 if spec is None:
-                    raise P.ParamsError(f"unknown parameter {name!r}")
+                    raise vp.ParamsError(f"unknown parameter {name!r}")
                 flat[name] = spec.check(name, value)
             new = self._make(base.config_id + 1, flat)
         except VabhError as exc:

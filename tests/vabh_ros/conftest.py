@@ -1,0 +1,93 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vabh_core import bags
+from vabh_core.controller import synthesize
+from vabh_core.loop import discretize_plant, simulate
+from vabh_core.structures import experimental_plant
+from vabh_ros import bench
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pytest_collection_modifyitems(config, items):
+    if bench.in_loopback_netns():
+        return
+    skip = pytest.mark.skip(reason="DDS tests run only inside the loopback-only namespace "
+                            "(make test, tools/in_netns.sh)")
+    for item in items:
+        if "vabh_ros" in str(item.fspath):
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def small_params(tmp_path_factory) -> Path:
+    """The nominal setup with a 0.1 s multisine (10 Hz lines) for short runs."""
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
+    p = tmp_path_factory.mktemp("params") / "small.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+SCHEDULE = [
+    {"name": "plant", "set": {"enabled": False}, "settle_s": 0.1, "periods": 2},
+    {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.1, "periods": 2},
+    # 21 TPa is unstable with the nominal wedge and 200 µs of delay: refused
+    {"name": "too stiff", "set": {"abh.youngs_modulus_pa": 2.1e13}, "settle_s": 0.0,
+     "periods": 1},
+    {"name": "longer", "set": {"abh.length_m": 2.0}, "settle_s": 0.1, "periods": 2},
+    {"name": "more modes", "set": {"n_cb": 30}, "settle_s": 0.1, "periods": 2},
+]
+
+
+@pytest.fixture(scope="session")
+def schedule_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("schedule") / "schedule.yaml"
+    p.write_text(yaml.safe_dump(SCHEDULE, sort_keys=False))
+    return p
+
+
+def _bench(tmp_path_factory, small_params, schedule_file, composed):
+    out = tmp_path_factory.mktemp("composed" if composed else "separate")
+    s = bench.run(small_params, schedule_file=schedule_file, out=out, composed=composed,
+                  progress=False, analyze=False)
+    assert "error" not in s, s
+    return s
+
+
+@pytest.fixture(scope="session")
+def separate_run(tmp_path_factory, small_params, schedule_file):
+    return _bench(tmp_path_factory, small_params, schedule_file, False)
+
+
+@pytest.fixture(scope="session")
+def composed_run(tmp_path_factory, small_params, schedule_file):
+    return _bench(tmp_path_factory, small_params, schedule_file, True)
+
+
+def offline(cfg, run: bags.Run):
+    """vabh_core's discrete loop driven by the bag's excitation and configurations."""
+    acc = run.signals["acceleration"]
+    n = len(acc.data)
+    exc = run.signals["excitation"].data[:n]
+    sched = [(s.effective_from_sample,
+              synthesize(cfg.with_controller(**s.parameters)) if s.enabled else None)
+             for s in run.states]
+    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    return simulate(plant_d, sched, exc, block_size=cfg.block_size)
+
+
+def rel_err(x, ref):
+    return float(np.max(np.abs(x - ref)) / np.sqrt(np.mean(ref**2)))
+
+
+def run_cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "vabh.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, env=dict(os.environ))

@@ -1,0 +1,49 @@
+"""`vabh param` against a running controller; `vabh simulate` against the bench."""
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from vabh_core import bags
+
+from .conftest import run_cli
+
+
+def test_param_list_get_set(small_params, tmp_path):
+    with open(tmp_path / "ctrl.log", "w") as log:
+        p = subprocess.Popen([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
+                              "--params-file", str(small_params)], stdout=log, stderr=log)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            r = run_cli("param", "list", "vabh_controller")
+            if r.returncode == 0 or time.monotonic() > deadline:
+                break
+        assert r.returncode == 0, r.stderr
+        assert "abh.length_m" in r.stdout.split() and "n_cb" in r.stdout.split()
+        r = run_cli("param", "get", "vabh_controller", "n_cb")
+        assert r.stdout.strip() == "20"
+        r = run_cli("param", "set", "vabh_controller", "f_lp_hz", "60000.0")
+        assert r.returncode == 1 and "Nyquist" in r.stdout
+        r = run_cli("param", "set", "vabh_controller", "abh.damping_ratio", "nan")
+        assert r.returncode == 1 and "nan" in r.stdout  # the descriptor range refuses NaN
+        r = run_cli("param", "set", "vabh_controller", "n_cb", "10")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert run_cli("param", "get", "vabh_controller", "n_cb").stdout.strip() == "10"
+    finally:
+        p.terminate()
+        p.wait(timeout=20)
+
+
+def test_simulate_bag_equals_bench_bag(separate_run, small_params, schedule_file, tmp_path):
+    """12: the offline run writes the same samples as the nodes (same configurations)."""
+    r = run_cli("simulate", "--params", str(small_params), "--schedule", str(schedule_file),
+                "--out", str(tmp_path), "--json")
+    assert r.returncode == 0, r.stderr
+    sim, ros = bags.read_run(tmp_path / "bag"), bags.read_run(separate_run["bag"])
+    k = min(ros.states[1].effective_from_sample, sim.states[1].effective_from_sample)
+    for topic in ("acceleration", "control_force", "excitation"):
+        assert np.array_equal(sim.signals[topic].data[:k], ros.signals[topic].data[:k])
+    assert [s.parameters for s in sim.states] == [s.parameters for s in ros.states]

@@ -1,0 +1,69 @@
+"""Real nodes, real DDS, real bags: the lockstep loop is the discrete loop of vabh_core."""
+
+import numpy as np
+
+from vabh_core import bags, params
+
+from .conftest import SCHEDULE, offline, rel_err
+
+
+def _check_exact(run, cfg):
+    a_ref, f_ref = offline(cfg, run)
+    acc, force = run.signals["acceleration"].data, run.signals["control_force"].data
+    assert rel_err(acc, a_ref) < 1e-9
+    on = f_ref != 0
+    assert on.any() and rel_err(force, f_ref) < 1e-9
+    # controller off really is off
+    off = run.states[0]
+    assert not off.enabled and np.all(force[: run.states[1].effective_from_sample] == 0)
+
+
+def test_bag_equals_offline_simulation(separate_run, small_params):
+    """10(a), controller on and off; (b) every change lands on a block boundary."""
+    cfg = params.load(small_params)
+    run = bags.read_run(separate_run["bag"])
+    _check_exact(run, cfg)
+    starts = [s.effective_from_sample for s in run.states]
+    assert starts[0] == 0 and all(s % cfg.block_size == 0 for s in starts)
+    assert [s.enabled for s in run.states] == [False, True, True, True]
+    assert run.states[2].parameters["abh.length_m"] == 2.0
+    assert run.states[3].parameters["n_cb"] == 30
+
+
+def test_rejected_set_returns_reason_and_changes_nothing(separate_run, small_params):
+    """10(c): the refused stiff wedge leaves no trace in the configurations or the force."""
+    sets = separate_run["events"]["sets"]
+    refused = [e for e in sets if not e["accepted"]]
+    assert len(refused) == 1 and refused[0]["segment"] == "too stiff"
+    assert "unstable" in refused[0]["reasons"][0]
+    run = bags.read_run(separate_run["bag"])
+    assert all(s.parameters["abh.youngs_modulus_pa"] == 210e9 for s in run.states)
+    # the offline loop knows nothing of the attempt: equality is "as if never tried"
+    _, f_ref = offline(params.load(small_params), run)
+    assert rel_err(run.signals["control_force"].data, f_ref) < 1e-9
+
+
+def test_blocks_contiguous_nothing_lost_or_duplicated(separate_run, small_params):
+    """10(d)."""
+    cfg = params.load(small_params)
+    run = bags.read_run(separate_run["bag"])
+    n = separate_run["events"]["end_sample"]
+    for topic in ("acceleration", "control_force"):
+        s = run.signals[topic]
+        assert s.first_sample == 0 and not s.gaps and s.duplicates == 0
+        assert np.all(np.diff(s.block_starts) == cfg.block_size)
+        assert len(s.data) >= n - cfg.block_size
+    e = run.signals["excitation"]
+    assert e.first_sample == 0 and not e.gaps and e.duplicates == 0
+    assert len(e.data) >= len(run.signals["acceleration"].data)
+
+
+def test_composed_mode_same_samples(composed_run, separate_run, small_params):
+    cfg = params.load(small_params)
+    comp, sep = bags.read_run(composed_run["bag"]), bags.read_run(separate_run["bag"])
+    _check_exact(comp, cfg)
+    # identical until the first runtime change (its landing sample depends on timing)
+    k = min(comp.states[1].effective_from_sample, sep.states[1].effective_from_sample)
+    for topic in ("acceleration", "control_force", "excitation"):
+        assert np.array_equal(comp.signals[topic].data[:k], sep.signals[topic].data[:k])
+    assert len(SCHEDULE) == 5

@@ -1,0 +1,78 @@
+"""``vabh simulate``: the bench's schedule run offline with vabh_core alone.
+
+Same excitation samples, plant discretization, controllers, one-block delay
+and configuration rule (a new configuration starts from zero state at its
+first sample) as the nodes, so a bench bag and a simulated bag of the same
+schedule agree sample for sample where their configurations start at the same
+samples. The bag has the recorder's format and is analyzed the same way.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .bags import BagWriter, ControllerState
+from .controller import DiscreteVabh, synthesize
+from .errors import VabhError
+from .excitation import excitation_force
+from .loop import check_stable, discretize_plant, margins, simulate
+from .params import CONTROLLER_SPECS, Config
+from .schedule import Segment, segment_samples
+from .structures import experimental_plant
+
+
+def plan(cfg: Config, schedule: list[Segment]) -> tuple[list[ControllerState],
+                                                          list[DiscreteVabh | None], list[dict]]:
+    """Configurations of the schedule: states, controllers and the result of each set."""
+    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    flat = {k: v for k, v in cfg.raw["vabh_controller"].items() if k in CONTROLLER_SPECS}
+    states, ctrls, events = [], [], []
+    start = 0
+    for i, seg in enumerate(schedule):
+        trial = {**flat, **{k: CONTROLLER_SPECS[k].check(k, v) for k, v in seg.set.items()}}
+        try:
+            c = cfg.with_controller(**trial)
+            q = synthesize(c)
+            check_stable(plant_d, q, cfg.block_size)
+            m = margins(plant_d, q, cfg.block_size)
+            accepted, reason = True, ""
+        except VabhError as exc:
+            if i == 0:
+                raise
+            accepted, reason = False, str(exc)
+        events.append({"segment": seg.name, "set": seg.set, "accepted": accepted,
+                       "reasons": [reason] if reason else [], "effective_from_sample": start})
+        if accepted:
+            flat = trial
+            states.append(ControllerState(len(states), bool(flat["enabled"]), dict(flat),
+                                          q.order, start, m.gain_margin_db, m.phase_margin_deg,
+                                          m.delay_margin_s))
+            ctrls.append(q if flat["enabled"] else None)
+        start += segment_samples(seg, cfg)
+    return states, ctrls, events
+
+
+def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
+        publish_samples: int = 1000) -> dict:
+    """Simulate the schedule and write the bag; returns a summary."""
+    fs, B = cfg.sample_rate_hz, cfg.block_size
+    n = sum(segment_samples(s, cfg) for s in schedule)
+    states, ctrls, events = plan(cfg, schedule)
+    exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
+    plant_d = discretize_plant(experimental_plant(cfg), fs)
+    sched = [(s.effective_from_sample, q) for s, q in zip(states, ctrls, strict=True)]
+    acc, force = simulate(plant_d, sched, exc, block_size=B)
+    with BagWriter(bag) as w:
+        for s in states:
+            w.write_state(s, fs)
+        for i in range(0, n, publish_samples):
+            w.write_block("excitation", i, fs, exc[i:i + publish_samples])
+        for i in tqdm(range(0, n, B), desc="writing bag", unit="block", unit_scale=True,
+                      disable=not progress, leave=False):
+            w.write_block("acceleration", i, fs, acc[i:i + B])
+            w.write_block("control_force", i, fs, force[i:i + B])
+    return {"bag": str(bag), "samples": n, "simulated_s": n / fs, "events": {"sets": events[1:]},
+            "states": len(states), "rms_acceleration": float(np.sqrt(np.mean(acc**2)))}
