@@ -151,6 +151,7 @@ PLANT_SPECS: dict[str, Spec] = {
     "duration_s": Spec(0.0, "stop after this much simulated time (0: never)", "s", 0.0, 1e7),
     "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
                                  "acceleration (controller, recorder)", "", 0, 100),
+    "clock_every_blocks": Spec(10, "publish /clock every this many blocks", "", 1, 10**6),
 }
 
 RECORDER_SPECS: dict[str, Spec] = {

@@ -67,7 +67,7 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
 
 
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
-                    *, total_samples: int) -> Path:
+                    *, record: bool = True) -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
@@ -75,13 +75,14 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     for k, v in schedule[0].set.items():
         _set_nested(ctrl, k, v)
     # every publisher of the loop waits for its peer and the recorder: no block unrecorded
-    ctrl["wait_for_subscribers"] = 2
+    n_subs = 2 if record else 1
+    ctrl["wait_for_subscribers"] = n_subs
     gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
-    gen["wait_for_subscribers"] = 2
+    gen["wait_for_subscribers"] = n_subs
     plant = doc.setdefault("plant_simulator", {}).setdefault("ros__parameters", {})
     # runs until the bench sets the end, once the last segment's start is known
     plant["duration_s"] = 0.0
-    plant["wait_for_subscribers"] = 2  # the controller and the recorder
+    plant["wait_for_subscribers"] = n_subs  # the controller and the recorder
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
     path = out / "run_params.yaml"
@@ -103,15 +104,19 @@ class Proc:
     log: Path
 
 
-def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool) -> list[Proc]:
+def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
+                record: bool = True) -> list[Proc]:
     (out / "ros_logs").mkdir(parents=True, exist_ok=True)
-    mods = ["vabh_ros.composed"] if composed else [f"vabh_ros.{n}" for n in NODES]
+    names = [n for n in NODES if record or n != "bag_recorder"]
+    mods = ["vabh_ros.composed"] if composed else [f"vabh_ros.{n}" for n in names]
     procs = []
     for mod in mods:
         name = mod.split(".")[-1]
         log = out / "ros_logs" / f"{name}.log"
         fh = open(log, "w")  # noqa: SIM115 - lives as long as the process
-        cmd = [sys.executable, "-m", mod, "--ros-args", "--params-file", str(run_params)]
+        extra = ["--no-recorder"] if composed and not record else []
+        cmd = [sys.executable, "-m", mod, *extra,
+               "--ros-args", "--params-file", str(run_params)]
         procs.append(Proc(name, subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT),
                           log))
     return procs
@@ -133,7 +138,8 @@ def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
 
 
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
-        composed: bool = False, progress: bool = True, analyze: bool = True) -> dict:
+        composed: bool = False, progress: bool = True, analyze: bool = True,
+        record: bool = True) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary."""
     cfg = vp.load(params_file)
     schedule = load_schedule(schedule_file, cfg)
@@ -145,14 +151,14 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     for seg in schedule:
         n += segment_samples(seg, cfg)
         bounds.append(n)
-    run_params = run_params_file(params_file, cfg, schedule, out, total_samples=n)
+    run_params = run_params_file(params_file, cfg, schedule, out, record=record)
     env = ros_env(out)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                                             "ROS_LOG_DIR")})
     from .runner import drive  # rclpy only past this point, inside the namespace
 
     t0 = time.monotonic()
-    procs = start_nodes(run_params, env, out, composed=composed)
+    procs = start_nodes(run_params, env, out, composed=composed, record=record)
     try:
         events = drive(cfg, schedule, bounds, procs, progress=progress)
     finally:
@@ -160,11 +166,16 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     wall = time.monotonic() - t0
     summary = {"bag": str(out / "bag"), "samples": n, "simulated_s": n / cfg.sample_rate_hz,
                "wall_s": wall, "real_time_factor": n / cfg.sample_rate_hz / wall,
-               "events": events, "exit_codes": codes, "composed": composed}
+               "events": events, "exit_codes": codes, "composed": composed,
+               "recorded": record}
+    if events.get("loop_wall_s"):
+        summary["blocks_per_s"] = events["loop_samples"] / cfg.block_size / events["loop_wall_s"]
+        summary["loop_real_time_factor"] = (events["loop_samples"] / cfg.sample_rate_hz
+                                            / events["loop_wall_s"])
     failed = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
     if failed or events.get("died"):
         summary["error"] = f"node(s) failed: {events.get('died') or failed}"
-    if analyze and "error" not in summary:
+    if analyze and record and "error" not in summary:
         from vabh_core.analysis import analyze_bag
 
         summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,

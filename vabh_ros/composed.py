@@ -22,10 +22,14 @@ from .vabh_controller import VabhController
 
 
 def main() -> int:
+    record = "--no-recorder" not in sys.argv
+    if not record:
+        sys.argv.remove("--no-recorder")
     stopper = init()
     nodes = []
+    classes = (BagRecorder, VabhController, PlantSimulator, ExcitationGenerator)
     try:
-        for cls in (BagRecorder, VabhController, PlantSimulator, ExcitationGenerator):
+        for cls in classes if record else classes[1:]:
             nodes.append(cls())
     except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -33,12 +37,13 @@ def main() -> int:
             n.destroy_node()
         rclpy.try_shutdown()
         return 2
+    ctrl = next(n for n in nodes if isinstance(n, VabhController))
     try:
-        ctrl = nodes[1]
         spin([n for n in nodes if n is not ctrl] + [ctrl.io], stopper, background=[ctrl])
     finally:
-        nodes[0].close()
-        nodes[1].io.destroy_node()
+        if record:
+            nodes[0].close()
+        ctrl.io.destroy_node()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()

@@ -3,7 +3,8 @@
 Block k (samples kB .. kB+B-1) is computed only when the excitation for block
 k and the control force of block k-1 are in (block -1: zero), so the loop
 delay is exactly one block whatever the wall clock does. Publishes
-``acceleration`` and ``/clock``; ``real_time_factor`` 0 runs as fast as
+``acceleration`` and ``/clock`` (every ``clock_every_blocks`` blocks: each
+/clock message costs every Python subscriber a callback); ``real_time_factor`` 0 runs as fast as
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
 simulated time.
 """
@@ -37,6 +38,7 @@ class PlantSimulator(Node):
         self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
         self.n_subs = own["wait_for_subscribers"]
+        self.clock_every = own["clock_every_blocks"]
         self.started = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
@@ -112,6 +114,8 @@ class PlantSimulator(Node):
             a = self.filter.step(f)
             self.pub.publish(block(start, self.fs, a))
             self.k += 1
+            if self.k % self.clock_every and not self.done():
+                continue
             t = self.k * self.B / self.fs
             c = Clock()
             c.clock.sec = int(t)

@@ -80,6 +80,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
         if len(schedule) == 1:
             d.set(d.plant, {"duration_s": end / d.fs})
         last_progress, last_now = time.monotonic(), -1
+        first = None
         while not stop["flag"]:
             d.ex.spin_once(timeout_sec=0.02)
             dead = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
@@ -89,6 +90,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
             if d.now != last_now:
                 bar.update(round(d.now / d.fs - bar.n, 3))
                 last_progress, last_now = time.monotonic(), d.now
+                if first is None:
+                    first = (last_progress, d.now)
             elif time.monotonic() - last_progress > STALL_S:
                 events["stalled_at_sample"] = d.now
                 break
@@ -118,6 +121,9 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
         if stop["flag"]:
             events["interrupted"] = True
         events["end_sample"] = d.now
+        if first is not None:  # loop speed from the first to the last clock seen
+            events["loop_wall_s"] = last_progress - first[0]
+            events["loop_samples"] = d.now - first[1]
     finally:
         bar.close()
         d.node.destroy_node()
