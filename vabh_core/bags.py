@@ -173,50 +173,79 @@ def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
     return Signal(first, data, rate, len(blocks), gaps, dups, starts)
 
 
+def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]]]:
+    reader = Reader(path)
+    reader.open()
+    try:
+        conns = {c.topic: c.msgtype for c in reader.connections}
+        wanted = [c for c in reader.connections if c.msgtype in (SIGNAL_BLOCK, CONTROLLER_STATE)]
+        msgs = [(c.topic, c.msgtype, bytes(raw)) for c, _, raw in reader.messages(wanted)]
+    finally:
+        reader.close()
+    return conns, msgs
+
+
+def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]], bool]:
+    from .mcap_scan import scan
+
+    files = [path] if path.is_file() else sorted(path.glob("*.mcap"))
+    if not files:
+        raise BagError(f"{path}: no bag here (no metadata.yaml nor .mcap file)")
+    conns: dict[str, str] = {}
+    msgs: list[tuple[str, str, bytes]] = []
+    cut = False
+    for f in files:
+        try:
+            channels, raw, truncated = scan(f)
+        except ValueError as exc:
+            raise BagError(str(exc)) from exc
+        conns.update(dict(channels.values()))
+        msgs += [(channels[c][0], channels[c][1], d) for c, _, d in raw if c in channels]
+        cut = cut or truncated
+    return conns, msgs, cut
+
+
 def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> Run:
     """Read a run's bag: signals rebuilt from ``first_sample``, controller states.
 
     Gaps are filled with NaN and reported; duplicated blocks are dropped and
-    counted. Raises :class:`BagError` naming the missing topics or types.
+    counted. A bag that rosbags cannot open or read to its end (a recorder
+    killed, a file cut short) is read record by record up to its last whole
+    message, with a warning. Raises :class:`BagError` naming missing topics or types.
     """
+    path = Path(path)
     ts = typestore()
     warnings: list[str] = []
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
     try:
-        reader = Reader(Path(path))
-        reader.open()
-    except Exception as exc:  # rosbags raises several kinds for unreadable bags
-        raise BagError(f"{path}: cannot open bag: {exc}") from exc
-    try:
-        conns = {c.topic: c for c in reader.connections}
-        missing = [t for t in require if t not in conns]
-        if missing:
-            raise BagError(f"{path}: missing topic(s) {', '.join(missing)} "
-                           f"(has: {', '.join(sorted(conns)) or 'none'})")
-        for t in require:
-            if conns[t].msgtype != SIGNAL_BLOCK:
-                raise BagError(f"{path}: topic {t} has type {conns[t].msgtype}, "
-                               f"expected {SIGNAL_BLOCK}")
-        blocks: dict[str, list[tuple[int, Array]]] = {t: [] for t in conns}
-        rates: dict[str, float] = {}
-        states: list[ControllerState] = []
-        wanted = [c for c in reader.connections
-                  if c.msgtype in (SIGNAL_BLOCK, CONTROLLER_STATE)]
-        try:
-            for conn, _, raw in reader.messages(connections=wanted):
-                msg = ts.deserialize_cdr(raw, conn.msgtype)
-                if conn.msgtype == SIGNAL_BLOCK:
-                    blocks[conn.topic].append((int(msg.first_sample), np.array(msg.data)))
-                    rates[conn.topic] = float(msg.sample_rate)
-                else:
-                    states.append(_state(msg))
-        except BagError:
-            raise
-        except Exception as exc:
-            warnings.append(f"bag cut short: read up to the last whole message ({exc})")
-    finally:
-        reader.close()
-    signals = {t: _rebuild(b, rates.get(t, math.nan)) for t, b in blocks.items() if b}
+        conns, msgs = _messages_rosbags(path)
+    except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
+        conns, msgs, cut = _messages_scan(path)
+        warnings.append(f"bag cut short or not closed: read {len(msgs)} whole messages "
+                        + ("up to the cut" if cut else "(no index or metadata)"))
+    missing = [t for t in require if t not in conns]
+    if missing:
+        raise BagError(f"{path}: missing topic(s) {', '.join(missing)} "
+                       f"(has: {', '.join(sorted(conns)) or 'none'})")
+    for t in require:
+        if conns[t] != SIGNAL_BLOCK:
+            raise BagError(f"{path}: topic {t} has type {conns[t]}, expected {SIGNAL_BLOCK}")
+    blocks: dict[str, list[tuple[int, Array]]] = {}
+    rates: dict[str, float] = {}
+    states: list[ControllerState] = []
+    for topic, msgtype, raw in msgs:
+        if msgtype == SIGNAL_BLOCK:
+            msg = ts.deserialize_cdr(raw, msgtype)
+            blocks.setdefault(topic, []).append((int(msg.first_sample), np.asarray(msg.data)))
+            rates[topic] = float(msg.sample_rate)
+        elif msgtype == CONTROLLER_STATE:
+            states.append(_state(ts.deserialize_cdr(raw, msgtype)))
+    signals = {t: _rebuild(b, rates[t]) for t, b in blocks.items()}
     states.sort(key=lambda s: s.effective_from_sample)
+    for t, sgl in signals.items():
+        if sgl.gaps or sgl.duplicates:
+            warnings.append(f"{t}: {len(sgl.gaps)} gap(s), {sgl.duplicates} duplicate block(s)")
     return Run(signals, states, warnings)
 
 

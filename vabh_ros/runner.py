@@ -68,7 +68,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
     d = _Driver(cfg)
     events: dict = {"sets": []}
     bar = tqdm(total=round(bounds[-1] / d.fs, 3), unit="sim s", disable=not progress,
-               desc="bench", leave=False)
+               mininterval=1.0, desc="bench", leave=False)
     try:
         ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
                           or any(p.popen.poll() is not None for p in procs), 60.0)
