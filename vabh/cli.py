@@ -8,6 +8,7 @@
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
 ``vabh analyze BAG [--out DIR] [--json]``
 ``vabh param list|get|set NODE [NAME [VALUE]]``
+``vabh replay BAG [--topics ...] [--rate R] [--lockstep TOPIC]``
 """
 
 from __future__ import annotations
@@ -163,6 +164,17 @@ def cmd_param(args: argparse.Namespace) -> int:
     return param_main(args.action, args.node, args.name, args.value)
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from vabh_ros.replay import replay
+
+    r = replay(Path(args.bag), topics=args.topics, rate=args.rate, lockstep=args.lockstep,
+               from_sample=args.from_sample, to_sample=args.to_sample,
+               out=Path(args.out) if args.out else None)
+    print(f"replayed {r['blocks']} blocks in {r['wall_s']:.1f} s"
+          + (f", {len(r['answers'])} answers on {args.lockstep}" if args.lockstep else ""))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -210,6 +222,15 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("name", nargs="?")
     pa.add_argument("value", nargs="?")
     pa.set_defaults(func=cmd_param)
+    rp = sub.add_parser("replay", help="republish a bag's blocks over ROS 2 (with /clock)")
+    rp.add_argument("bag")
+    rp.add_argument("--topics", nargs="+", help="default: every signal topic of the bag")
+    rp.add_argument("--rate", type=float, default=1.0, help="x real time; 0: as fast as possible")
+    rp.add_argument("--lockstep", help="wait for this topic's answer to each block")
+    rp.add_argument("--from-sample", type=int, default=0, dest="from_sample")
+    rp.add_argument("--to-sample", type=int, dest="to_sample")
+    rp.add_argument("--out", help="bag of the lockstep answers")
+    rp.set_defaults(func=cmd_replay)
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
     e.add_argument("--params")
     e.add_argument("--format", choices=("c", "json"), default="c")

@@ -1,0 +1,95 @@
+"""Replay into a fresh controller; analysis of real bench bags; cut and foreign bags."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from vabh_core import bags, params
+from vabh_core.analysis import analyze_bag
+from vabh_ros import bench
+from vabh_ros.replay import replay
+
+
+def test_replay_acceleration_into_fresh_controller(separate_run, small_params, tmp_path):
+    run = bags.read_run(separate_run["bag"])
+    on = run.states[1]  # the nominal VABH, from zero state at its first sample
+    assert on.enabled and on.parameters == {**run.states[0].parameters, "enabled": True}
+    lo, hi = on.effective_from_sample, run.states[2].effective_from_sample
+    doc = yaml.safe_load(small_params.read_text())
+    doc["vabh_controller"]["ros__parameters"]["enabled"] = True
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    with open(tmp_path / "ctrl.log", "w") as log:
+        ctrl = subprocess.Popen([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
+                                 "--params-file", str(pf)], stdout=log, stderr=log)
+    try:
+        r = replay(separate_run["bag"], topics=["acceleration"], rate=0, lockstep="control_force",
+                   from_sample=lo, to_sample=hi, out=tmp_path / "echo", timeout_s=60)
+    finally:
+        ctrl.terminate()
+        ctrl.wait(timeout=20)
+    got = np.concatenate([r["answers"][s] for s in sorted(r["answers"])])
+    want = run.signals["control_force"].data[lo:hi]
+    assert len(got) == hi - lo and np.array_equal(got, want)
+    echo = bags.read_run(tmp_path / "echo", require=("control_force",))
+    assert np.array_equal(echo.signals["control_force"].data, want)
+
+
+@pytest.fixture(scope="session")
+def long_run(tmp_path_factory, small_params):
+    """Baseline then nominal VABH, settled (2 s), over 4 multisine periods: noise off."""
+    sched = tmp_path_factory.mktemp("long") / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 4},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 4}]))
+    out = tmp_path_factory.mktemp("long_run")
+    s = bench.run(small_params, schedule_file=sched, out=out, progress=False, analyze=False)
+    assert "error" not in s
+    return s
+
+
+def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
+    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), settle_s=2.0)
+    seg = [s for s in r["segments"] if s["attenuation"]]
+    assert len(seg) == 1 and seg[0]["periods"] == 4
+    att = seg[0]["attenuation"]
+    assert len(att) >= 6  # the plant's resonances below 500 Hz
+    for a in att:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
+    assert (tmp_path / "frf.png").exists() and (tmp_path / "report.md").exists()
+
+
+def test_cut_bag_reads_to_last_whole_message(long_run, tmp_path):
+    cut = tmp_path / "cut"
+    shutil.copytree(long_run["bag"], cut)
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 3])
+    full = bags.read_run(long_run["bag"])
+    run = bags.read_run(cut)
+    assert any("cut short" in w for w in run.warnings)
+    a = run.signals["acceleration"].data
+    assert 0 < len(a) < len(full.signals["acceleration"].data)
+    assert np.array_equal(a, full.signals["acceleration"].data[: len(a)])
+
+
+def test_foreign_bag_names_what_is_missing(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(tmp_path / "foreign", version=9, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conn = w.add_connection("acceleration", "std_msgs/msg/Float64", typestore=ts)
+    w.write(conn, 1, ts.serialize_cdr(ts.types["std_msgs/msg/Float64"](data=1.0),
+                                      "std_msgs/msg/Float64"))
+    w.close()
+    with pytest.raises(bags.BagError, match="missing topic.*excitation"):
+        bags.read_run(tmp_path / "foreign")
+    with pytest.raises(bags.BagError, match="acceleration has type std_msgs/msg/Float64"):
+        bags.read_run(tmp_path / "foreign", require=("acceleration",))

@@ -1,0 +1,90 @@
+"""``vabh replay BAG``: republish a bag's blocks in order over ROS 2, with /clock.
+
+Blocks keep their recorded boundaries and ``first_sample``. ``rate`` paces them
+to simulated time (1 = real time, 0 = as fast as possible). ``lockstep``
+names a topic that answers every block (``control_force`` from a
+``vabh_controller`` fed with ``acceleration``): the next block goes out only
+when the answer to the previous one is in, so nothing is dropped however fast
+it runs, and the answers are returned (and written to a bag with ``out``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import rclpy.experimental
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import SignalBlock
+
+from vabh_core.bags import SIGNAL_TOPICS, BagWriter, read_run
+
+from .common import BLOCK_QOS, CLOCK_QOS, block, block_data
+
+
+def _blocks(sig, lo: int, hi: int):
+    starts = list(sig.block_starts) + [sig.first_sample + len(sig.data)]
+    for s, e in zip(starts[:-1], starts[1:], strict=True):
+        if s >= lo and e <= hi:
+            yield s, sig.data[s - sig.first_sample: e - sig.first_sample]
+
+
+def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
+           lockstep: str | None = None, from_sample: int = 0, to_sample: int | None = None,
+           out: Path | None = None, timeout_s: float = 30.0) -> dict:
+    run = read_run(bag, require=tuple(topics or ()))
+    topics = topics or [t for t in SIGNAL_TOPICS if t in run.signals]
+    hi = to_sample if to_sample is not None else 2**62
+    queue = sorted(((s, t, d) for t in topics for s, d in _blocks(run.signals[t], from_sample, hi)),
+                   key=lambda x: (x[0], x[1]))
+    fs = next(iter(run.signals.values())).sample_rate
+    rclpy.init()
+    node = Node("vabh_replay")
+    ex = rclpy.experimental.EventsExecutor()
+    ex.add_node(node)
+    pubs = {t: node.create_publisher(SignalBlock, t, BLOCK_QOS) for t in topics}
+    clock = node.create_publisher(Clock, "/clock", CLOCK_QOS)
+    answers: dict[int, np.ndarray] = {}
+    if lockstep:
+        node.create_subscription(SignalBlock, lockstep,
+                                 lambda m: answers.__setitem__(int(m.first_sample),
+                                                               block_data(m)), BLOCK_QOS)
+
+    def spin_until(cond) -> bool:
+        end = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > end:
+                return False
+            ex.spin_once(timeout_sec=0.01)
+        return True
+
+    try:
+        if not spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
+                          and (not lockstep or node.count_publishers(lockstep) > 0)):
+            raise TimeoutError("no subscriber for the replayed topics")
+        t0 = time.monotonic()
+        sent = 0
+        for s, t, d in queue:
+            if rate > 0:
+                lag = t0 + (s - from_sample) / fs / rate - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+            pubs[t].publish(block(s, fs, d))
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = int(s / fs), int(round((s / fs % 1) * 1e9))
+            clock.publish(c)
+            sent += 1
+            if lockstep and t == topics[0] and not spin_until(lambda s=s: s in answers):
+                raise TimeoutError(f"no answer on {lockstep} to the block at sample {s}")
+            ex.spin_once(timeout_sec=0)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if out is not None and answers:
+        with BagWriter(out) as w:
+            for s in sorted(answers):
+                w.write_block(lockstep, s, fs, answers[s])
+    return {"blocks": sent, "answers": answers, "wall_s": time.monotonic() - t0}
