@@ -151,7 +151,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from vabh_core.analysis import analyze_bag, table
 
     r = analyze_bag(Path(args.bag), out=Path(args.out) if args.out else None,
-                    cfg=_load(args.params), settle_s=args.settle_s)
+                    cfg=_load(args.params), settle_s=args.settle_s, method=args.method,
+                    nperseg=args.nperseg, window=args.window)
     for w in r["warnings"]:
         print(f"vabh: warning: {w}", file=sys.stderr)
     print(json.dumps(r, default=str) if args.json else table(r))
@@ -214,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--params", help="params of the run (excitation period, plant)")
     an.add_argument("--out")
     an.add_argument("--settle-s", type=float, default=1.0, dest="settle_s")
+    an.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto")
+    an.add_argument("--nperseg", type=int, default=2**15, help="H1: Welch segment length")
+    an.add_argument("--window", default="hann", help="H1: scipy window name")
     an.add_argument("--json", action="store_true")
     an.set_defaults(func=cmd_analyze)
     pa = sub.add_parser("param", help="list/get/set node parameters (standard services)")

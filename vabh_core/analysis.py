@@ -5,7 +5,8 @@ configuration and loop delay.
 
 For a periodic multisine the FRF is the per-line ratio of the DFTs averaged
 over whole periods (settling dropped first): exact for a linear periodic
-steady state, no window, no leakage.
+steady state, no window, no leakage. Other excitations use H1 (and H2,
+coherence) by Welch averaging (:mod:`vabh_core.estimation`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import scipy.signal as sig
 from .bags import ControllerState, Run, read_run
 from .controller import synthesize
 from .design import _bands
+from .estimation import h1_h2, multisine_frf
 from .excitation import multisine_lines
 from .loop import closed_loop_response, discretize_plant
 from .params import Config, defaults
@@ -49,17 +51,6 @@ def segments(run: Run, *, n_total: int) -> list[tuple[ControllerState, int, int]
     return out
 
 
-def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array) -> tuple[Array, int]:
-    """Per-line ratio of period-averaged DFTs over the whole periods of the record."""
-    n_per = len(exc) // n_period
-    if n_per < 1:
-        return np.full(len(lines), np.nan + 0j), 0
-    use = n_per * n_period
-    X = np.fft.rfft(exc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
-    Y = np.fft.rfft(acc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
-    return Y[lines] / X[lines], n_per
-
-
 def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
     """Resonance peaks of the baseline FRF up to ``f_max_hz`` (prominent local maxima)."""
     mag = 20 * np.log10(np.abs(H))
@@ -69,8 +60,16 @@ def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
 
 
 def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
-                settle_s: float = 1.0, f_max_hz: float = 500.0) -> dict:
-    """Segments, FRFs and attenuation per mode of a recorded run (see module doc)."""
+                settle_s: float = 1.0, f_max_hz: float = 500.0, method: str = "auto",
+                nperseg: int = 2**15, window: str = "hann") -> dict:
+    """Segments, FRFs and attenuation per mode of a recorded run (see module doc).
+
+    ``method``: ``multisine`` (per-line DFT ratio over whole periods), ``h1``
+    (Welch H1 with ``nperseg`` and ``window``; H2 and coherence reported), or
+    ``auto``: multisine when the run's excitation is one.
+    """
+    if method == "auto":
+        method = "multisine" if (cfg or defaults()).excitation.kind == "multisine" else "h1"
     cfg = cfg or defaults()
     run = read_run(bag)
     exc, acc = run.signals["excitation"], run.signals["acceleration"]
@@ -78,17 +77,28 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
     e = exc.data[acc.first_sample - exc.first_sample:][:n]
     a = acc.data[:n]
-    n_period = int(round(cfg.excitation.period_s * fs))
-    lines = multisine_lines(cfg.excitation)
-    f = lines / cfg.excitation.period_s
     n_settle = int(round(settle_s * fs))
     segs = []
+    coherence = {}
+    if method == "multisine":
+        n_period = int(round(cfg.excitation.period_s * fs))
+        lines = multisine_lines(cfg.excitation)
+        f = lines / cfg.excitation.period_s
     for state, s0, s1 in segments(run, n_total=n):
         start = min(s0 + n_settle, s1)
-        H, per = multisine_frf(e[start:s1], a[start:s1], n_period=n_period, lines=lines)
+        if method == "multisine":
+            H, per = multisine_frf(e[start:s1], a[start:s1], n_period=n_period, lines=lines)
+        else:
+            per = int(s1 - start >= 2 * min(nperseg, s1 - start) > 0)
+            fw, H, _H2, coh = h1_h2(e[start:s1], a[start:s1], fs=fs, nperseg=nperseg,
+                                    window=window)
+            band = (fw > 0) & (fw <= 2 * f_max_hz)
+            f, H = fw[band], H[band]
+            coherence[state.config_id] = float(np.median(coh[band]))
         segs.append(SegmentFRF(state, start, s1, per, f, H))
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
-    result = {"bag": str(bag), "warnings": run.warnings,
+    result = {"bag": str(bag), "method": method, "warnings": run.warnings,
+              "median_coherence": coherence,
               "gaps": {t: s.gaps for t, s in run.signals.items()},
               "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "segments": []}
     if base is None:
@@ -97,6 +107,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
     bands = _bands(peaks) if len(peaks) else []
     plant_d = discretize_plant(experimental_plant(cfg), fs)
+    f = base.f_hz
     P_lines = plant_d.freqresp(f)
     for s in segs:
         entry = {"config": s.state.config_id, "enabled": s.state.enabled,

@@ -1,0 +1,41 @@
+"""FRF estimators from sampled signals: multisine line ratios and H1/H2 with coherence."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.signal as sig
+
+Array = np.ndarray
+
+
+def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array) -> tuple[Array, int]:
+    """Per-line ratio of the DFTs averaged over the whole periods of the record.
+
+    Exact for a linear system in periodic steady state (no window, no leakage).
+    Returns (H at ``lines``, number of periods used).
+    """
+    n_per = len(exc) // n_period
+    if n_per < 1:
+        return np.full(len(lines), np.nan + 0j), 0
+    use = n_per * n_period
+    X = np.fft.rfft(exc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
+    Y = np.fft.rfft(acc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
+    return Y[lines] / X[lines], n_per
+
+
+def h1_h2(x: Array, y: Array, *, fs: float, nperseg: int = 2**14, window: str = "hann",
+          noverlap: int | None = None) -> tuple[Array, Array, Array, Array]:
+    """H1 = S_xy / S_xx, H2 = S_yy / S_yx and the coherence, by Welch averaging.
+
+    Returns (f, H1, H2, coherence). H1 is unbiased by output noise, H2 by
+    input noise; their ratio is the coherence.
+    """
+    kw = {"fs": fs, "nperseg": min(nperseg, len(x)), "window": window, "noverlap": noverlap}
+    f, Sxx = sig.welch(x, **kw)
+    _, Syy = sig.welch(y, **kw)
+    _, Sxy = sig.csd(x, y, **kw)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H1 = Sxy / Sxx
+        H2 = Syy / np.conj(Sxy)
+        coh = np.abs(Sxy) ** 2 / (Sxx * Syy)
+    return f, H1, H2, coh
