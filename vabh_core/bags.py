@@ -110,6 +110,21 @@ class BagWriter:
         self.write_raw(STATE_TOPIC, CONTROLLER_STATE, int(round(t * 1e9)),
                        self.ts.serialize_cdr(msg, CONTROLLER_STATE))
 
+    def flush(self) -> None:
+        """Put everything written so far on disk as whole MCAP records.
+
+        rosbags keeps up to 1 MiB of messages in a pending chunk until close; a
+        recorder that is killed would lose them. This closes the pending chunk
+        and flushes the file (rosbags' MCAP writer internals, pinned 0.11.9).
+        """
+        st = getattr(self._w, "storage", None)
+        chunk = getattr(st, "chunk", None)
+        if chunk is None:
+            return
+        if chunk.bio.tell():
+            st.close_chunk()
+        st.bio.flush()
+
     def close(self) -> None:
         self._w.close()
 

@@ -136,7 +136,18 @@ EXCITATION_SPECS: dict[str, Spec] = {
 WAIT_SPEC = Spec(1, "publish only once this many nodes subscribe (the peer, + the recorder)",
                  "", 0, 100)
 
-CONTROLLER_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, "wait_for_subscribers": WAIT_SPEC}
+SAFETY_SPECS: dict[str, Spec] = {
+    "force_limit_n": Spec(50.0, "actuator force limit (saturation)", "N", 0.0, 1e6),
+    "acceleration_limit_m_s2": Spec(1e4, "acceleration beyond this is a sensor fault", "m/s^2",
+                                    0.0, 1e9),
+    "divergence_rms_m_s2": Spec(500.0, "acceleration RMS over the window that disables the VABH",
+                                "m/s^2", 0.0, 1e9),
+    "divergence_window_s": Spec(0.02, "window of the divergence guard", "s", 1e-5, 100.0),
+    "watchdog_s": Spec(1.0, "no acceleration for this long is a fault (0: off)", "s", 0.0, 1e4),
+}
+
+CONTROLLER_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS,
+                                          "wait_for_subscribers": WAIT_SPEC}
 
 EXCITATION_NODE_SPECS: dict[str, Spec] = {
     **EXCITATION_SPECS,
@@ -152,11 +163,15 @@ PLANT_SPECS: dict[str, Spec] = {
     "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
                                  "acceleration (controller, recorder)", "", 0, 100),
     "clock_every_blocks": Spec(10, "publish /clock every this many blocks", "", 1, 10**6),
+    "extra_delay_blocks": Spec(0, "extra blocks of delay of the control force inside the plant "
+                               "(a plant that differs from the model)", "", 0, 10**4),
 }
 
 RECORDER_SPECS: dict[str, Spec] = {
     "bag_path": Spec("bags/run", "folder of the new bag (must not exist)"),
     "storage": Spec("mcap", "mcap | sqlite3"),
+    "flush_s": Spec(0.5, "write the pending messages to disk this often (a killed recorder "
+                    "loses at most this much)", "s", 0.01, 3600.0),
 }
 
 NODE_SPECS: dict[str, dict[str, Spec]] = {

@@ -2,7 +2,9 @@
 
 Raw (serialized) subscriptions: the CDR bytes go straight to the bag with
 ``rosbags``, nothing is deserialized on the way (a Python subscriber handles a
-few thousand messages a second). SIGINT/SIGTERM close the bag cleanly.
+few thousand messages a second). SIGINT/SIGTERM close the bag cleanly; every
+``flush_s`` the pending messages go to disk, so a recorder killed outright
+leaves a bag that reads up to its last flushed message.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class BagRecorder(Node):
                                      raw=True)
         self.create_subscription(ControllerState, STATE_TOPIC,
                                  self._cb(STATE_TOPIC, CONTROLLER_STATE), STATE_QOS, raw=True)
+        self.create_timer(own["flush_s"], self.writer.flush)
 
     def _cb(self, topic: str, msgtype: str):
         def write(data: bytes) -> None:

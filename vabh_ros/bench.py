@@ -157,12 +157,15 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
                                             "ROS_LOG_DIR")})
     from .runner import drive  # rclpy only past this point, inside the namespace
 
+    stop = {"flag": False}  # SIGINT at any time: stop the run, close the bag, report
+    prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
     t0 = time.monotonic()
     procs = start_nodes(run_params, env, out, composed=composed, record=record)
     try:
-        events = drive(cfg, schedule, bounds, procs, progress=progress)
+        events = drive(cfg, schedule, bounds, procs, progress=progress, stop=stop)
     finally:
         codes = stop_nodes(procs)
+        signal.signal(signal.SIGINT, prev)
     wall = time.monotonic() - t0
     summary = {"bag": str(out / "bag"), "samples": n, "simulated_s": n / cfg.sample_rate_hz,
                "wall_s": wall, "real_time_factor": n / cfg.sample_rate_hz / wall,

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import rclpy.exceptions
 import rclpy.executors
 import rclpy.experimental
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -57,7 +58,11 @@ def declare(node: Node, specs: dict[str, vp.Spec]) -> dict[str, Any]:
     Raises StartupError naming the key for an override of an unknown name or a bad value.
     """
     for name, spec in specs.items():
-        node.declare_parameter(name, spec.default, descriptor(name, spec))
+        try:
+            node.declare_parameter(name, spec.default, descriptor(name, spec))
+        except (rclpy.exceptions.InvalidParameterValueException,
+                rclpy.exceptions.InvalidParameterTypeException) as exc:
+            raise StartupError(f"{node.get_name()}: {name}: {exc}") from exc
     values = {}
     for name, spec in specs.items():
         v = node.get_parameter(name).value

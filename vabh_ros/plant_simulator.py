@@ -39,6 +39,7 @@ class PlantSimulator(Node):
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
         self.n_subs = own["wait_for_subscribers"]
         self.clock_every = own["clock_every_blocks"]
+        self.extra = own["extra_delay_blocks"] * self.B
         self.started = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
@@ -107,7 +108,8 @@ class PlantSimulator(Node):
             prev = start - self.B
             if prev >= 0 and prev not in self._ctrl:
                 return
-            u = self._ctrl.pop(prev, None)
+            # lockstep on block k-1's force; apply the one extra_delay_blocks older
+            u = self._ctrl.pop(prev - self.extra, None)
             f = f_exc + u if u is not None else f_exc
             if self.rtf > 0:
                 self._pace(start)

@@ -3,7 +3,6 @@ segment boundaries through the parameter services, ends the plant's run."""
 
 from __future__ import annotations
 
-import signal
 import time
 
 import rclpy
@@ -58,10 +57,9 @@ class _Driver:
         return [(r.successful, r.reason) for r in fut.result().results]
 
 
-def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool) -> dict:
-    """Run the schedule; return the events (sets and their results, deaths, stalls)."""
-    stop = {"flag": False}
-    prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
+def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
+          stop: dict) -> dict:
+    """Run the schedule until its end or ``stop["flag"]``; return the events."""
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     from .bench import segment_samples
 
@@ -71,7 +69,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
                mininterval=1.0, desc="bench", leave=False)
     try:
         ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
-                          or any(p.popen.poll() is not None for p in procs), 60.0)
+                          or any(p.popen.poll() is not None for p in procs) or stop["flag"],
+                          60.0)
         if not ok:
             events["died"] = "nodes did not come up within 60 s"
             return events
@@ -128,5 +127,4 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool)
         bar.close()
         d.node.destroy_node()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, prev)
     return events

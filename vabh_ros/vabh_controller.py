@@ -9,8 +9,13 @@ MultiThreadedExecutor served ~12 blocks/s in a spin_once loop here). The new
 controller is swapped in at the next block boundary, starting from zero state,
 and announced on ``controller_state`` (transient local) with the first sample
 it applies to. A rejected change returns the reason and leaves the running
-controller untouched. A block with a non-finite sample gets zero force, the
-filter state is reset and the fault is latched in the status.
+controller untouched. Faults follow :mod:`vabh_core.guard`: a bad input block
+gets zero force and a reset filter (latched fault, resumes on the next clean
+block); a diverging loop disables the VABH; the force is saturated at
+``force_limit_n``; a gap in ``first_sample`` resets the filter, a duplicate or
+out-of-order block is dropped, both counted; ``watchdog_s`` without
+acceleration resets the filter and reports a fault (nothing is published
+while nothing arrives; the next output starts from zero state).
 """
 
 from __future__ import annotations
@@ -25,11 +30,13 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
 from vabh_core.controller import DiscreteVabh, synthesize
 from vabh_core.errors import VabhError
+from vabh_core.guard import Guard
 from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
 from vabh_core.structures import experimental_plant
 
@@ -60,6 +67,7 @@ class VabhController(Node):
         shared = declare(self, vp.SHARED_SPECS)
         flat = declare(self, vp.CONTROLLER_SPECS)
         self.n_subs = declare(self, {"wait_for_subscribers": vp.WAIT_SPEC})["wait_for_subscribers"]
+        safety = declare(self, vp.SAFETY_SPECS)
         check_overrides(self, set(vp.SHARED_SPECS) | set(vp.CONTROLLER_NODE_SPECS))
         self.cfg = vp.config_from_nodes({vp.SHARED: shared, "vabh_controller": flat})
         self.fs = self.cfg.sample_rate_hz
@@ -71,9 +79,14 @@ class VabhController(Node):
             raise StartupError(f"vabh_controller: initial configuration refused: {exc}") from exc
         self._pending: Config | None = None
         self._effective = 0
-        self.faults = 0
         self.status = "ok"
         self.n_blocks = 0
+        self.guard = Guard()
+        self._apply_safety(safety)
+        self.expected: int | None = None  # next first_sample
+        self.gaps = self.duplicates = 0
+        self.last_rx = time.monotonic()
+        self.watchdog_tripped = False
         self.state_pub = self.create_publisher(ControllerState, "controller_state", STATE_QOS)
         self.diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.io = Node("vabh_controller_io", start_parameter_services=False)
@@ -81,6 +94,7 @@ class VabhController(Node):
         self.io.create_subscription(SignalBlock, "acceleration", self.on_acceleration, BLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics)
+        self.create_timer(0.05, self.check_watchdog)
         self.publish_state()
 
     # ------------------------------------------------------------------ configuration
@@ -102,6 +116,15 @@ class VabhController(Node):
         if ro:
             return SetParametersResult(successful=False,
                                        reason=f"read-only while running: {', '.join(ro)}")
+        safety = {k: v for k, v in changes.items() if k in vp.SAFETY_SPECS}
+        try:
+            safety = {k: vp.SAFETY_SPECS[k].check(k, v) for k, v in safety.items()}
+        except vp.ParamsError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        changes = {k: v for k, v in changes.items() if k not in vp.SAFETY_SPECS}
+        if not changes:
+            self._apply_safety(safety)
+            return SetParametersResult(successful=True)
         with self._lock:
             base = (self._pending or self.active)
             flat = dict(base.flat)
@@ -117,36 +140,102 @@ class VabhController(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         with self._lock:
             self._pending = new
+        self._apply_safety(safety)
         return SetParametersResult(successful=True)
+
+    def _apply_safety(self, values: dict) -> None:
+        g = self.guard
+        fs = self.fs
+        for k, v in values.items():
+            if k == "force_limit_n":
+                g.force_limit = v
+            elif k == "acceleration_limit_m_s2":
+                g.acceleration_limit = v
+            elif k == "divergence_rms_m_s2":
+                g.divergence_rms = v
+            elif k == "divergence_window_s":
+                g.window = max(1, int(round(v * fs)))
+                g.reset_window()
+            elif k == "watchdog_s":
+                self.watchdog_s = v
 
     # ------------------------------------------------------------------ message path
     def on_acceleration(self, m: SignalBlock) -> None:
         first = int(m.first_sample)
+        a = block_data(m)
+        self.last_rx = time.monotonic()
+        if self.expected is not None and first < self.expected:
+            self.duplicates += 1  # duplicate or out of order: never merged, never answered
+            self.get_logger().warn(f"block at {first} while expecting {self.expected}: dropped")
+            return
         with self._lock:
-            if self._pending is not None:
+            swapped = self._pending is not None
+            if swapped:
                 self.active, self._pending = self._pending, None
                 self._effective = first
+                self.guard.reset_window()
+        c = self.active
+        if self.expected is not None and first > self.expected:
+            self.gaps += 1  # continuity lost: restart the filter from zero state
+            self._fault(f"gap: samples {self.expected}..{first - 1} missing", c)
+        self.expected = first + len(a)
+        if self.watchdog_tripped:
+            self.watchdog_tripped = False
+        reason = self.guard.input_fault(a, first)
+        if reason is not None:
+            self._fault(reason, c)
+            y = np.zeros(len(a))
+        elif c.filter is None:
+            y = np.zeros(len(a))
+        else:
+            y = self.guard.limit(-c.filter.step(a))
+            rms = self.guard.diverged(a)
+            if rms is not None:
+                self._disable(f"disabled: acceleration RMS {rms:.3g} m/s^2 over "
+                              f"{self.guard.window} samples beyond "
+                              f"{self.guard.divergence_rms:g} (loop diverging)", first)
+                y = np.zeros(len(a))
                 swapped = True
-            else:
-                swapped = False
         if swapped:
             self.publish_state()
-        a = block_data(m)
-        c = self.active
-        if c.filter is None:
-            y = np.zeros(len(a))
-        elif not np.all(np.isfinite(a)):
-            y = np.zeros(len(a))
-            c.filter.reset()
-            self.faults += 1
-            self.status = f"fault: non-finite acceleration in block at sample {first}"
-            self.get_logger().error(self.status)
-        else:
-            y = -c.filter.step(a)
         if self.n_blocks == 0:
             self._await_subscribers()
         self.pub.publish(block(first, m.sample_rate, y))
         self.n_blocks += 1
+
+    def _fault(self, reason: str, c: Config) -> None:
+        """Latch an input fault: zero force for this block, filter back to zero state."""
+        if c.filter is not None:
+            c.filter.reset()
+        self.guard.latch(reason)
+        self.status = f"fault: {reason}"
+        self.get_logger().error(self.status)
+        self.publish_state()
+
+    def _disable(self, reason: str, first: int) -> None:
+        with self._lock:
+            c = self.active
+            flat = {**c.flat, "enabled": False}
+            self.active = Config(c.config_id + 1, flat, c.controller, None, c.margins)
+            self._effective = first
+        self.status = reason
+        self.get_logger().error(reason)
+        # the parameter follows, so that enabling again is an ordinary change
+        threading.Thread(target=lambda: self.set_parameters(
+            [Parameter("enabled", value=False)]), daemon=True).start()
+
+    def check_watchdog(self) -> None:
+        if (self.watchdog_s > 0 and self.n_blocks and not self.watchdog_tripped
+                and time.monotonic() - self.last_rx > self.watchdog_s):
+            self.watchdog_tripped = True
+            c = self.active
+            if c.filter is not None:
+                c.filter.reset()
+            reason = f"watchdog: no acceleration for {self.watchdog_s:g} s"
+            self.guard.latch(reason)
+            self.status = f"fault: {reason}; output zero until it returns"
+            self.get_logger().error(self.status)
+            self.publish_state()
 
     def _await_subscribers(self, timeout_s: float = 30.0) -> None:
         """Once, before the first block: hold the loop until plant and recorder listen."""
@@ -181,8 +270,9 @@ class VabhController(Node):
             ("config_id", c.config_id), ("enabled", c.flat["enabled"]),
             ("order", c.controller.order if c.controller else 0),
             ("gain_margin_db", c.margins[0]), ("phase_margin_deg", c.margins[1]),
-            ("delay_margin_s", c.margins[2]), ("faults", self.faults),
-            ("blocks", self.n_blocks))]
+            ("delay_margin_s", c.margins[2]), ("faults", self.guard.input_faults),
+            ("saturated_samples", self.guard.saturated), ("gaps", self.gaps),
+            ("duplicates", self.duplicates), ("blocks", self.n_blocks))]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.diag.publish(arr)
