@@ -96,9 +96,15 @@ def _in_netns_or_reexec() -> int | None:
     import os
     import subprocess
 
+    import signal
+
     env = dict(os.environ, **{bench.NETNS_FLAG: "1"})
     cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *sys.argv[1:]])
-    return subprocess.run(cmd, env=env).returncode
+    child = subprocess.Popen(cmd, env=env)
+    forward = lambda sig, _frame: child.send_signal(sig)  # noqa: E731 - stop it cleanly
+    signal.signal(signal.SIGINT, forward)
+    signal.signal(signal.SIGTERM, forward)
+    return child.wait()
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
