@@ -94,9 +94,8 @@ def _in_netns_or_reexec() -> int | None:
     if bench.in_loopback_netns():
         return None
     import os
-    import subprocess
-
     import signal
+    import subprocess
 
     env = dict(os.environ, **{bench.NETNS_FLAG: "1"})
     cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *sys.argv[1:]])
