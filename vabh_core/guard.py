@@ -18,6 +18,7 @@ Per block, in this order:
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,35 +35,48 @@ class Guard:
     input_faults: int = 0
     saturated: int = 0
     last_fault: str = ""
-    _buf: Array = field(default_factory=lambda: np.zeros(0))
+    # per-block (samples, sum of squares) inside the window: O(1) a block
+    _blocks: deque = field(default_factory=deque)
+    _n: int = 0
+    _ss: float = 0.0
 
     def input_fault(self, a: Array, first_sample: int) -> str | None:
         """Reason the block is unusable, or None."""
+        peak = float(np.max(np.abs(a))) if len(a) else 0.0
+        if peak <= self.acceleration_limit:  # false for NaN too: one pass in the usual case
+            return None
         if not np.all(np.isfinite(a)):
             return f"non-finite acceleration in the block at sample {first_sample}"
-        peak = float(np.max(np.abs(a))) if len(a) else 0.0
-        if peak > self.acceleration_limit:
-            return (f"acceleration {peak:.3g} m/s^2 beyond the limit "
-                    f"{self.acceleration_limit:g} at sample {first_sample}")
-        return None
+        return (f"acceleration {peak:.3g} m/s^2 beyond the limit "
+                f"{self.acceleration_limit:g} at sample {first_sample}")
 
     def latch(self, reason: str) -> None:
         self.input_faults += 1
         self.last_fault = reason
 
     def diverged(self, a: Array) -> float | None:
-        """Windowed RMS if it exceeds the bound (then the caller disables), else None."""
-        self._buf = np.concatenate([self._buf, a])[-self.window:]
-        if len(self._buf) < self.window:
+        """RMS over the last ``window`` samples (whole blocks) if beyond the bound, else None."""
+        ss = float(np.dot(a, a))
+        self._blocks.append((len(a), ss))
+        self._n += len(a)
+        self._ss += ss
+        while self._blocks and self._n - self._blocks[0][0] >= self.window:
+            n0, s0 = self._blocks.popleft()
+            self._n -= n0
+            self._ss -= s0
+        if self._n < self.window:
             return None
-        rms = float(np.sqrt(np.mean(self._buf**2)))
+        rms = float(np.sqrt(max(self._ss, 0.0) / self._n))
         return rms if rms > self.divergence_rms else None
 
     def reset_window(self) -> None:
-        self._buf = np.zeros(0)
+        self._blocks.clear()
+        self._n, self._ss = 0, 0.0
 
     def limit(self, y: Array) -> Array:
         """Clip to the force limit, count clipped samples, zero anything non-finite."""
+        if len(y) == 0 or float(np.max(np.abs(y))) <= self.force_limit:
+            return y  # the usual case, one pass (false for NaN)
         y = np.where(np.isfinite(y), y, 0.0)
         over = np.abs(y) > self.force_limit
         if over.any():

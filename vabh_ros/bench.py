@@ -117,9 +117,18 @@ def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
         extra = ["--no-recorder"] if composed and not record else []
         cmd = [sys.executable, "-m", mod, *extra,
                "--ros-args", "--params-file", str(run_params)]
-        procs.append(Proc(name, subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT),
-                          log))
+        procs.append(Proc(name, subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
+                                                 preexec_fn=_die_with_parent), log))
     return procs
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the bench dies, so no node outlives its run (Linux)."""
+    import contextlib
+    import ctypes
+
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:

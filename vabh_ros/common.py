@@ -92,6 +92,28 @@ def block(first_sample: int, sample_rate: float, data: np.ndarray) -> SignalBloc
     return m
 
 
+class BlockPublisher:
+    """Publishes SignalBlocks from one reused message (publish serializes at once):
+    building a message and its header costs more than the numerics of a block."""
+
+    def __init__(self, node: Node, topic: str) -> None:
+        self.pub = node.create_publisher(SignalBlock, topic, BLOCK_QOS)
+        self.msg = SignalBlock()
+
+    def publish(self, first_sample: int, sample_rate: float, data: np.ndarray) -> None:
+        m = self.msg
+        t = first_sample / sample_rate
+        m.header.stamp.sec = int(t)
+        m.header.stamp.nanosec = int((t - int(t)) * 1e9 + 0.5) % 1_000_000_000
+        m.first_sample = first_sample
+        m.sample_rate = sample_rate
+        m.data = data
+        self.pub.publish(m)
+
+    def get_subscription_count(self) -> int:
+        return self.pub.get_subscription_count()
+
+
 def block_data(m: SignalBlock) -> np.ndarray:
     return np.asarray(m.data, dtype=np.float64)
 

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import rclpy
+import rclpy.executors
 import rclpy.experimental
 from rclpy.node import Node
 from vabh_msgs.msg import SignalBlock
@@ -68,8 +69,11 @@ def main() -> int:
             ex.spin_once(timeout_sec=0.05)
         print(f"{n / (ping.t1 - ping.t0):.1f}")
     else:
-        while time.monotonic() < deadline and rclpy.ok():
-            ex.spin_once(timeout_sec=0.05)
+        import contextlib
+
+        with contextlib.suppress(rclpy.executors.ExternalShutdownException, KeyboardInterrupt):
+            while time.monotonic() < deadline and rclpy.ok():
+                ex.spin_once(timeout_sec=0.05)
     rclpy.try_shutdown()
     return 0
 

@@ -23,7 +23,15 @@ from vabh_core import params as vp
 from vabh_core.loop import discretize_plant, plant_filter
 from vabh_core.structures import experimental_plant
 
-from .common import BLOCK_QOS, CLOCK_QOS, block, block_data, check_overrides, declare, run_node
+from .common import (
+    BLOCK_QOS,
+    CLOCK_QOS,
+    BlockPublisher,
+    block_data,
+    check_overrides,
+    declare,
+    run_node,
+)
 
 OWN = vp.PLANT_SPECS
 
@@ -47,7 +55,7 @@ class PlantSimulator(Node):
         self._exc_start = 0
         self._ctrl: dict[int, np.ndarray] = {}
         self._t0 = None
-        self.pub = self.create_publisher(SignalBlock, "acceleration", BLOCK_QOS)
+        self.pub = BlockPublisher(self, "acceleration")
         self.clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
         self.create_subscription(SignalBlock, "excitation", self.on_excitation, BLOCK_QOS)
         self.create_subscription(SignalBlock, "control_force", self.on_control, BLOCK_QOS)
@@ -114,7 +122,7 @@ class PlantSimulator(Node):
             if self.rtf > 0:
                 self._pace(start)
             a = self.filter.step(f)
-            self.pub.publish(block(start, self.fs, a))
+            self.pub.publish(start, self.fs, a)
             self.k += 1
             if self.k % self.clock_every and not self.done():
                 continue

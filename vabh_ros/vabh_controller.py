@@ -43,8 +43,8 @@ from vabh_core.structures import experimental_plant
 from .common import (
     BLOCK_QOS,
     STATE_QOS,
+    BlockPublisher,
     StartupError,
-    block,
     block_data,
     check_overrides,
     declare,
@@ -90,7 +90,7 @@ class VabhController(Node):
         self.state_pub = self.create_publisher(ControllerState, "controller_state", STATE_QOS)
         self.diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.io = Node("vabh_controller_io", start_parameter_services=False)
-        self.pub = self.io.create_publisher(SignalBlock, "control_force", BLOCK_QOS)
+        self.pub = BlockPublisher(self.io, "control_force")
         self.io.create_subscription(SignalBlock, "acceleration", self.on_acceleration, BLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics)
@@ -200,7 +200,7 @@ class VabhController(Node):
             self.publish_state()
         if self.n_blocks == 0:
             self._await_subscribers()
-        self.pub.publish(block(first, m.sample_rate, y))
+        self.pub.publish(first, m.sample_rate, y)
         self.n_blocks += 1
 
     def _fault(self, reason: str, c: Config) -> None:
