@@ -38,6 +38,7 @@ class SegmentFRF:
     periods: int
     f_hz: Array
     H: Array
+    rel_err: Array | None = None
 
 
 def segments(run: Run, *, n_total: int) -> list[tuple[ControllerState, int, int]]:
@@ -86,8 +87,10 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         f = lines / cfg.excitation.period_s
     for state, s0, s1 in segments(run, n_total=n):
         start = min(s0 + n_settle, s1)
+        rel = None
         if method == "multisine":
-            H, per = multisine_frf(e[start:s1], a[start:s1], n_period=n_period, lines=lines)
+            H, per, rel = multisine_frf(e[start:s1], a[start:s1], n_period=n_period,
+                                        lines=lines, with_error=True)
         else:
             per = int(s1 - start >= 2 * min(nperseg, s1 - start) > 0)
             fw, H, _H2, coh = h1_h2(e[start:s1], a[start:s1], fs=fs, nperseg=nperseg,
@@ -95,7 +98,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
             band = (fw > 0) & (fw <= 2 * f_max_hz)
             f, H = fw[band], H[band]
             coherence[state.config_id] = float(np.median(coh[band]))
-        segs.append(SegmentFRF(state, start, s1, per, f, H))
+        segs.append(SegmentFRF(state, start, s1, per, f, H, rel))
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
     result = {"bag": str(bag), "method": method, "warnings": run.warnings,
               "median_coherence": coherence,
@@ -120,11 +123,17 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
                 T = closed_loop_response(plant_d, q, cfg.block_size, f)
             for k, (lo, hi) in enumerate(bands):
                 band = (f >= lo) & (f < hi)
-                meas = 20 * np.log10(np.abs(base.H[band]).max() / np.abs(s.H[band]).max())
+                ib = np.flatnonzero(band)
+                jb, js = ib[np.argmax(np.abs(base.H[ib]))], ib[np.argmax(np.abs(s.H[ib]))]
+                meas = 20 * np.log10(np.abs(base.H[jb]) / np.abs(s.H[js]))
                 pred = 20 * np.log10(np.abs(P_lines[band]).max() / np.abs(T[band]).max())
-                entry["attenuation"].append({"mode": k + 1, "frequency_hz": float(peaks[k]),
-                                             "attenuation_db": float(meas),
-                                             "predicted_db": float(pred)})
+                item = {"mode": k + 1, "frequency_hz": float(peaks[k]),
+                        "attenuation_db": float(meas), "predicted_db": float(pred)}
+                if base.rel_err is not None and s.rel_err is not None:
+                    # one standard error of the dB value from the period-to-period spread
+                    item["std_error_db"] = float(20 / np.log(10) * np.hypot(base.rel_err[jb],
+                                                                           s.rel_err[js]))
+                entry["attenuation"].append(item)
         result["segments"].append(entry)
     if out is not None:
         _write(Path(out), result, segs, cfg, plant_d)

@@ -8,19 +8,30 @@ import scipy.signal as sig
 Array = np.ndarray
 
 
-def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array) -> tuple[Array, int]:
+def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array,
+                  with_error: bool = False):
     """Per-line ratio of the DFTs averaged over the whole periods of the record.
 
     Exact for a linear system in periodic steady state (no window, no leakage).
-    Returns (H at ``lines``, number of periods used).
+    Returns (H at ``lines``, number of periods used), and with ``with_error``
+    the relative standard error of each line, ``std_k(Y) / (sqrt(P) |mean Y|)``
+    from the spread of the P periods: what noise leaves in the estimate.
     """
     n_per = len(exc) // n_period
     if n_per < 1:
-        return np.full(len(lines), np.nan + 0j), 0
+        nan = np.full(len(lines), np.nan + 0j)
+        return (nan, 0, nan.real) if with_error else (nan, 0)
     use = n_per * n_period
-    X = np.fft.rfft(exc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
-    Y = np.fft.rfft(acc[:use].reshape(n_per, n_period), axis=1).mean(axis=0)
-    return Y[lines] / X[lines], n_per
+    X = np.fft.rfft(exc[:use].reshape(n_per, n_period), axis=1)[:, lines]
+    Yp = np.fft.rfft(acc[:use].reshape(n_per, n_period), axis=1)[:, lines]
+    Y = Yp.mean(axis=0)
+    H = Y / X.mean(axis=0)
+    if not with_error:
+        return H, n_per
+    if n_per < 2:
+        return H, n_per, np.full(len(lines), np.nan)
+    rel = np.std(Yp, axis=0, ddof=1) / np.sqrt(n_per) / np.abs(Y)
+    return H, n_per, rel
 
 
 def h1_h2(x: Array, y: Array, *, fs: float, nperseg: int = 2**14, window: str = "hann",

@@ -163,6 +163,9 @@ PLANT_SPECS: dict[str, Spec] = {
     "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
                                  "acceleration (controller, recorder)", "", 0, 100),
     "clock_every_blocks": Spec(10, "publish /clock every this many blocks", "", 1, 10**6),
+    "sensor_noise_m_s2": Spec(0.0, "RMS of white noise added to the measured acceleration",
+                              "m/s^2", 0.0, 1e6),
+    "noise_seed": Spec(1, "seed of the sensor noise", "", 0, 2**31 - 1),
     "extra_delay_blocks": Spec(0, "extra blocks of delay of the control force inside the plant "
                                "(a plant that differs from the model)", "", 0, 10**4),
 }

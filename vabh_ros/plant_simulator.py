@@ -48,6 +48,8 @@ class PlantSimulator(Node):
         self.n_subs = own["wait_for_subscribers"]
         self.clock_every = own["clock_every_blocks"]
         self.extra = own["extra_delay_blocks"] * self.B
+        self.noise = own["sensor_noise_m_s2"]
+        self.rng = np.random.default_rng(own["noise_seed"])
         self.started = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
@@ -122,6 +124,8 @@ class PlantSimulator(Node):
             if self.rtf > 0:
                 self._pace(start)
             a = self.filter.step(f)
+            if self.noise > 0:  # the sensor's noise: what the controller and the bag see
+                a = a + self.noise * self.rng.standard_normal(self.B)
             self.pub.publish(start, self.fs, a)
             self.k += 1
             if self.k % self.clock_every and not self.done():

@@ -93,3 +93,27 @@ def test_foreign_bag_names_what_is_missing(tmp_path):
         bags.read_run(tmp_path / "foreign")
     with pytest.raises(bags.BagError, match="acceleration has type std_msgs/msg/Float64"):
         bags.read_run(tmp_path / "foreign", require=("acceleration",))
+
+
+def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_path):
+    """Sensor noise on: |measured - predicted| <= 0.5 dB + 3 standard errors, where the
+    standard error of each dB value comes from the spread of the averaged periods
+    (std over P periods / sqrt(P), relative to the line, base and segment combined)."""
+    doc = yaml.safe_load(small_params.read_text())
+    doc["plant_simulator"] = {"ros__parameters": {"sensor_noise_m_s2": 0.02, "noise_seed": 7}}
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 6},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 6}]))
+    s = bench.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s
+    acc = bags.read_run(s["bag"]).signals["acceleration"].data
+    assert np.std(np.diff(acc)) > 0.02  # the noise is really there (white: diff std ~ 1.4 σ)
+    r = analyze_bag(s["bag"], cfg=params.load(pf), settle_s=2.0)
+    att = [a for seg in r["segments"] for a in seg["attenuation"]]
+    assert len(att) >= 6
+    for a in att:
+        assert a["std_error_db"] > 0
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5 + 3 * a["std_error_db"], a
