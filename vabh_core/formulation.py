@@ -117,3 +117,36 @@ def close_loop(plant: StateSpace, wedge: StateSpace, b_dofs: Array, n_dofs: int)
     Cm = np.hstack([plant.C + plant.D @ S @ fb_x, plant.D @ S @ fb_c])
     Dm = plant.D + plant.D @ S @ fb_f
     return StateSpace(A, Bm, Cm, Dm)
+
+
+def equivalence_error(cfg, abh, *, vabh: bool = False, f_hz: Array | None = None) -> float:
+    """Plant closed with the literal wedge feedback vs the assembled beam + wedge.
+
+    Builds the paper's E^b.. and E^tb.. densely from the same parts (and the
+    same damping) as :func:`vabh_core.structures.beam_with_abh`, closes the loop
+    at the boundary (all three DOFs, or v only for the VABH) and returns the
+    largest difference of the tip receptance over 1-1000 Hz, relative to its
+    largest value. Meant for coarse meshes (dense matrices).
+    """
+    from . import indicators, structures
+
+    f_hz = np.geomspace(1.0, 1000.0, 40) if f_hz is None else f_hz
+    beam = structures.beam_part(cfg.beam, None, f_max_hz=cfg.damping_f_max_hz)
+    wedge = structures.wedge_part(cfg.beam, abh, cfg.layer, f_max_hz=cfg.damping_f_max_hz)
+    sub = lambda A, i: A[np.ix_(i, i)]  # noqa: E731
+    fb = beam.free
+    P = plant_state_space(sub(beam.frame.M.toarray(), fb), sub(beam.damping.matrix(), fb),
+                          sub(beam.frame.K.toarray(), fb))
+    n = wedge.frame.n_dofs
+    keep = np.setdiff1d(np.arange(n), [0, 2]) if vabh else np.arange(n)
+    Q = wedge_feedback(sub(wedge.frame.M.toarray(), keep), sub(wedge.damping.matrix(), keep),
+                       sub(wedge.frame.K.toarray(), keep),
+                       np.array([0]) if vabh else np.array([0, 1, 2]))
+    kinds = np.array([1]) if vabh else np.array([0, 1, 2])
+    b = np.searchsorted(fb, 3 * cfg.beam.n_elements + kinds)
+    cl = close_loop(P, Q, b, len(fb))
+    tip = int(b[0] if vabh else b[1])
+    H = cl.freqresp(f_hz, rows=[tip], cols=[tip])[:, 0, 0]
+    m = structures.beam_with_abh(cfg, abh, layer=True, vabh=vabh)
+    X = indicators.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f_hz)[:, 0]
+    return float(np.max(np.abs(H - X)) / np.max(np.abs(X)))

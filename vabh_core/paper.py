@@ -33,25 +33,11 @@ def _systems(cfg: Config) -> dict[str, st.Model]:
 
 def feedback_equivalence_error(cfg: Config) -> float:
     """Literal E/F/G/H feedback vs assembled beam+ABH, coarse mesh (10 + 20 elements)."""
-    from . import formulation as fo
+    from .formulation import equivalence_error
 
     c = replace(cfg, beam=replace(cfg.beam, n_elements=10))
     abh = replace(cfg.controller.abh, n_elements=20, damping_ratio=cfg.beam.damping_ratio)
-    beam = st.beam_part(c.beam, None, f_max_hz=c.damping_f_max_hz)
-    wedge = st.wedge_part(c.beam, abh, c.layer, f_max_hz=c.damping_f_max_hz)
-    fb = beam.free
-    sub = lambda A, i: A[np.ix_(i, i)]  # noqa: E731
-    P = fo.plant_state_space(sub(beam.frame.M.toarray(), fb), sub(beam.damping.matrix(), fb),
-                             sub(beam.frame.K.toarray(), fb))
-    Q = fo.wedge_feedback(wedge.frame.M.toarray(), wedge.damping.matrix(),
-                          wedge.frame.K.toarray(), np.array([0, 1, 2]))
-    b = np.searchsorted(fb, 3 * c.beam.n_elements + np.array([0, 1, 2]))
-    cl = fo.close_loop(P, Q, b, len(fb))
-    m = st.beam_with_abh(c, abh)
-    f = np.geomspace(1.0, 1000.0, 60)
-    X = ind.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
-    H = cl.freqresp(f, rows=[b[1]], cols=[b[1]])[:, 0, 0]
-    return float(np.max(np.abs(H - X)) / np.max(np.abs(X)))
+    return equivalence_error(c, abh, f_hz=np.geomspace(1.0, 1000.0, 60))
 
 
 def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
