@@ -1,4 +1,4 @@
-"""The ``vabh`` command: design, paper figures and parametric studies.
+"""The ``vabh`` command: design, study, bench over ROS 2, analyze, replay and export a VABH.
 
 ``vabh design --params FILE [--json] [--out DIR]``
 ``vabh paper --out DIR [--json]``
