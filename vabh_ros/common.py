@@ -81,11 +81,19 @@ def check_overrides(node: Node, known: set[str]) -> None:
         raise StartupError(f"{node.get_name()}: unknown parameter(s) {', '.join(unknown)}")
 
 
+def set_time(stamp, t_s: float) -> None:
+    """Write ``t_s`` seconds into a builtin_interfaces/Time (sec, nanosec)."""
+    stamp.sec, stamp.nanosec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
+
+
+def samples_at(stamp, sample_rate: float) -> int:
+    """Sample index of a builtin_interfaces/Time."""
+    return int(round((stamp.sec + stamp.nanosec * 1e-9) * sample_rate))
+
+
 def block(first_sample: int, sample_rate: float, data: np.ndarray) -> SignalBlock:
     m = SignalBlock()
-    t = first_sample / sample_rate
-    m.header.stamp.sec = int(t)
-    m.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+    set_time(m.header.stamp, first_sample / sample_rate)
     m.first_sample = int(first_sample)
     m.sample_rate = float(sample_rate)
     m.data = data.astype(np.float64, copy=False)
@@ -102,9 +110,7 @@ class BlockPublisher:
 
     def publish(self, first_sample: int, sample_rate: float, data: np.ndarray) -> None:
         m = self.msg
-        t = first_sample / sample_rate
-        m.header.stamp.sec = int(t)
-        m.header.stamp.nanosec = int((t - int(t)) * 1e9 + 0.5) % 1_000_000_000
+        set_time(m.header.stamp, first_sample / sample_rate)
         m.first_sample = first_sample
         m.sample_rate = sample_rate
         m.data = data

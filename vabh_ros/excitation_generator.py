@@ -18,7 +18,7 @@ from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.excitation import Excitation
 
-from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node
+from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node, samples_at
 
 OWN = {k: vp.EXCITATION_NODE_SPECS[k]
        for k in ("publish_samples", "lead_samples", "wait_for_subscribers")}
@@ -47,7 +47,7 @@ class ExcitationGenerator(Node):
         self.create_timer(0.05, self.fill)
 
     def on_clock(self, c: Clock) -> None:
-        self.plant_at = int(round((c.clock.sec + c.clock.nanosec * 1e-9) * self.fs))
+        self.plant_at = samples_at(c.clock, self.fs)
         self.fill()
 
     def fill(self) -> None:

@@ -31,6 +31,7 @@ from .common import (
     check_overrides,
     declare,
     run_node,
+    set_time,
 )
 
 OWN = vp.PLANT_SPECS
@@ -130,10 +131,8 @@ class PlantSimulator(Node):
             self.k += 1
             if self.k % self.clock_every and not self.done():
                 continue
-            t = self.k * self.B / self.fs
             c = Clock()
-            c.clock.sec = int(t)
-            c.clock.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+            set_time(c.clock, self.k * self.B / self.fs)
             self.clock.publish(c)
 
     def _pace(self, start: int) -> None:

@@ -22,7 +22,7 @@ from vabh_msgs.msg import SignalBlock
 
 from vabh_core.bags import SIGNAL_TOPICS, BagWriter, read_run
 
-from .common import BLOCK_QOS, CLOCK_QOS, block, block_data
+from .common import BLOCK_QOS, CLOCK_QOS, block, block_data, set_time
 
 
 def _blocks(sig, lo: int, hi: int):
@@ -74,7 +74,7 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
                     time.sleep(lag)
             pubs[t].publish(block(s, fs, d))
             c = Clock()
-            c.clock.sec, c.clock.nanosec = int(s / fs), int(round((s / fs % 1) * 1e9))
+            set_time(c.clock, s / fs)
             clock.publish(c)
             sent += 1
             if lockstep and t == topics[0] and not spin_until(lambda s=s: s in answers):

@@ -15,7 +15,7 @@ from vabh_msgs.msg import ControllerState
 
 from vabh_core import params as vp
 
-from .common import CLOCK_QOS, STATE_QOS
+from .common import CLOCK_QOS, STATE_QOS, samples_at
 
 STALL_S = 60.0
 
@@ -40,7 +40,7 @@ class _Driver:
         self.ex.add_node(self.node)
 
     def _clock(self, c: Clock) -> None:
-        self.now = int(round((c.clock.sec + c.clock.nanosec * 1e-9) * self.fs))
+        self.now = samples_at(c.clock, self.fs)
 
     def spin_until(self, cond, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s

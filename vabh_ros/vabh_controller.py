@@ -49,6 +49,7 @@ from .common import (
     check_overrides,
     declare,
     run_node,
+    set_time,
 )
 
 
@@ -247,9 +248,7 @@ class VabhController(Node):
     def publish_state(self) -> None:
         c = self.active
         s = ControllerState()
-        t = self._effective / self.fs
-        s.header.stamp.sec = int(t)
-        s.header.stamp.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        set_time(s.header.stamp, self._effective / self.fs)
         s.config_id = c.config_id
         s.enabled = bool(c.flat["enabled"])
         s.parameters = json.dumps(c.flat)
