@@ -77,10 +77,18 @@ def main() -> None:
     Y = np.asarray(resp.complex).ravel()
     err = np.max(np.abs(Y - X2[:n_pc]) / np.abs(X2[:n_pc]))
     t_pc_full = t_pc * len(f) / n_pc
+    # who is right where they differ: a dense LU solve of the same state space
+    worst = np.argsort(-np.abs(Y - X2[:n_pc]) / np.abs(X2[:n_pc]))[:5]
+    ref = np.array([(C @ np.linalg.solve(2j * np.pi * f[k] * np.eye(2 * r) - A, B))[0, 0]
+                    + static.real for k in worst])
+    e_ours = np.max(np.abs(X2[worst] / ref - 1))
+    e_pc = np.max(np.abs(Y[worst] / ref - 1))
     print(f"modal model (eigsh + projection + complex modes + 2000-point sum): {t_total:.3f} s")
     print(f"FRF, 2000 points, same {2 * r}-state model: ours {t_ours:.3f} s (incl. eig), "
           f"python-control {t_pc_full:.3f} s -> {t_pc_full / t_ours:.1f}x faster, "
           f"max relative difference {err:.1e}")
+    print(f"  at the 5 worst frequencies ({f[worst].min():.0f}-{f[worst].max():.0f} Hz), against a "
+          f"dense solve: ours {e_ours:.1e}, python-control {e_pc:.1e}")
     sub = f[:: len(f) // 40]
     (D), t_dir = timed(lambda: ind.frf_direct(model, tip, [tip], sub)[:, 0])
     e_trunc = np.max(np.abs(sol.response(tip, [tip], sub)[:, 0] - D)) / np.max(np.abs(D))
