@@ -20,7 +20,7 @@ import scipy.signal as sig
 
 from .bags import ControllerState, Run, read_run
 from .controller import synthesize
-from .design import _bands
+from .design import resonance_bands
 from .estimation import h1_h2, multisine_frf
 from .excitation import multisine_lines
 from .loop import closed_loop_response, discretize_plant
@@ -39,6 +39,7 @@ class SegmentFRF:
     f_hz: Array
     H: Array
     rel_err: Array | None = None
+    predicted: Array | None = None  # P / (1 + z^-d P Q) of the segment's configuration
 
 
 def segments(run: Run, *, n_total: int) -> list[tuple[ControllerState, int, int]]:
@@ -108,7 +109,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         result["warnings"].append("no baseline segment (controller off) with a whole period")
         return result
     peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
-    bands = _bands(peaks) if len(peaks) else []
+    bands = resonance_bands(peaks) if len(peaks) else []
     plant_d = discretize_plant(experimental_plant(cfg), fs)
     f = base.f_hz
     P_lines = plant_d.freqresp(f)
@@ -116,11 +117,12 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         entry = {"config": s.state.config_id, "enabled": s.state.enabled,
                  "parameters": s.state.parameters, "start_sample": s.start,
                  "periods": s.periods, "attenuation": []}
+        T = P_lines
+        if s.state.enabled:
+            q = synthesize(cfg.with_controller(**s.state.parameters))
+            T = closed_loop_response(plant_d, q, cfg.block_size, f)
+        s.predicted = T
         if s.periods and s is not base:
-            T = P_lines
-            if s.state.enabled:
-                q = synthesize(cfg.with_controller(**s.state.parameters))
-                T = closed_loop_response(plant_d, q, cfg.block_size, f)
             for k, (lo, hi) in enumerate(bands):
                 band = (f >= lo) & (f < hi)
                 ib = np.flatnonzero(band)
@@ -136,11 +138,11 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
                 entry["attenuation"].append(item)
         result["segments"].append(entry)
     if out is not None:
-        _write(Path(out), result, segs, cfg, plant_d)
+        _write(Path(out), result, segs)
     return result
 
 
-def _write(out: Path, result: dict, segs: list[SegmentFRF], cfg: Config, plant_d) -> None:
+def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
     from .figures import plt
 
     out.mkdir(parents=True, exist_ok=True)
@@ -151,11 +153,7 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF], cfg: Config, plant_d
         lab = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
         (line,) = a1.semilogy(s.f_hz, np.abs(s.H), lw=0.8, label=lab)
         a2.plot(s.f_hz, np.degrees(np.angle(s.H)), lw=0.6, color=line.get_color())
-        T = plant_d.freqresp(s.f_hz)
-        if s.state.enabled:
-            q = synthesize(cfg.with_controller(**s.state.parameters))
-            T = closed_loop_response(plant_d, q, cfg.block_size, s.f_hz)
-        a1.semilogy(s.f_hz, np.abs(T), "--", lw=0.8, color=line.get_color())
+        a1.semilogy(s.f_hz, np.abs(s.predicted), "--", lw=0.8, color=line.get_color())
     a1.set_ylabel("|a / f| (m/s² / N)")
     a1.legend(fontsize=8)
     a2.set_ylabel("phase (deg)")

@@ -54,7 +54,7 @@ class Design:
         return f_cut(self.cfg.beam.thickness_m, a.length_m, a.youngs_modulus_pa, a.density_kg_m3)
 
 
-def _bands(f_modes: Array) -> list[tuple[float, float]]:
+def resonance_bands(f_modes: Array) -> list[tuple[float, float]]:
     """Band around each resonance: geometric midpoints to its neighbours."""
     edges = np.sqrt(f_modes[1:] * f_modes[:-1])
     lo = np.concatenate([[f_modes[0] / 1.5], edges])
@@ -72,7 +72,7 @@ def attenuation(plant_d: DiscretePlant, plant: PlantModal, ctrl: DiscreteVabh, d
     """
     fm = plant.frequency_hz[plant.frequency_hz <= f_max_hz]
     out = []
-    for k, (lo, hi) in enumerate(_bands(fm)):
+    for k, (lo, hi) in enumerate(resonance_bands(fm)):
         f = np.geomspace(lo, hi, n_grid)
         P = np.abs(plant_d.freqresp(f)).max()
         T = np.abs(closed_loop_response(plant_d, ctrl, delay, f)).max()

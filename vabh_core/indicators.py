@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .modes import normal_modes
@@ -146,14 +145,3 @@ def reflection_coefficient(
         coef, *_ = np.linalg.lstsq(basis, W[i], rcond=None)
         R[i] = abs(coef[1] / coef[0])
     return R
-
-
-def peak_frequencies(f_hz: Array, mag: Array) -> Array:
-    """Indices of the local maxima of a magnitude curve."""
-    return np.flatnonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:])) + 1
-
-
-def sparse_symmetric(A: sp.spmatrix, tol: float = 1e-12) -> bool:
-    """True if ``A`` is symmetric to a relative tolerance."""
-    d = abs(A - A.T).max()
-    return bool(d <= tol * abs(A).max())

@@ -367,7 +367,7 @@ def _config(sections: dict[str, dict[str, Any]]) -> Config:
     beam = _group(BeamParams, s, "beam")
     if plant.attach_offset_m >= beam.length_m:
         raise ParamsError("plant.attach_offset_m must be shorter than beam.length_m")
-    ex = ExcitationParams(**c_subset(e, ExcitationParams))
+    ex = ExcitationParams(**{f.name: e[f.name] for f in fields(ExcitationParams)})
     if ex.kind not in ("multisine", "sine", "sweep", "noise", "off"):
         raise ParamsError(f"excitation_generator: kind {ex.kind!r} is not one of "
                           "multisine, sine, sweep, noise, off")
@@ -375,10 +375,6 @@ def _config(sections: dict[str, dict[str, Any]]) -> Config:
         beam=beam, layer=_group(LayerParams, s, "layer"), damping_f_max_hz=s["damping.f_max_hz"],
         plant=plant, sample_rate_hz=s["loop.sample_rate_hz"], block_size=s["loop.block_size"],
         controller=ctrl, excitation=ex, raw=sections)
-
-
-def c_subset(flat: dict[str, Any], cls) -> dict[str, Any]:
-    return {f.name: flat[f.name] for f in fields(cls)}
 
 
 def load(path: str | Path) -> Config:

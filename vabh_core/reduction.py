@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .errors import DesignError
 from .fem import DOFS_PER_NODE, FrameModel, U, V
@@ -95,9 +94,3 @@ def craig_bampton(fm: FrameModel, *, n_cb: int, xi: float) -> CraigBampton:
     # Residual elastic force of the rigid translation (round-off): recorded for tests.
     resid = np.linalg.norm(K_II @ psi + K_IB) / np.linalg.norm(K_IB)
     return CraigBampton(mass, omega, L, np.full(n_cb, float(xi)), float(resid))
-
-
-def fixed_interface_matrices(fm: FrameModel) -> tuple[sp.csc_matrix, sp.csc_matrix]:
-    """M_II and K_II of the SISO partition (for tests and studies)."""
-    I, _ = siso_partition(fm)
-    return fm.M[np.ix_(I, I)].tocsc(), fm.K[np.ix_(I, I)].tocsc()

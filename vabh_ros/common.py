@@ -198,5 +198,3 @@ def run_node(factory, *, split_io: bool = False) -> int:
         rclpy.try_shutdown()
     return 0
 
-
-SHARED_KEYS = set(vp.SHARED_SPECS)
