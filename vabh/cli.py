@@ -7,7 +7,7 @@
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
 ``vabh analyze BAG [--out DIR] [--json]``
-``vabh param list|get|set NODE [NAME [VALUE]]``
+``vabh param list|get|set|describe NODE [NAME [VALUE]]``
 ``vabh replay BAG [--topics ...] [--rate R] [--lockstep TOPIC]``
 """
 
@@ -115,7 +115,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     params_file = Path(args.params) if args.params else DEFAULT_PARAMS
     s = bench.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
-                  out=Path(args.out), composed=args.composed, progress=not args.json)
+                  out=Path(args.out), composed=args.composed, progress=not args.json,
+                  monitors=args.monitors, compression=args.compression,
+                  domain_id=args.domain_id)
     if args.json:
         print(json.dumps(s, default=str))
     else:
@@ -207,6 +209,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
     b.add_argument("--out", default="out/bench")
     b.add_argument("--composed", action="store_true", help="all nodes in one process")
+    b.add_argument("--monitors", type=int, default=0,
+                   help="start the loop only once this many extra subscribers (your own "
+                   "nodes) listen on every loop topic, so that they get every block")
+    b.add_argument("--domain-id", type=int,
+                   help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else random)")
+    b.add_argument("--compression", choices=("none", "zstd"), default="none",
+                   help="MCAP chunk compression of the bag")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
     sm = sub.add_parser("simulate", help="the bench's schedule offline (no ROS), same bag")
@@ -225,8 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--window", default="hann", help="H1: scipy window name")
     an.add_argument("--json", action="store_true")
     an.set_defaults(func=cmd_analyze)
-    pa = sub.add_parser("param", help="list/get/set node parameters (standard services)")
-    pa.add_argument("action", choices=("list", "get", "set"))
+    pa = sub.add_parser("param", help="list/get/set/describe node parameters (standard "
+                        "services)")
+    pa.add_argument("action", choices=("list", "get", "set", "describe"))
     pa.add_argument("node")
     pa.add_argument("name", nargs="?")
     pa.add_argument("value", nargs="?")

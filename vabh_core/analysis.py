@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.signal as sig
@@ -101,7 +102,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
             coherence[state.config_id] = float(np.median(coh[band]))
         segs.append(SegmentFRF(state, start, s1, per, f, H, rel))
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
-    result = {"bag": str(bag), "method": method, "warnings": run.warnings,
+    result: dict[str, Any] = {"bag": str(bag), "method": method, "warnings": run.warnings,
               "median_coherence": coherence,
               "gaps": {t: s.gaps for t, s in run.signals.items()},
               "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "segments": []}
@@ -114,7 +115,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     f = base.f_hz
     P_lines = plant_d.freqresp(f)
     for s in segs:
-        entry = {"config": s.state.config_id, "enabled": s.state.enabled,
+        entry: dict[str, Any] = {"config": s.state.config_id, "enabled": s.state.enabled,
                  "parameters": s.state.parameters, "start_sample": s.start,
                  "periods": s.periods, "attenuation": []}
         T = P_lines
@@ -153,7 +154,8 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
         lab = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
         (line,) = a1.semilogy(s.f_hz, np.abs(s.H), lw=0.8, label=lab)
         a2.plot(s.f_hz, np.degrees(np.angle(s.H)), lw=0.6, color=line.get_color())
-        a1.semilogy(s.f_hz, np.abs(s.predicted), "--", lw=0.8, color=line.get_color())
+        if s.predicted is not None:
+            a1.semilogy(s.f_hz, np.abs(s.predicted), "--", lw=0.8, color=line.get_color())
     a1.set_ylabel("|a / f| (m/s² / N)")
     a1.legend(fontsize=8)
     a2.set_ylabel("phase (deg)")

@@ -13,10 +13,13 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
 
 from .errors import VabhError
 
@@ -26,6 +29,8 @@ SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
 CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
+CLOCK, CLOCK_TOPIC = "rosgraph_msgs/msg/Clock", "/clock"
+DIAGNOSTICS, DIAGNOSTICS_TOPIC = "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics"
 
 SIGNAL_BLOCK_MSG = """\
 std_msgs/Header header
@@ -51,7 +56,7 @@ class BagError(VabhError):
     """A bag cannot be read, or lacks what is needed."""
 
 
-def typestore():
+def typestore() -> Typestore:
     """Jazzy's types plus vabh_msgs."""
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = {}
@@ -61,7 +66,7 @@ def typestore():
     return ts
 
 
-def _stamp(ts, t_s: float):
+def _stamp(ts: Typestore, t_s: float) -> Any:
     Time = ts.types["builtin_interfaces/msg/Time"]
     sec = math.floor(t_s)
     return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
@@ -70,19 +75,24 @@ def _stamp(ts, t_s: float):
 class BagWriter:
     """Write SignalBlock and ControllerState messages (or raw CDR) to a new bag."""
 
-    def __init__(self, path: str | Path, *, storage: str = "mcap") -> None:
+    def __init__(self, path: str | Path, *, storage: str = "mcap",
+                 compression: str = "none") -> None:
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         self.ts = typestore()
         self._w = Writer(Path(path), version=9, storage_plugin=plugin)
+        if compression == "zstd":  # MCAP: zstd chunks (rosbag2's "storage" compression)
+            self._w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        elif compression != "none":
+            raise BagError(f"compression {compression!r} is not one of none, zstd")
         self._w.open()
-        self._conns: dict[str, object] = {}
+        self._conns: dict[str, Connection] = {}
 
-    def connection(self, topic: str, msgtype: str):
+    def connection(self, topic: str, msgtype: str) -> Connection:
         if topic not in self._conns:
             self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
         return self._conns[topic]
 
-    def write_raw(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+    def write_raw(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
         self._w.write(self.connection(topic, msgtype), t_ns, data)
 
     def write_block(self, topic: str, first_sample: int, sample_rate: float, data: Array) -> None:
@@ -117,9 +127,9 @@ class BagWriter:
         recorder that is killed would lose them. This closes the pending chunk
         and flushes the file (rosbags' MCAP writer internals, pinned 0.11.9).
         """
-        st = getattr(self._w, "storage", None)
+        st: Any = getattr(self._w, "storage", None)
         chunk = getattr(st, "chunk", None)
-        if chunk is None:
+        if st is None or chunk is None:
             return
         if chunk.bio.tell():
             st.close_chunk()
@@ -131,7 +141,7 @@ class BagWriter:
     def __enter__(self) -> BagWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -251,7 +261,7 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     states: list[ControllerState] = []
     for topic, msgtype, raw in msgs:
         if msgtype == SIGNAL_BLOCK:
-            msg = ts.deserialize_cdr(raw, msgtype)
+            msg: Any = ts.deserialize_cdr(raw, msgtype)
             blocks.setdefault(topic, []).append((int(msg.first_sample), np.asarray(msg.data)))
             rates[topic] = float(msg.sample_rate)
         elif msgtype == CONTROLLER_STATE:
@@ -264,7 +274,7 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     return Run(signals, states, warnings)
 
 
-def _state(msg) -> ControllerState:
+def _state(msg: Any) -> ControllerState:
     fin = lambda v: None if not math.isfinite(v) else float(v)  # noqa: E731
     return ControllerState(int(msg.config_id), bool(msg.enabled), json.loads(msg.parameters),
                            int(msg.order), int(msg.effective_from_sample),

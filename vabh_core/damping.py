@@ -54,14 +54,14 @@ class ModalDamping:
 
 
 def _per_mode(xi: float | Sequence[float], n: int, xi_rest: float | None) -> Array:
-    if np.isscalar(xi):
+    if isinstance(xi, int | float):
         return np.full(n, float(xi))
-    xi = np.asarray(xi, dtype=float)
-    if len(xi) >= n:
-        return xi[:n]
+    xs = np.asarray(xi, dtype=float)
+    if len(xs) >= n:
+        return xs[:n]
     if xi_rest is None:
-        raise ValueError(f"{len(xi)} modal damping ratios given for {n} modes and no xi_rest")
-    return np.concatenate([xi, np.full(n - len(xi), xi_rest)])
+        raise ValueError(f"{len(xs)} modal damping ratios given for {n} modes and no xi_rest")
+    return np.concatenate([xs, np.full(n - len(xs), xi_rest)])
 
 
 def modal_damping(

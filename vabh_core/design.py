@@ -122,7 +122,7 @@ def to_json(d: Design) -> dict:
             "delay_margin_s": _num(d.margins.delay_margin_s),
             "gain_margin_hz": _num(d.margins.gain_margin_hz),
             "phase_margin_hz": _num(d.margins.phase_margin_hz),
-            "wedge_mass_kg": d.controller.continuous.cb.mass,
+            "wedge_mass_kg": _wedge_mass_kg(d),
         },
         "attenuation": [asdict(a) for a in d.attenuation],
     }
@@ -169,7 +169,7 @@ def summary(d: Design) -> str:
         f"  controller   N_CB = {c.controller.n_cb}, order {d.controller.order} "
         f"({d.controller.n_sections} sections), f_LP = {c.controller.f_lp_hz:g} Hz, "
         f"static gain {d.controller.dc_gain():.6g} kg (wedge mass "
-        f"{d.controller.continuous.cb.mass:.6g} kg)",
+        f"{_wedge_mass_kg(d):.6g} kg)",
         f"  loop         fs = {c.sample_rate_hz:g} Hz, delay {d.delay_samples} samples "
         f"({c.loop_delay_s * 1e6:.0f} µs), stable (max |z| = {d.max_pole_magnitude:.8f})",
         f"  margins      gain {fmt(m.gain_margin_db, 'dB')}, phase {fmt(m.phase_margin_deg, 'deg')}"
@@ -180,3 +180,9 @@ def summary(d: Design) -> str:
     lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
               for x in d.attenuation]
     return "\n".join(lines)
+
+
+def _wedge_mass_kg(d: Design) -> float:
+    c = d.controller.continuous
+    assert c is not None  # a synthesized controller keeps its continuous model
+    return float(c.cb.mass)

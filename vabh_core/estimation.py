@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.signal as sig
 
@@ -9,7 +11,7 @@ Array = np.ndarray
 
 
 def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array,
-                  with_error: bool = False):
+                  with_error: bool = False) -> tuple[Any, ...]:
     """Per-line ratio of the DFTs averaged over the whole periods of the record.
 
     Exact for a linear system in periodic steady state (no window, no leakage).

@@ -70,6 +70,7 @@ class Excitation:
         if p.kind == "off":
             return np.zeros(n)
         if p.kind == "multisine":
+            assert self._period is not None
             return self._period[i % len(self._period)]
         t = i / fs
         if p.kind == "sine":

@@ -128,13 +128,13 @@ def c_sources(q: DiscreteVabh, parameters: dict, *, float32: bool = False,
     return header, source
 
 
-def reference_step(q: DiscreteVabh, x: np.ndarray, *, dtype=np.float64) -> np.ndarray:
+def reference_step(q: DiscreteVabh, x: np.ndarray, *, dtype: type = np.float64) -> np.ndarray:
     """The exported algorithm in numpy at ``dtype`` (float32 mirrors the float C build)."""
     t = np.dtype(dtype).type
-    b1, b2, a1, a2 = (np.asarray(v, dtype) for v in (q.b1, q.b2, q.a1, q.a2))
+    b1, b2, a1, a2 = (np.asarray(v, dtype=t) for v in (q.b1, q.b2, q.a1, q.a2))
     d = t(q.d)
-    s1 = np.zeros_like(b1)
-    s2 = np.zeros_like(b1)
+    s1: np.ndarray = np.zeros(len(b1), dtype)
+    s2: np.ndarray = np.zeros(len(b1), dtype)
     y = np.empty(len(x))
     for i, xi in enumerate(np.asarray(x, dtype)):
         yk = s1.copy()

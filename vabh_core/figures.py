@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -14,7 +15,7 @@ from .design import Design  # noqa: E402
 from .loop import closed_loop_response, loop_response  # noqa: E402
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -26,6 +27,7 @@ def design_figures(d: Design, out: Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     f = np.geomspace(0.5, d.cfg.sample_rate_hz / 2 * 0.999, 4000)
     q, c = d.controller, d.controller.continuous
+    assert c is not None  # a design keeps its continuous model
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
     a1.loglog(f, np.abs(c.freqresp(f)), label="continuous Q h_LP")
     a1.loglog(f, np.abs(q.freqresp(f)), "--", label=f"discrete, {q.sample_rate_hz:g} Hz")

@@ -17,9 +17,13 @@ sparse and modal forms of :mod:`vabh_core.structures` and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
+
+if TYPE_CHECKING:
+    from .params import AbhParams, Config
 
 Array = np.ndarray
 
@@ -119,7 +123,8 @@ def close_loop(plant: StateSpace, wedge: StateSpace, b_dofs: Array, n_dofs: int)
     return StateSpace(A, Bm, Cm, Dm)
 
 
-def equivalence_error(cfg, abh, *, vabh: bool = False, f_hz: Array | None = None) -> float:
+def equivalence_error(cfg: Config, abh: AbhParams, *, vabh: bool = False,
+                      f_hz: Array | None = None) -> float:
     """Plant closed with the literal wedge feedback vs the assembled beam + wedge.
 
     Builds the paper's E^b.. and E^tb.. densely from the same parts (and the
@@ -146,7 +151,7 @@ def equivalence_error(cfg, abh, *, vabh: bool = False, f_hz: Array | None = None
     b = np.searchsorted(fb, 3 * cfg.beam.n_elements + kinds)
     cl = close_loop(P, Q, b, len(fb))
     tip = int(b[0] if vabh else b[1])
-    H = cl.freqresp(f_hz, rows=[tip], cols=[tip])[:, 0, 0]
+    H = cl.freqresp(f_hz, rows=np.array([tip]), cols=np.array([tip]))[:, 0, 0]
     m = structures.beam_with_abh(cfg, abh, layer=True, vabh=vabh)
-    X = indicators.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f_hz)[:, 0]
+    X = indicators.frf_direct(m, m.dofs["tip"], np.array([m.dofs["tip"]]), f_hz)[:, 0]
     return float(np.max(np.abs(H - X)) / np.max(np.abs(X)))

@@ -20,6 +20,7 @@ wedge asks of the structure; the *control force* applied to the structure
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,7 +126,7 @@ def loop_response(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, f_hz: Ar
     return zd * plant.freqresp(f_hz) * ctrl.freqresp(f_hz)
 
 
-def _roots(fun, grid: Array) -> Array:
+def _roots(fun: Callable[[Array], Array], grid: Array) -> Array:
     vals = fun(grid)
     idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
     scalar = lambda x: float(fun(np.array([x]))[0])  # noqa: E731

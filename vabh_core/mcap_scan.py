@@ -3,7 +3,7 @@
 A recorder killed mid-run leaves an MCAP file without its summary and footer
 and a bag folder without ``metadata.yaml``, which indexed readers (rosbags
 included) refuse. This reader walks the records from the start (descending
-into uncompressed chunks, as rosbags writes them) and yields every message
+into chunks, uncompressed or zstd, as rosbags writes them) and yields every message
 that is whole, stopping silently at the first truncated record. The MCAP
 record layout is the published MCAP specification; no library reads a
 truncated file, which is why it is written here.
@@ -12,8 +12,9 @@ truncated file, which is why it is written here.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -41,21 +42,35 @@ def _records(buf: memoryview) -> Iterator[tuple[int, memoryview]]:
         pos += 9 + length
 
 
-def _chunk(rec: memoryview, handle, path: str) -> bool:
+def _chunk(rec: memoryview, handle: Callable[[int, memoryview], None], path: str) -> bool:
     """Handle the records of a chunk (possibly cut short); False if it was cut."""
     try:
         compression, pos = _string(rec, 8 + 8 + 8 + 4)
-        if compression:
+        if compression not in ("", "zstd"):
             raise ValueError(f"{path}: compressed chunks ({compression}) are not supported")
         (n,) = struct.unpack_from("<Q", rec, pos)
     except struct.error:
         return False
+    whole = pos + 8 + n <= len(rec)
+    body = rec[pos + 8: pos + 8 + n]
+    if compression:  # a compressed chunk is readable only whole
+        if not whole:
+            return False
+        body = memoryview(_zstd().decompress(bytes(body)))
     try:
-        for op, irec in _records(rec[pos + 8: pos + 8 + n]):
+        for op, irec in _records(body):
             handle(op, irec)
     except TruncatedError:
         return False
-    return pos + 8 + n <= len(rec)
+    return whole
+
+
+def _zstd() -> Any:  # the zstd rosbags writes with (compression.zstd from 3.14 on)
+    try:
+        from compression import zstd
+    except ImportError:
+        from backports import zstd
+    return zstd
 
 
 def scan(path: str | Path) -> tuple[dict[int, tuple[str, str]], list[tuple[int, int, bytes]],

@@ -41,8 +41,8 @@ def normal_modes(
     n = M.shape[0]
     w2_max = (2 * np.pi * f_max_hz) ** 2
     if n <= DENSE_LIMIT:
-        Md = M.toarray() if sp.issparse(M) else np.asarray(M)
-        Kd = K.toarray() if sp.issparse(K) else np.asarray(K)
+        Md = sp.csc_matrix(M).toarray()
+        Kd = sp.csc_matrix(K).toarray()
         lam, Phi = sla.eigh(Kd, Md)
     else:
         lam, Phi = _sparse_modes(sp.csc_matrix(M), sp.csc_matrix(K), w2_max, n_max)
@@ -53,7 +53,8 @@ def normal_modes(
     return np.sqrt(np.clip(lam, 0.0, None)), Phi
 
 
-def _sparse_modes(M: sp.csc_matrix, K: sp.csc_matrix, w2_max: float, n_max: int | None):
+def _sparse_modes(M: sp.csc_matrix, K: sp.csc_matrix, w2_max: float,
+                  n_max: int | None) -> tuple[Array, Array]:
     n = M.shape[0]
     sigma = -((2 * np.pi * 0.1) ** 2)
     k = min(32 if n_max is None else n_max + 2, n - 2)

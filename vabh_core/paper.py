@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -49,7 +50,7 @@ def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     systems, sols, frf, modes = _systems(cfg), {}, {}, {}
     for name, m in systems.items():
         sols[name] = ind.modal_solution(m, f_basis_hz=10000.0)
-        frf[name] = np.abs(sols[name].response(m.dofs["tip"], [m.dofs["tip"]], f)[:, 0])
+        frf[name] = np.abs(sols[name].response(m.dofs["tip"], np.array([m.dofs["tip"]]), f)[:, 0])
         fr, xi = sols[name].damped(1000.0)
         modes[name] = {"frequency_hz": fr[:12].tolist(), "damping_ratio": xi[:12].tolist()}
     steps.update()
@@ -141,7 +142,7 @@ def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     return result
 
 
-def _save(fig, path: Path) -> None:
+def _save(fig: Any, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -173,9 +173,16 @@ PLANT_SPECS: dict[str, Spec] = {
 RECORDER_SPECS: dict[str, Spec] = {
     "bag_path": Spec("bags/run", "folder of the new bag (must not exist)"),
     "storage": Spec("mcap", "mcap | sqlite3"),
+    "compression": Spec("none", "none | zstd (MCAP chunks)"),
     "flush_s": Spec(0.5, "write the pending messages to disk this often (a killed recorder "
                     "loses at most this much)", "s", 0.01, 3600.0),
+    "record_clock": Spec(False, "record /clock too"),
+    "record_diagnostics": Spec(True, "record /diagnostics too"),
 }
+
+# Keys of rclpy itself that a params file may hold for any node; not part of a Config.
+USE_SIM_TIME = Spec(False, "follow /clock (simulated time)")
+QOS_OVERRIDES = "qos_overrides."
 
 NODE_SPECS: dict[str, dict[str, Spec]] = {
     SHARED: SHARED_SPECS,
@@ -283,7 +290,7 @@ class Config:
         return replace(self, controller=ctrl)
 
 
-def _group(cls, flat: dict[str, Any], prefix: str):
+def _group(cls: Any, flat: dict[str, Any], prefix: str) -> Any:
     return cls(**{f.name: flat[f"{prefix}.{f.name}"] for f in fields(cls)})
 
 
@@ -325,6 +332,11 @@ def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
         raise ParamsError(f"unknown node section {node!r} (known: {', '.join(NODE_SPECS)})")
     out = {k: s.default for k, s in specs.items()}
     for key, value in values.items():
+        if key == "use_sim_time":  # ROS's own keys: checked here, used by rclpy only
+            USE_SIM_TIME.check(f"{node}: {key}", value)
+            continue
+        if key.startswith(QOS_OVERRIDES):
+            continue
         if key not in specs:
             raise ParamsError(f"{node}: unknown parameter {key!r}")
         out[key] = specs[key].check(key, value)

@@ -29,7 +29,9 @@ def plan(cfg: Config, schedule: list[Segment]) -> tuple[list[ControllerState],
     """Configurations of the schedule: states, controllers and the result of each set."""
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     flat = {k: v for k, v in cfg.raw["vabh_controller"].items() if k in CONTROLLER_SPECS}
-    states, ctrls, events = [], [], []
+    states: list[ControllerState] = []
+    ctrls: list[DiscreteVabh | None] = []
+    events: list[dict] = []
     start = 0
     for i, seg in enumerate(schedule):
         trial = {**flat, **{k: CONTROLLER_SPECS[k].check(k, v) for k, v in seg.set.items()}}

@@ -15,6 +15,7 @@ same FRF and eigen machinery serve no ABH, full ABH and VABH.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -146,8 +147,8 @@ class Model:
 
 
 def assemble(
-    parts: list[Part], *, links: list[tuple[tuple[int, int], tuple[int, int]]] = (),
-    grounded: list[tuple[int, int]] = (),
+    parts: list[Part], *, links: Sequence[tuple[tuple[int, int], tuple[int, int]]] = (),
+    grounded: Sequence[tuple[int, int]] = (),
 ) -> tuple[Model, list[Array]]:
     """Assemble parts into a Model.
 
@@ -164,7 +165,7 @@ def assemble(
     model : Model (no named DOFs yet)
     maps : list of arrays, the global index of each part's local DOF (-1 if held).
     """
-    maps = []
+    maps: list[Array] = []
     alias = {tuple(b): tuple(a) for a, b in links}
     ground = {tuple(g) for g in grounded}
     n = 0
@@ -196,7 +197,9 @@ def assemble(
 
 
 def _v_layout(parts: list[Part], maps: list[Array]) -> tuple[Array, Array, Array]:
-    dofs, xs, reg = [], [], []
+    dofs: list[int] = []
+    xs: list[float] = []
+    reg: list[float] = []
     for pi, (part, m) in enumerate(zip(parts, maps, strict=True)):
         nodes = np.arange(len(part.frame.x_nodes))
         g = m[node_dofs(nodes, V)]
@@ -209,7 +212,8 @@ def _v_layout(parts: list[Part], maps: list[Array]) -> tuple[Array, Array, Array
     return np.array(dofs), np.array(xs), np.array(reg)
 
 
-def _finish(parts, maps, model: Model, dofs: dict[str, int]) -> Model:
+def _finish(parts: list[Part], maps: list[Array], model: Model,
+            dofs: dict[str, int]) -> Model:
     v, x, r = _v_layout(parts, maps)
     return Model(model.M, model.K, model.U, model.d, dofs, v, x, r)
 

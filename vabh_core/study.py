@@ -51,7 +51,7 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     return result
 
 
-def _figure(out: Path, param: str, f, P, curves) -> None:
+def _figure(out: Path, param: str, f: np.ndarray, P: np.ndarray, curves: list) -> None:
     from .figures import plt
 
     Path(out).mkdir(parents=True, exist_ok=True)

@@ -2,22 +2,48 @@
 
 Raw (serialized) subscriptions: the CDR bytes go straight to the bag with
 ``rosbags``, nothing is deserialized on the way (a Python subscriber handles a
-few thousand messages a second). SIGINT/SIGTERM close the bag cleanly; every
-``flush_s`` the pending messages go to disk, so a recorder killed outright
+few thousand messages a second). Each message's log time is the node's clock
+when it arrived: with ``use_sim_time`` the simulated time of ``/clock``, as
+``ros2 bag record --use-sim-time`` does, so the bag's duration is the simulated
+duration and tools plot the run on its own time axis. ``/clock`` and
+``/diagnostics`` are recorded too when asked (``record_clock``,
+``record_diagnostics``). SIGINT/SIGTERM close the bag cleanly; every ``flush_s``
+(steady time) the pending messages go to disk, so a recorder killed outright
 leaves a bag that reads up to its last flushed message.
 """
 
 from __future__ import annotations
 
-import time
+from collections.abc import Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from vabh_msgs.msg import ControllerState, SignalBlock
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import ControllerState
 
 from vabh_core import params as vp
-from vabh_core.bags import CONTROLLER_STATE, SIGNAL_BLOCK, SIGNAL_TOPICS, STATE_TOPIC, BagWriter
+from vabh_core.bags import (
+    CLOCK,
+    CLOCK_TOPIC,
+    CONTROLLER_STATE,
+    DIAGNOSTICS,
+    DIAGNOSTICS_TOPIC,
+    SIGNAL_BLOCK,
+    SIGNAL_TOPICS,
+    STATE_TOPIC,
+    BagWriter,
+)
 
-from .common import BLOCK_QOS, STATE_QOS, check_overrides, declare, run_node
+from .common import (
+    CLOCK_QOS,
+    STATE_QOS,
+    STEADY,
+    QosWatch,
+    block_subscription,
+    check_overrides,
+    declare,
+    run_node,
+)
 
 OWN = vp.RECORDER_SPECS
 
@@ -28,18 +54,30 @@ class BagRecorder(Node):
         declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
-        self.writer = BagWriter(own["bag_path"], storage=own["storage"])
-        self.counts = dict.fromkeys((*SIGNAL_TOPICS, STATE_TOPIC), 0)
+        self.writer = BagWriter(own["bag_path"], storage=own["storage"],
+                                compression=own["compression"])
+        self.counts: dict[str, int] = {}
+        self.qos = QosWatch(self)
         for topic in SIGNAL_TOPICS:
-            self.create_subscription(SignalBlock, topic, self._cb(topic, SIGNAL_BLOCK), BLOCK_QOS,
-                                     raw=True)
-        self.create_subscription(ControllerState, STATE_TOPIC,
-                                 self._cb(STATE_TOPIC, CONTROLLER_STATE), STATE_QOS, raw=True)
-        self.create_timer(own["flush_s"], self.writer.flush)
+            block_subscription(self, topic, self._cb(topic, SIGNAL_BLOCK), self.qos, raw=True)
+        self._subscribe(ControllerState, STATE_TOPIC, CONTROLLER_STATE, STATE_QOS)
+        if own["record_clock"]:
+            self._subscribe(Clock, CLOCK_TOPIC, CLOCK, CLOCK_QOS)
+        if own["record_diagnostics"]:
+            self._subscribe(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS, 100)
+        self.create_timer(own["flush_s"], self.writer.flush, clock=STEADY)
 
-    def _cb(self, topic: str, msgtype: str):
+    def _subscribe(self, cls: type, topic: str, msgtype: str, qos) -> None:
+        self.create_subscription(cls, topic, self._cb(topic, msgtype), qos, raw=True,
+                                 event_callbacks=self.qos.subscription(
+                                     self.resolve_topic_name(topic)))
+
+    def _cb(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
+        self.counts[topic] = 0
+        clock = self.get_clock()
+
         def write(data: bytes) -> None:
-            self.writer.write_raw(topic, msgtype, time.time_ns(), data)
+            self.writer.write_raw(topic, msgtype, clock.now().nanoseconds, data)
             self.counts[topic] += 1
         return write
 

@@ -59,15 +59,19 @@ def netns_command(argv: list[str]) -> list[str]:
 
 
 def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
+    """The nodes' environment: ``domain_id``, else ``ROS_DOMAIN_ID`` if set, else random."""
     env = dict(os.environ)
-    env.update({NETNS_FLAG: "1", "ROS_DOMAIN_ID": str(domain_id or random.randint(1, 100)),
+    if domain_id is None:
+        domain_id = int(env.get("ROS_DOMAIN_ID") or random.randint(1, 100))
+    env.update({NETNS_FLAG: "1", "ROS_DOMAIN_ID": str(domain_id),
                 "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                 "ROS_LOG_DIR": str(out / "ros_logs"), "PYTHONUNBUFFERED": "1"})
     return env
 
 
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
-                    *, record: bool = True) -> Path:
+                    *, record: bool = True, monitors: int = 0,
+                    compression: str = "none") -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
@@ -75,7 +79,7 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     for k, v in schedule[0].set.items():
         _set_nested(ctrl, k, v)
     # every publisher of the loop waits for its peer and the recorder: no block unrecorded
-    n_subs = 2 if record else 1
+    n_subs = (2 if record else 1) + monitors
     ctrl["wait_for_subscribers"] = n_subs
     gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
     gen["wait_for_subscribers"] = n_subs
@@ -85,6 +89,11 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     plant["wait_for_subscribers"] = n_subs  # the controller and the recorder
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
+    rec["compression"] = compression
+    # simulated time everywhere but on its owner: bag log times and stamps follow /clock
+    for sec in (ctrl, gen, rec):
+        sec.setdefault("use_sim_time", True)
+    plant["use_sim_time"] = False
     path = out / "run_params.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
@@ -148,8 +157,14 @@ def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
 
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         composed: bool = False, progress: bool = True, analyze: bool = True,
-        record: bool = True) -> dict:
-    """Run the bench (inside a loopback-only namespace) and return its summary."""
+        record: bool = True, monitors: int = 0, compression: str = "none",
+        domain_id: int | None = None) -> dict:
+    """Run the bench (inside a loopback-only namespace) and return its summary.
+
+    ``monitors`` more subscribers (a user's own nodes, on the same ROS domain:
+    ``domain_id``, else ``ROS_DOMAIN_ID``, else a random one) must listen on every
+    loop topic before the loop starts, so that they receive every block.
+    """
     cfg = vp.load(params_file)
     schedule = load_schedule(schedule_file, cfg)
     out = Path(out).resolve()
@@ -160,8 +175,9 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     for seg in schedule:
         n += segment_samples(seg, cfg)
         bounds.append(n)
-    run_params = run_params_file(params_file, cfg, schedule, out, record=record)
-    env = ros_env(out)
+    run_params = run_params_file(params_file, cfg, schedule, out, record=record,
+                                 monitors=monitors, compression=compression)
+    env = ros_env(out, domain_id)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                                             "ROS_LOG_DIR")})
     from .runner import drive  # rclpy only past this point, inside the namespace

@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -13,22 +14,101 @@ import rclpy
 import rclpy.exceptions
 import rclpy.executors
 import rclpy.experimental
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_policy_name_from_kind,
+)
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from vabh_msgs.msg import SignalBlock
 
 from vabh_core import params as vp
 
-# Transient local: a node that is discovered late (the plant, the controller or the
-# recorder) still gets the blocks published before it matched, so start-up order
-# neither deadlocks the lockstep loop nor loses the first blocks of the bag.
+# QoS of the vabh topics (README, "Topics and QoS"). Publishers offer the most
+# (reliable + transient local), which serves every kind of subscription: rclpy's
+# default (reliable, volatile), qos_profile_sensor_data (best effort) and
+# transient local. Subscriptions request the least a lockstep loop needs
+# (reliable, volatile), so a publisher with rclpy's default QoS feeds them; a
+# best-effort source needs ``qos_overrides./TOPIC.subscription.reliability``.
+# No block is lost at start-up because every loop publisher holds its first
+# block until its peers have matched (``wait_for_subscribers``), and reliable
+# delivery with deep histories carries the rest.
 BLOCK_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+BLOCK_SUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST, depth=1000,
+                           durability=DurabilityPolicy.VOLATILE)
+# The configuration is a state: a late subscriber gets the last ones (latched).
 STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        depth=100)
+# Overridable per topic from a params file, the ROS way:
+#   qos_overrides./acceleration.subscription.reliability: best_effort
+OVERRIDABLE = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,
+                                                 QoSPolicyKind.RELIABILITY,
+                                                 QoSPolicyKind.DURABILITY))
+QOS_PREFIX = "qos_overrides."
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when sim time stops
+
+
+class QosWatch:
+    """Incompatible-QoS events of a node's topics: logged once per topic and policy,
+    published on ``/diagnostics`` at once and kept for the node's own diagnostics."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.problems: dict[str, DiagnosticStatus] = {}
+        self.diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+    def subscription(self, topic: str) -> SubscriptionEventCallbacks:
+        return SubscriptionEventCallbacks(
+            incompatible_qos=lambda e: self._report(topic, "subscription", "publisher", e))
+
+    def publisher(self, topic: str) -> PublisherEventCallbacks:
+        return PublisherEventCallbacks(
+            incompatible_qos=lambda e: self._report(topic, "publisher", "subscription", e))
+
+    def _report(self, topic: str, side: str, other: str, event: Any) -> None:
+        policy = qos_policy_name_from_kind(event.last_policy_kind)
+        key = f"{topic} {side}"
+        known = self.problems.get(key)
+        text = (f"incompatible QoS on {topic}: a {other} does not match this node's {side} "
+                f"(policy {policy}); no message flows between them")
+        if known is None or known.message != text:
+            self.node.get_logger().warn(text + f" (override with qos_overrides.{topic}."
+                                        f"{side}.{policy.lower()})")
+        st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {key}", hardware_id="vabh",
+                              level=DiagnosticStatus.WARN, message=text)
+        st.values = [KeyValue(key="topic", value=topic), KeyValue(key="policy", value=policy),
+                     KeyValue(key="count", value=str(event.total_count))]
+        self.problems[key] = st
+        self.publish()
+
+    def publish(self, extra: list[DiagnosticStatus] | None = None) -> None:
+        arr = DiagnosticArray(status=[*(extra or []), *self.problems.values()])
+        if not arr.status:
+            return
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        self.diag.publish(arr)
+
+
+def block_subscription(node: Node, topic: str, callback: Any, watch: QosWatch, *,
+                       raw: bool = False) -> Any:
+    """A SignalBlock subscription with vabh's QoS, overridable and watched."""
+    return node.create_subscription(SignalBlock, topic, callback, BLOCK_SUB_QOS, raw=raw,
+                                    qos_overriding_options=OVERRIDABLE,
+                                    event_callbacks=watch.subscription(node.resolve_topic_name(
+                                        topic)))
 
 
 class StartupError(Exception):
@@ -46,9 +126,9 @@ def descriptor(name: str, spec: vp.Spec) -> ParameterDescriptor:
         hi = int(spec.hi) if spec.hi is not None else 2**63 - 1
         d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=0)]
     else:
-        lo = float(spec.lo) if spec.lo is not None else -float("inf")
-        hi = float(spec.hi) if spec.hi is not None else float("inf")
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+        f_lo = float(spec.lo) if spec.lo is not None else -float("inf")
+        f_hi = float(spec.hi) if spec.hi is not None else float("inf")
+        d.floating_point_range = [FloatingPointRange(from_value=f_lo, to_value=f_hi, step=0.0)]
     return d
 
 
@@ -76,9 +156,17 @@ def declare(node: Node, specs: dict[str, vp.Spec]) -> dict[str, Any]:
 
 def check_overrides(node: Node, known: set[str]) -> None:
     """Refuse parameter overrides (params file, -p) that no spec declares."""
-    unknown = sorted(set(node._parameter_overrides) - known - {"use_sim_time"})
+    unknown = sorted(k for k in set(node._parameter_overrides) - known - {"use_sim_time"}
+                     if not k.startswith(QOS_PREFIX))
     if unknown:
         raise StartupError(f"{node.get_name()}: unknown parameter(s) {', '.join(unknown)}")
+
+
+def io_overrides(node: Node) -> list[Parameter]:
+    """The overrides a helper node of ``node`` (its message path) must share with it:
+    the QoS overrides of the topics it holds, and ``use_sim_time``."""
+    return [p for name, p in node._parameter_overrides.items()
+            if name.startswith(QOS_PREFIX) or name == "use_sim_time"]
 
 
 def set_time(stamp, t_s: float) -> None:
@@ -104,8 +192,11 @@ class BlockPublisher:
     """Publishes SignalBlocks from one reused message (publish serializes at once):
     building a message and its header costs more than the numerics of a block."""
 
-    def __init__(self, node: Node, topic: str) -> None:
-        self.pub = node.create_publisher(SignalBlock, topic, BLOCK_QOS)
+    def __init__(self, node: Node, topic: str, watch: QosWatch) -> None:
+        self.pub = node.create_publisher(SignalBlock, topic, BLOCK_QOS,
+                                         qos_overriding_options=OVERRIDABLE,
+                                         event_callbacks=watch.publisher(
+                                             node.resolve_topic_name(topic)))
         self.msg = SignalBlock()
 
     def publish(self, first_sample: int, sample_rate: float, data: np.ndarray) -> None:
@@ -141,7 +232,7 @@ def init() -> Stopper:
     return Stopper()
 
 
-def spin(nodes: list[Node], stopper: Stopper, *, background: list[Node] = ()) -> None:
+def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()) -> None:
     """Spin ``nodes`` on one EventsExecutor in a spin_once loop (its spin() ignores
     signals, ROS_NOTES) until stopped; ``background`` nodes (configuration,
     parameter services) get a SingleThreadedExecutor in a thread of their own."""
@@ -160,7 +251,7 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: list[Node] = ()) ->
             ex.spin_once(timeout_sec=0.05)
     finally:
         stopper.stop = True
-        if thread is not None:
+        if thread is not None and bg is not None:
             thread.join(timeout=5.0)
             bg.shutdown()
         ex.shutdown()

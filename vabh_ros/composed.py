@@ -41,8 +41,9 @@ def main() -> int:
     try:
         spin([n for n in nodes if n is not ctrl] + [ctrl.io], stopper, background=[ctrl])
     finally:
-        if record:
-            nodes[0].close()
+        for n in nodes:
+            if isinstance(n, BagRecorder):
+                n.close()
         ctrl.io.destroy_node()
         for n in nodes:
             n.destroy_node()

@@ -12,13 +12,21 @@ from __future__ import annotations
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from vabh_msgs.msg import SignalBlock
 
 from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.excitation import Excitation
 
-from .common import BLOCK_QOS, CLOCK_QOS, block, check_overrides, declare, run_node, samples_at
+from .common import (
+    CLOCK_QOS,
+    STEADY,
+    BlockPublisher,
+    QosWatch,
+    check_overrides,
+    declare,
+    run_node,
+    samples_at,
+)
 
 OWN = {k: vp.EXCITATION_NODE_SPECS[k]
        for k in ("publish_samples", "lead_samples", "wait_for_subscribers")}
@@ -40,11 +48,12 @@ class ExcitationGenerator(Node):
                                                              own["publish_samples"])
         self.plant_at = 0
         self.n_subs = own["wait_for_subscribers"]
-        self.pub = self.create_publisher(SignalBlock, "excitation", BLOCK_QOS)
+        self.qos = QosWatch(self)
+        self.pub = BlockPublisher(self, "excitation", self.qos)
         self.create_subscription(Clock, "/clock", self.on_clock, CLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         # Keep offering the first blocks until the plant shows up (discovery).
-        self.create_timer(0.05, self.fill)
+        self.create_timer(0.05, self.fill, clock=STEADY)
 
     def on_clock(self, c: Clock) -> None:
         self.plant_at = samples_at(c.clock, self.fs)
@@ -56,7 +65,7 @@ class ExcitationGenerator(Node):
         while self.source.position - self.plant_at < self.lead:
             start = self.source.position
             x = self.source.next(self.n_pub)
-            self.pub.publish(block(start, self.fs, self.gain * x))
+            self.pub.publish(start, self.fs, self.gain * x)
 
     def on_set(self, parameters) -> SetParametersResult:
         flat = dict(self.flat)

@@ -17,14 +17,14 @@ import rclpy.experimental
 from rclpy.node import Node
 from vabh_msgs.msg import SignalBlock
 
-from .common import BLOCK_QOS, block
+from .common import BLOCK_QOS, BLOCK_SUB_QOS, block
 
 
 class Pong(Node):
     def __init__(self) -> None:
         super().__init__("pong")
         self.pub = self.create_publisher(SignalBlock, "pong", BLOCK_QOS)
-        self.create_subscription(SignalBlock, "ping", self.pub.publish, BLOCK_QOS)
+        self.create_subscription(SignalBlock, "ping", self.pub.publish, BLOCK_SUB_QOS)
 
 
 class Ping(Node):
@@ -32,8 +32,9 @@ class Ping(Node):
         super().__init__("ping")
         self.n, self.k, self.data = n, 0, np.zeros(size)
         self.pub = self.create_publisher(SignalBlock, "ping", BLOCK_QOS)
-        self.create_subscription(SignalBlock, "pong", self.on_pong, BLOCK_QOS)
-        self.t0 = self.t1 = None
+        self.create_subscription(SignalBlock, "pong", self.on_pong, BLOCK_SUB_QOS)
+        self.t0 = 0.0
+        self.t1: float | None = None
 
     def start(self) -> None:
         self.t0 = time.perf_counter()
@@ -51,7 +52,7 @@ def main() -> int:
     role, n, size = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     rclpy.init()
     ex = rclpy.experimental.EventsExecutor()
-    nodes = []
+    nodes: list[Node] = []
     if role in ("pong", "both"):
         nodes.append(Pong())
     ping = Ping(n, size) if role in ("ping", "both") else None
@@ -67,6 +68,9 @@ def main() -> int:
         ping.start()
         while ping.t1 is None and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
+        if ping.t1 is None:
+            print("vabh: error: ping-pong did not finish", file=sys.stderr)
+            return 1
         print(f"{n / (ping.t1 - ping.t0):.1f}")
     else:
         import contextlib

@@ -6,7 +6,8 @@ delay is exactly one block whatever the wall clock does. Publishes
 ``acceleration`` and ``/clock`` (every ``clock_every_blocks`` blocks: each
 /clock message costs every Python subscriber a callback); ``real_time_factor`` 0 runs as fast as
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
-simulated time.
+simulated time. It owns the clock: its own ``use_sim_time`` stays false (it never
+reads ROS time), every other node may follow ``/clock``.
 """
 
 from __future__ import annotations
@@ -24,10 +25,11 @@ from vabh_core.loop import discretize_plant, plant_filter
 from vabh_core.structures import experimental_plant
 
 from .common import (
-    BLOCK_QOS,
     CLOCK_QOS,
     BlockPublisher,
+    QosWatch,
     block_data,
+    block_subscription,
     check_overrides,
     declare,
     run_node,
@@ -52,16 +54,18 @@ class PlantSimulator(Node):
         self.noise = own["sensor_noise_m_s2"]
         self.rng = np.random.default_rng(own["noise_seed"])
         self.started = False
+        self._done_reported = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
         self._exc = np.zeros(0)  # excitation samples from index _exc_start on
         self._exc_start = 0
         self._ctrl: dict[int, np.ndarray] = {}
         self._t0 = None
-        self.pub = BlockPublisher(self, "acceleration")
+        self.qos = QosWatch(self)
+        self.pub = BlockPublisher(self, "acceleration", self.qos)
         self.clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-        self.create_subscription(SignalBlock, "excitation", self.on_excitation, BLOCK_QOS)
-        self.create_subscription(SignalBlock, "control_force", self.on_control, BLOCK_QOS)
+        block_subscription(self, "excitation", self.on_excitation, self.qos)
+        block_subscription(self, "control_force", self.on_control, self.qos)
         self.add_on_set_parameters_callback(self.on_set)
         self._wait_timer = self.create_timer(0.05, self.step)  # until subscribers match
         self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
@@ -110,7 +114,10 @@ class PlantSimulator(Node):
                 return
             self.started = True
             self._wait_timer.cancel()
-        while not self.done():
+        while True:
+            if self.done():
+                self._report_done()
+                return
             start = self.k * self.B
             off = start - self._exc_start
             if off + self.B > len(self._exc):
@@ -134,6 +141,12 @@ class PlantSimulator(Node):
             c = Clock()
             set_time(c.clock, self.k * self.B / self.fs)
             self.clock.publish(c)
+
+    def _report_done(self) -> None:
+        if not self._done_reported:
+            self._done_reported = True
+            self.get_logger().info(f"reached duration_s: {self.k * self.B} samples "
+                                   f"({self.k * self.B / self.fs:g} s) simulated")
 
     def _pace(self, start: int) -> None:
         now = time.monotonic()

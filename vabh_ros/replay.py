@@ -22,7 +22,7 @@ from vabh_msgs.msg import SignalBlock
 
 from vabh_core.bags import SIGNAL_TOPICS, BagWriter, read_run
 
-from .common import BLOCK_QOS, CLOCK_QOS, block, block_data, set_time
+from .common import BLOCK_QOS, BLOCK_SUB_QOS, CLOCK_QOS, block, block_data, set_time
 
 
 def _blocks(sig, lo: int, hi: int):
@@ -50,8 +50,8 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
     answers: dict[int, np.ndarray] = {}
     if lockstep:
         node.create_subscription(SignalBlock, lockstep,
-                                 lambda m: answers.__setitem__(int(m.first_sample),
-                                                               block_data(m)), BLOCK_QOS)
+                                 lambda m: answers.__setitem__(int(m.first_sample),  # type: ignore[attr-defined]
+                                                               block_data(m)), BLOCK_SUB_QOS)
 
     def spin_until(cond) -> bool:
         end = time.monotonic() + timeout_s
@@ -83,7 +83,7 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    if out is not None and answers:
+    if out is not None and answers and lockstep:
         with BagWriter(out) as w:
             for s in sorted(answers):
                 w.write_block(lockstep, s, fs, answers[s])

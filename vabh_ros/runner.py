@@ -14,6 +14,7 @@ from tqdm import tqdm
 from vabh_msgs.msg import ControllerState
 
 from vabh_core import params as vp
+from vabh_core.schedule import segment_samples
 
 from .common import CLOCK_QOS, STATE_QOS, samples_at
 
@@ -61,8 +62,6 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
           stop: dict) -> dict:
     """Run the schedule until its end or ``stop["flag"]``; return the events."""
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    from .bench import segment_samples
-
     d = _Driver(cfg)
     events: dict = {"sets": []}
     bar = tqdm(total=round(bounds[-1] / d.fs, 3), unit="sim s", disable=not progress,

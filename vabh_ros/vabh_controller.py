@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -41,13 +41,16 @@ from vabh_core.loop import BlockFilter, check_stable, controller_filter, discret
 from vabh_core.structures import experimental_plant
 
 from .common import (
-    BLOCK_QOS,
     STATE_QOS,
+    STEADY,
     BlockPublisher,
+    QosWatch,
     StartupError,
     block_data,
+    block_subscription,
     check_overrides,
     declare,
+    io_overrides,
     run_node,
     set_time,
 )
@@ -88,14 +91,19 @@ class VabhController(Node):
         self.gaps = self.duplicates = 0
         self.last_rx = time.monotonic()
         self.watchdog_tripped = False
-        self.state_pub = self.create_publisher(ControllerState, "controller_state", STATE_QOS)
-        self.diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.io = Node("vabh_controller_io", start_parameter_services=False)
-        self.pub = BlockPublisher(self.io, "control_force")
-        self.io.create_subscription(SignalBlock, "acceleration", self.on_acceleration, BLOCK_QOS)
+        self.qos = QosWatch(self)
+        self.state_pub = self.create_publisher(
+            ControllerState, "controller_state", STATE_QOS,
+            event_callbacks=self.qos.publisher(self.resolve_topic_name("controller_state")))
+        # the message path: its own node, with this node's QoS overrides and use_sim_time
+        self.io = Node("vabh_controller_io", start_parameter_services=False,
+                       parameter_overrides=io_overrides(self))
+        self.pub = BlockPublisher(self.io, "control_force", self.qos)
+        block_subscription(self.io, "acceleration", self.on_acceleration, self.qos)
         self.add_on_set_parameters_callback(self.on_set)
-        self.create_timer(1.0, self.publish_diagnostics)
-        self.create_timer(0.05, self.check_watchdog)
+        # steady clocks: diagnostics and the watchdog go on when simulated time stops
+        self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
+        self.create_timer(0.05, self.check_watchdog, clock=STEADY)
         self.publish_state()
 
     # ------------------------------------------------------------------ configuration
@@ -170,9 +178,9 @@ class VabhController(Node):
             self.get_logger().warn(f"block at {first} while expecting {self.expected}: dropped")
             return
         with self._lock:
-            swapped = self._pending is not None
-            if swapped:
-                self.active, self._pending = self._pending, None
+            pending, swapped = self._pending, self._pending is not None
+            if pending is not None:
+                self.active, self._pending = pending, None
                 self._effective = first
                 self.guard.reset_window()
         c = self.active
@@ -272,9 +280,7 @@ class VabhController(Node):
             ("delay_margin_s", c.margins[2]), ("faults", self.guard.input_faults),
             ("saturated_samples", self.guard.saturated), ("gaps", self.gaps),
             ("duplicates", self.duplicates), ("blocks", self.n_blocks))]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self.diag.publish(arr)
+        self.qos.publish([st])
 
 
 def main() -> int:

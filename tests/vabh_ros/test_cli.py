@@ -25,8 +25,21 @@ def test_param_list_get_set(small_params, tmp_path):
         assert "abh.length_m" in r.stdout.split() and "n_cb" in r.stdout.split()
         r = run_cli("param", "get", "vabh_controller", "n_cb")
         assert r.stdout.strip() == "20"
-        r = run_cli("param", "set", "vabh_controller", "f_lp_hz", "60000.0")
-        assert r.returncode == 1 and "Nyquist" in r.stdout
+        r = run_cli("param", "set", "vabh_controller", "f_lp_hz", "60000")
+        assert r.returncode == 1 and "Nyquist" in r.stdout  # converted, then refused
+        assert "60000 converted to 60000.0 (double)" in r.stdout
+        r = run_cli("param", "set", "vabh_controller", "f_lp_hz", "900")
+        assert r.returncode == 0 and "converted" in r.stdout, r.stdout + r.stderr
+        assert run_cli("param", "get", "vabh_controller", "f_lp_hz").stdout.strip() == "900.0"
+        r = run_cli("param", "set", "vabh_controller", "n_cb", "2.5")
+        assert r.returncode == 1 and "converted" not in r.stdout  # not exact: the node refuses
+        r = run_cli("param", "set", "vabh_controller", "f_lp_hz_typo", "900")
+        assert r.returncode == 1 and "has no parameter 'f_lp_hz_typo'" in r.stderr
+        assert "abh.length_m" in r.stderr.split() and "n_cb" in r.stderr.split()
+        r = run_cli("param", "describe", "vabh_controller", "abh.length_m")
+        assert r.returncode == 0, r.stderr
+        assert "type: double" in r.stdout and "range: 0.001 .. 100" in r.stdout
+        assert "virtual wedge length L_ABH [m]" in r.stdout
         r = run_cli("param", "set", "vabh_controller", "abh.damping_ratio", "nan")
         assert r.returncode == 1 and "nan" in r.stdout  # the descriptor range refuses NaN
         r = run_cli("param", "set", "vabh_controller", "n_cb", "10")

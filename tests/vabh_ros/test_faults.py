@@ -19,7 +19,7 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 from vabh_core import bags, params
 from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
-from vabh_ros.common import BLOCK_QOS, STATE_QOS, block
+from vabh_ros.common import BLOCK_QOS, BLOCK_SUB_QOS, STATE_QOS, block
 
 from .conftest import ROOT
 
@@ -37,7 +37,7 @@ class Probe:
         self.states: list = []
         self.node.create_subscription(SignalBlock, "control_force", lambda m: self.forces.
                                       __setitem__(int(m.first_sample), np.array(m.data)),
-                                      BLOCK_QOS)
+                                      BLOCK_SUB_QOS)
         self.node.create_subscription(ControllerState, "controller_state", self.states.append,
                                       STATE_QOS)
         self.params = AsyncParameterClient(self.node, "vabh_controller")

@@ -1,0 +1,52 @@
+"""A user's monitor node, written as a user would: rclpy defaults, no vabh code.
+
+Subscribes to every vabh topic with the default QoS (depth 10), or with
+``qos_profile_sensor_data`` (--sensor-data), prints "ready", and writes the
+first_sample of every block (and the number of other messages) it received
+once nothing has come for IDLE seconds after the first block, or on SIGINT/SIGTERM.
+
+    python monitor.py OUT.json [--sensor-data] [--idle S]
+"""
+
+import argparse
+import json
+import signal
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import ControllerState, SignalBlock
+
+ap = argparse.ArgumentParser()
+ap.add_argument("out")
+ap.add_argument("--sensor-data", action="store_true")
+ap.add_argument("--idle", type=float, default=10.0)
+args = ap.parse_args()
+
+rclpy.init()
+node = Node("user_monitor_be" if args.sensor_data else "user_monitor")
+qos = qos_profile_sensor_data if args.sensor_data else 10
+blocks = {t: [] for t in ("excitation", "acceleration", "control_force")}
+counts = {"controller_state": 0, "/clock": 0, "/diagnostics": 0}
+for t in blocks:
+    node.create_subscription(SignalBlock, t, lambda m, t=t: blocks[t].append(m.first_sample), qos)
+for t, cls in (("controller_state", ControllerState), ("/clock", Clock),
+               ("/diagnostics", DiagnosticArray)):
+    node.create_subscription(cls, t, lambda m, t=t: counts.__setitem__(t, counts[t] + 1), qos)
+stop = []
+signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+print("ready", flush=True)
+last, seen = time.monotonic() + 60.0, 0  # up to a minute for the first block
+try:
+    while not stop and time.monotonic() - last < args.idle:
+        rclpy.spin_once(node, timeout_sec=0.1)
+        n = sum(map(len, blocks.values()))
+        if n != seen:
+            seen, last = n, time.monotonic()
+except KeyboardInterrupt:
+    pass
+with open(args.out, "w") as f:
+    json.dump({"blocks": blocks, "counts": counts}, f)

@@ -1,0 +1,38 @@
+"""colcon / ament_python build of the ``vabh_ros`` package (``colcon build``).
+
+The Python packages live at the top of the repository (``vabh_core``, the
+``vabh`` command, ``vabh_ros`` itself = this folder); this file installs them
+with the node executables in ``lib/vabh_ros`` (what ``ros2 run`` executes), the
+launch file and params files in ``share/vabh_ros`` and the ament index marker.
+Development installs use the repository's ``pyproject.toml`` instead.
+"""
+
+from glob import glob
+
+from setuptools import setup
+
+PACKAGE = "vabh_ros"
+NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_recorder")
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=[PACKAGE, "vabh_core", "vabh"],
+    package_dir={PACKAGE: ".", "vabh_core": "../vabh_core", "vabh": "../vabh"},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/params", glob("../params/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="vabh developers",
+    maintainer_email="dev@vabh.invalid",
+    description="Virtual acoustic black hole: synthesis library and ROS 2 nodes",
+    license="MIT",
+    entry_points={"console_scripts": [
+        *(f"{n} = {PACKAGE}.{n}:main" for n in NODES),
+        "vabh = vabh.cli:main",
+    ]},
+)
