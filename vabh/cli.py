@@ -121,9 +121,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(s, default=str))
     else:
-        print(f"bench: {s['simulated_s']:.2f} s simulated in {s['wall_s']:.1f} s wall "
-              f"({s['real_time_factor']:.2f}x real time, "
-              f"{'composed' if s['composed'] else 'separate processes'}); bag {s['bag']}")
+        print(bench.summary_line(s))
         for e in s["events"].get("sets", []):
             verdict = "accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"])
             print(f"  set {e['set']} ({e['segment']}): {verdict}, from sample "
@@ -133,7 +131,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if "error" in s:
         print(f"vabh: error: {s['error']}", file=sys.stderr)
         return 1
-    return 0
+    return 130 if s["status"] == "interrupted" else 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

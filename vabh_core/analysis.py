@@ -102,45 +102,74 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
             coherence[state.config_id] = float(np.median(coh[band]))
         segs.append(SegmentFRF(state, start, s1, per, f, H, rel))
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
-    result: dict[str, Any] = {"bag": str(bag), "method": method, "warnings": run.warnings,
-              "median_coherence": coherence,
-              "gaps": {t: s.gaps for t, s in run.signals.items()},
-              "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "segments": []}
+    result: dict[str, Any] = {
+        "bag": str(bag), "method": method, "warnings": run.warnings,
+        "median_coherence": coherence, "gaps": {t: s.gaps for t, s in run.signals.items()},
+        "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "resonances": [],
+        "segments": [{"config": s.state.config_id, "enabled": s.state.enabled,
+                      "parameters": s.state.parameters, "start_sample": s.start,
+                      "periods": s.periods, "attenuation": [],
+                      "note": _note(s, base, fs=fs, n_settle=n_settle, method=method,
+                                    period_s=cfg.excitation.period_s)} for s in segs]}
     if base is None:
         result["warnings"].append("no baseline segment (controller off) with a whole period")
-        return result
+    else:
+        _attenuation(result, segs, base, cfg, fs, f_max_hz)
+    if out is not None:
+        _write(Path(out), result, segs)
+    return result
+
+
+def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, n_settle: int, method: str,
+          period_s: float) -> str:
+    """What the segment's entry holds, or why it holds no estimate (in words)."""
+    label = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
+    if not s.periods:
+        have_s = (s.stop - s.start) / fs
+        if method == "multisine":
+            return (f"{label}: 0 whole periods of {period_s:g} s after {n_settle / fs:g} s "
+                    f"settling ({have_s:.3g} s left): nothing to estimate")
+        return f"{label}: {have_s:.3g} s after settling, too short for H1: nothing to estimate"
+    if s is base:
+        return f"{label}: baseline, {s.periods} periods (the resonances are found here)"
+    if base is None:
+        return f"{label}: {s.periods} periods, but no baseline to compare with"
+    return f"{label}: {s.periods} periods"
+
+
+def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFRF,
+                 cfg: Config, fs: float, f_max_hz: float) -> None:
+    """Baseline resonances, then per segment the attenuation of each next to the prediction."""
+    f = base.f_hz
     peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
     bands = resonance_bands(peaks) if len(peaks) else []
+    result["resonances"] = [
+        {"mode": k + 1, "frequency_hz": float(fk),
+         "magnitude": float(np.abs(base.H[np.argmin(np.abs(f - fk))]))}
+        for k, fk in enumerate(peaks)]
     plant_d = discretize_plant(experimental_plant(cfg), fs)
-    f = base.f_hz
     P_lines = plant_d.freqresp(f)
-    for s in segs:
-        entry: dict[str, Any] = {"config": s.state.config_id, "enabled": s.state.enabled,
-                 "parameters": s.state.parameters, "start_sample": s.start,
-                 "periods": s.periods, "attenuation": []}
+    for s, entry in zip(segs, result["segments"], strict=True):
         T = P_lines
         if s.state.enabled:
             q = synthesize(cfg.with_controller(**s.state.parameters))
             T = closed_loop_response(plant_d, q, cfg.block_size, f)
         s.predicted = T
-        if s.periods and s is not base:
-            for k, (lo, hi) in enumerate(bands):
-                band = (f >= lo) & (f < hi)
-                ib = np.flatnonzero(band)
-                jb, js = ib[np.argmax(np.abs(base.H[ib]))], ib[np.argmax(np.abs(s.H[ib]))]
-                meas = 20 * np.log10(np.abs(base.H[jb]) / np.abs(s.H[js]))
-                pred = 20 * np.log10(np.abs(P_lines[band]).max() / np.abs(T[band]).max())
-                item = {"mode": k + 1, "frequency_hz": float(peaks[k]),
-                        "attenuation_db": float(meas), "predicted_db": float(pred)}
-                if base.rel_err is not None and s.rel_err is not None:
-                    # one standard error of the dB value from the period-to-period spread
-                    item["std_error_db"] = float(20 / np.log(10) * np.hypot(base.rel_err[jb],
-                                                                           s.rel_err[js]))
-                entry["attenuation"].append(item)
-        result["segments"].append(entry)
-    if out is not None:
-        _write(Path(out), result, segs)
-    return result
+        if not s.periods or s is base:
+            continue
+        for k, (lo, hi) in enumerate(bands):
+            band = (f >= lo) & (f < hi)
+            ib = np.flatnonzero(band)
+            jb, js = ib[np.argmax(np.abs(base.H[ib]))], ib[np.argmax(np.abs(s.H[ib]))]
+            meas = 20 * np.log10(np.abs(base.H[jb]) / np.abs(s.H[js]))
+            pred = 20 * np.log10(np.abs(P_lines[band]).max() / np.abs(T[band]).max())
+            item = {"mode": k + 1, "frequency_hz": float(peaks[k]),
+                    "attenuation_db": float(meas), "predicted_db": float(pred)}
+            if base.rel_err is not None and s.rel_err is not None:
+                # one standard error of the dB value from the period-to-period spread
+                item["std_error_db"] = float(20 / np.log(10) * np.hypot(base.rel_err[jb],
+                                                                       s.rel_err[js]))
+            entry["attenuation"].append(item)
 
 
 def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
@@ -166,11 +195,14 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
     rows = ["# Run analysis", "", f"bag: `{result['bag']}`", ""]
     for w in result["warnings"]:
         rows.append(f"- warning: {w}")
+    if result["resonances"]:
+        rows += ["", "## Baseline resonances", "", "| mode | f (Hz) |", "|---|---|"]
+        rows += [f"| {r['mode']} | {r['frequency_hz']:.2f} |" for r in result["resonances"]]
     for seg in result["segments"]:
+        rows += ["", f"## config {seg['config']} ({seg['periods']} periods)", "", seg["note"]]
         if not seg["attenuation"]:
             continue
-        rows += ["", f"## config {seg['config']} ({seg['periods']} periods)", "",
-                 "| mode | f (Hz) | measured (dB) | predicted (dB) |", "|---|---|---|---|"]
+        rows += ["", "| mode | f (Hz) | measured (dB) | predicted (dB) |", "|---|---|---|---|"]
         rows += [f"| {a['mode']} | {a['frequency_hz']:.2f} | {a['attenuation_db']:.2f} | "
                  f"{a['predicted_db']:.2f} |" for a in seg["attenuation"]]
         fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -188,12 +220,15 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
 
 
 def table(result: dict) -> str:
+    """Every segment: its attenuation table, or why it has none; the baseline's resonances."""
     lines = []
+    if result["resonances"]:
+        lines.append("baseline resonances (Hz): " + ", ".join(
+            f"{r['frequency_hz']:.2f}" for r in result["resonances"]))
     for seg in result["segments"]:
+        lines.append(seg["note"])
         if not seg["attenuation"]:
             continue
-        lines.append(f"config {seg['config']} ({'on' if seg['enabled'] else 'off'}), "
-                     f"{seg['periods']} periods:")
         lines.append("  mode  f (Hz)   measured (dB)  predicted (dB)")
         lines += [f"  {a['mode']:>4}  {a['frequency_hz']:7.2f}  {a['attenuation_db']:13.2f}  "
                   f"{a['predicted_db']:14.2f}" for a in seg["attenuation"]]

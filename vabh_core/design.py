@@ -17,6 +17,8 @@ from . import __version__
 from .controller import DiscreteVabh, synthesize
 from .indicators import f_cut
 from .loop import (
+    GM_NEAR_DB,
+    PM_NEAR_DEG,
     DiscretePlant,
     Margins,
     check_stable,
@@ -122,6 +124,11 @@ def to_json(d: Design) -> dict:
             "delay_margin_s": _num(d.margins.delay_margin_s),
             "gain_margin_hz": _num(d.margins.gain_margin_hz),
             "phase_margin_hz": _num(d.margins.phase_margin_hz),
+            "delay_margin_hz": _num(d.margins.delay_margin_hz),
+            "gain_crossings": [{"margin_db": g, "frequency_hz": f}
+                               for g, f in d.margins.gain_crossings],
+            "phase_crossings": [{"margin_deg": p, "frequency_hz": f}
+                                for p, f in d.margins.phase_crossings],
             "wedge_mass_kg": _wedge_mass_kg(d),
         },
         "attenuation": [asdict(a) for a in d.attenuation],
@@ -158,7 +165,6 @@ def controller_file(d: Design) -> dict:
 def summary(d: Design) -> str:
     """Human-readable design report."""
     c, m = d.cfg, d.margins
-    fmt = lambda v, u: "inf" if v is None else f"{v:.3g} {u}"  # noqa: E731
     a = c.controller.abh
     lines = [
         "VABH design",
@@ -172,14 +178,32 @@ def summary(d: Design) -> str:
         f"{_wedge_mass_kg(d):.6g} kg)",
         f"  loop         fs = {c.sample_rate_hz:g} Hz, delay {d.delay_samples} samples "
         f"({c.loop_delay_s * 1e6:.0f} µs), stable (max |z| = {d.max_pole_magnitude:.8f})",
-        f"  margins      gain {fmt(m.gain_margin_db, 'dB')}, phase {fmt(m.phase_margin_deg, 'deg')}"
-        f", delay {fmt(None if m.delay_margin_s is None else m.delay_margin_s * 1e6, 'µs')}",
+        *margin_lines(m),
         "  predicted attenuation of the plant resonances:",
         "    mode  f (Hz)   attenuation (dB)",
     ]
     lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
               for x in d.attenuation]
     return "\n".join(lines)
+
+
+def margin_lines(m: Margins) -> list[str]:
+    """The margins with the frequency of their crossing, and every near-critical crossing."""
+    at = lambda hz: "" if hz is None else f" at {hz:.4g} Hz"  # noqa: E731
+    gm = "inf (no crossing of the negative real axis inside the unit circle)" \
+        if m.gain_margin_db is None else f"{m.gain_margin_db:.3g} dB{at(m.gain_margin_hz)}"
+    pm = "inf (|L| never 1)" if m.phase_margin_deg is None \
+        else f"{m.phase_margin_deg:.3g} deg{at(m.phase_margin_hz)}"
+    dm = "inf" if m.delay_margin_s is None \
+        else f"{m.delay_margin_s * 1e6:.3g} µs{at(m.delay_margin_hz)}"
+    lines = [f"  margins      gain {gm}, phase {pm}, delay {dm}"]
+    if len(m.gain_crossings) > 1:
+        lines.append(f"    gain crossings within {GM_NEAR_DB:g} dB: " + ", ".join(
+            f"{g:.3g} dB at {f:.4g} Hz" for g, f in m.gain_crossings))
+    if len(m.phase_crossings) > 1:
+        lines.append(f"    phase crossings within {PM_NEAR_DEG:g} deg: " + ", ".join(
+            f"{p:.3g} deg at {f:.4g} Hz" for p, f in m.phase_crossings))
+    return lines
 
 
 def _wedge_mass_kg(d: Design) -> float:

@@ -56,9 +56,23 @@ def design_figures(d: Design, out: Path) -> list[Path]:
     ax.plot(L.real, L.imag, lw=0.8)
     ax.plot(L.real, -L.imag, lw=0.5, color="0.6")
     ax.plot([-1], [0], "r+", ms=12)
+    t = np.linspace(0, 2 * np.pi, 361)
+    ax.plot(np.cos(t), np.sin(t), ":", lw=0.6, color="0.5")
+    m = d.margins  # every near-critical crossing, labelled with its frequency
+    for g, fc in m.gain_crossings:
+        Lc = loop_response(d.plant_d, q, d.delay_samples, np.array([fc]))[0]
+        ax.plot(Lc.real, Lc.imag, "o", ms=4, color="C3")
+        ax.annotate(f"GM {g:.2f} dB\n{fc:.4g} Hz", (Lc.real, Lc.imag), fontsize=7,
+                    xytext=(4, -14), textcoords="offset points")
+    for i, (p, fc) in enumerate(m.phase_crossings):
+        Lc = loop_response(d.plant_d, q, d.delay_samples, np.array([fc]))[0]
+        ax.plot(Lc.real, Lc.imag, "s", ms=4, color="C2")
+        ax.annotate(f"PM {p:.1f}° at {fc:.4g} Hz", (Lc.real, Lc.imag), fontsize=7,
+                    xytext=(-110, 8 + 14 * i), textcoords="offset points",
+                    arrowprops={"arrowstyle": "-", "lw": 0.5})
     ax.set_xlim(-3, 3)
     ax.set_ylim(-3, 3)
     ax.set_aspect("equal")
-    ax.set_title("Nyquist of z^-d P Q")
+    ax.set_title("Nyquist of z^-d P Q (margins with their crossover frequencies)", fontsize=9)
     paths.append(_save(fig, out / "nyquist.png"))
     return paths

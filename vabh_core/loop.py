@@ -110,13 +110,24 @@ def max_pole_magnitude(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> 
 # ----------------------------------------------------------------------------- margins
 @dataclass(frozen=True)
 class Margins:
-    """Loop margins; ``None`` where a margin is infinite (no crossing)."""
+    """Loop margins; ``None`` where a margin is infinite (no crossing).
+
+    ``gain_crossings`` and ``phase_crossings`` list (margin, frequency) of every
+    crossing whose margin is within ``GM_NEAR_DB`` / ``PM_NEAR_DEG`` of the
+    smallest, smallest first: a loop often has several near-critical crossings.
+    """
 
     gain_margin_db: float | None
     gain_margin_hz: float | None
     phase_margin_deg: float | None
     phase_margin_hz: float | None
     delay_margin_s: float | None
+    delay_margin_hz: float | None = None
+    gain_crossings: tuple[tuple[float, float], ...] = ()
+    phase_crossings: tuple[tuple[float, float], ...] = ()
+
+
+GM_NEAR_DB, PM_NEAR_DEG = 3.0, 20.0
 
 
 def loop_response(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, f_hz: Array) -> Array:
@@ -146,24 +157,31 @@ def margins(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, *, f_min_hz: f
     fs = plant.sample_rate_hz
     grid = np.geomspace(f_min_hz, fs / 2 * (1 - 1e-9), n_grid)
     L = lambda f: loop_response(plant, ctrl, delay, f)  # noqa: E731
-    gm = gm_f = pm = pm_f = dm = None
+    gm = gm_f = pm = pm_f = dm = dm_f = None
+    gains: tuple[tuple[float, float], ...] = ()
+    phases: tuple[tuple[float, float], ...] = ()
     fp = _roots(lambda f: L(f).imag, grid)
     if len(fp):
         Lp = L(fp)
         neg = (Lp.real < 0) & (np.abs(Lp) < 1)
         if neg.any():
-            g = -20 * np.log10(np.abs(Lp[neg]))
-            i = int(np.argmin(g))
-            gm, gm_f = float(g[i]), float(fp[neg][i])
+            g, fg_neg = -20 * np.log10(np.abs(Lp[neg])), fp[neg]
+            order = np.argsort(g)
+            gm, gm_f = float(g[order[0]]), float(fg_neg[order[0]])
+            gains = tuple((float(g[i]), float(fg_neg[i])) for i in order
+                          if g[i] <= gm + GM_NEAR_DB)
     fg = _roots(lambda f: np.abs(L(f)) - 1.0, grid)
     if len(fg):
         ph = np.degrees(np.angle(L(fg)))
         p = (ph + 180.0 + 180.0) % 360.0 - 180.0  # in (-180, 180]
-        i = int(np.argmin(np.abs(p)))
-        pm, pm_f = float(p[i]), float(fg[i])
-        lag = np.radians((ph + 180.0) % 360.0)
-        dm = float(np.min(lag / (2 * np.pi * fg)))
-    return Margins(gm, gm_f, pm, pm_f, dm)
+        order = np.argsort(np.abs(p))
+        pm, pm_f = float(p[order[0]]), float(fg[order[0]])
+        phases = tuple((float(p[i]), float(fg[i])) for i in order
+                       if abs(p[i]) <= abs(pm) + PM_NEAR_DEG)
+        lag = np.radians((ph + 180.0) % 360.0) / (2 * np.pi * fg)
+        j = int(np.argmin(lag))
+        dm, dm_f = float(lag[j]), float(fg[j])
+    return Margins(gm, gm_f, pm, pm_f, dm, dm_f, gains, phases)
 
 
 def check_stable(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> float:

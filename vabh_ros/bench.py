@@ -155,6 +155,48 @@ def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
     return codes
 
 
+def reached_samples(bag: Path | None, events: dict) -> tuple[int, str]:
+    """Samples the loop really computed: the acceleration in the bag (read up to its
+    last whole message), else the last /clock the bench saw."""
+    if bag is not None and bag.exists():
+        from vabh_core.bags import BagError, read_run
+
+        try:
+            acc = read_run(bag, require=("acceleration",)).signals["acceleration"]
+            return acc.first_sample + len(acc.data), "bag"
+        except (BagError, KeyError):
+            pass
+    return int(events.get("end_sample", 0)), "clock"
+
+
+def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> str | None:
+    """Why a run did not reach its end, in words (None when it did)."""
+    at = f"at {reached_s:.3f} s simulated"
+    died = events.get("died")
+    if isinstance(died, dict):
+        return "; ".join(f"node {k} exited with code {v} {at}" for k, v in died.items())
+    if died:
+        return f"{died} ({at})"
+    if "stalled_at_sample" in events:
+        return f"the loop stalled {at}: no /clock for {events.get('stall_s', 60):g} s"
+    if failed:
+        return "; ".join(f"node {k} exited with code {v}" for k, v in failed.items())
+    return None
+
+
+def summary_line(s: dict) -> str:
+    """One line: what ran (and what was planned when it differs), how fast, where."""
+    mode = "composed" if s["composed"] else "separate processes"
+    line = (f"bench: {s['simulated_s']:.2f} s simulated in {s['wall_s']:.1f} s wall "
+            f"({s['real_time_factor']:.2f}x real time, {mode}); bag {s['bag']}")
+    if s["status"] != "completed":
+        line = (f"bench {s['status']}: {s['simulated_s']:.2f} of {s['planned']['simulated_s']:.2f}"
+                f" s simulated ({s['samples']} of {s['planned']['samples']} samples) in "
+                f"{s['wall_s']:.1f} s wall ({s['real_time_factor']:.2f}x real time of what ran, "
+                f"{mode}); bag {s['bag']}\n  reason: {s['reason']}")
+    return line
+
+
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         composed: bool = False, progress: bool = True, analyze: bool = True,
         record: bool = True, monitors: int = 0, compression: str = "none",
@@ -192,17 +234,26 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         codes = stop_nodes(procs)
         signal.signal(signal.SIGINT, prev)
     wall = time.monotonic() - t0
-    summary = {"bag": str(out / "bag"), "samples": n, "simulated_s": n / cfg.sample_rate_hz,
-               "wall_s": wall, "real_time_factor": n / cfg.sample_rate_hz / wall,
+    fs = cfg.sample_rate_hz
+    reached, source = reached_samples(out / "bag" if record else None, events)
+    summary = {"bag": str(out / "bag"), "status": "completed",
+               # what ran: from the bag when there is one, else the last /clock seen
+               "samples": reached, "simulated_s": reached / fs, "wall_s": wall,
+               "real_time_factor": reached / fs / wall, "reached_from": source,
+               "planned": {"samples": n, "simulated_s": n / fs},
                "events": events, "exit_codes": codes, "composed": composed,
                "recorded": record}
     if events.get("loop_wall_s"):
         summary["blocks_per_s"] = events["loop_samples"] / cfg.block_size / events["loop_wall_s"]
-        summary["loop_real_time_factor"] = (events["loop_samples"] / cfg.sample_rate_hz
-                                            / events["loop_wall_s"])
+        summary["loop_real_time_factor"] = (events["loop_samples"] / fs / events["loop_wall_s"])
     failed = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
-    if failed or events.get("died"):
-        summary["error"] = f"node(s) failed: {events.get('died') or failed}"
+    reason = failure_reason(events, failed, reached / fs)
+    if reason:
+        summary["status"] = "failed"
+        summary["reason"] = summary["error"] = reason
+    elif events.get("interrupted"):
+        summary["status"] = "interrupted"
+        summary["reason"] = f"interrupted (SIGINT) at {reached / fs:.3f} s simulated"
     if analyze and record and "error" not in summary:
         from vabh_core.analysis import analyze_bag
 

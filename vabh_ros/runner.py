@@ -92,6 +92,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                     first = (last_progress, d.now)
             elif time.monotonic() - last_progress > STALL_S:
                 events["stalled_at_sample"] = d.now
+                events["stall_s"] = STALL_S
                 break
             if d.now < end:
                 continue

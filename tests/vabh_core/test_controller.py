@@ -141,3 +141,34 @@ def test_block_filter_equals_sample_by_sample(nominal):
     bf = lp.BlockFilter(A, B, C, D)
     y = np.concatenate([bf.step(x[i:i + 37]) for i in range(0, 1000, 37)])
     assert np.max(np.abs(y - y_ref[:, 0])) < 1e-10 * np.max(np.abs(y_ref))
+
+
+def test_margins_carry_their_crossings(cfg, nominal):
+    """Every listed crossing is one: Im L = 0, Re L < 0 with |L| = 10^(-GM/20) for
+    the gain ones, |L| = 1 for the phase ones; the smallest comes first, the others
+    are within the stated band; the design report prints them with their frequencies."""
+    from vabh_core.design import summary, to_json
+
+    m, d = nominal.margins, nominal
+    L = lambda f: lp.loop_response(d.plant_d, d.controller, d.delay_samples, np.array([f]))[0]  # noqa: E731
+    assert m.gain_crossings[0] == (m.gain_margin_db, m.gain_margin_hz)
+    for g, f in m.gain_crossings:
+        v = L(f)
+        assert abs(v.imag) < 1e-9 * abs(v) and v.real < 0
+        assert abs(-20 * np.log10(abs(v)) - g) < 1e-9
+        assert m.gain_margin_db <= g <= m.gain_margin_db + lp.GM_NEAR_DB
+    assert m.phase_crossings[0] == (m.phase_margin_deg, m.phase_margin_hz)
+    for p, f in m.phase_crossings:
+        v = L(f)
+        assert abs(abs(v) - 1) < 1e-9
+        assert abs(((np.degrees(np.angle(v)) + 360) % 360 - 180) - p) < 1e-6
+        assert abs(p) <= abs(m.phase_margin_deg) + lp.PM_NEAR_DEG
+    # the delay margin's crossover: that much more delay puts L on -1
+    f = m.delay_margin_hz
+    v = L(f) * np.exp(-2j * np.pi * f * m.delay_margin_s)
+    assert abs(v + 1) < 1e-6
+    text = summary(d)
+    assert f"gain {m.gain_margin_db:.3g} dB at {m.gain_margin_hz:.4g} Hz" in text
+    assert f"phase {m.phase_margin_deg:.3g} deg at {m.phase_margin_hz:.4g} Hz" in text
+    j = to_json(d)["controller"]
+    assert len(j["phase_crossings"]) == len(m.phase_crossings)

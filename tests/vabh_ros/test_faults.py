@@ -195,6 +195,18 @@ def test_node_death_stops_the_bench_and_keeps_the_bag(tmp_path, small_params):
     assert s["exit_codes"]["vabh_controller"] == -9
     run = bags.read_run(s["bag"])
     assert len(run.signals["acceleration"].data) > 0 and not run.warnings
+    _check_reported_against_bag(s, run, small_params, "failed")
+    assert "node vabh_controller exited with code -9" in s["reason"]
+
+
+def _check_reported_against_bag(s, run, params_file, status):
+    """The figures of a run cut short are those of the bag, not of the plan."""
+    fs = params.load(params_file).sample_rate_hz
+    n = len(run.signals["acceleration"].data)
+    assert s["status"] == status and s["samples"] == n and s["reached_from"] == "bag"
+    assert s["simulated_s"] == n / fs and s["planned"]["samples"] > n
+    assert abs(s["real_time_factor"] - s["simulated_s"] / s["wall_s"]) < 1e-12
+    assert f"at {s['simulated_s']:.3f} s simulated" in s["reason"]
 
 
 def test_sigint_stops_cleanly_with_a_closed_bag(tmp_path, small_params):
@@ -202,10 +214,11 @@ def test_sigint_stops_cleanly_with_a_closed_bag(tmp_path, small_params):
     p.send_signal(signal.SIGINT)
     stdout, _ = p.communicate(timeout=60)
     s = json.loads(stdout)
-    assert s["events"].get("interrupted")
+    assert s["events"].get("interrupted") and p.returncode == 130
     assert (out / "bag" / "metadata.yaml").exists()
     run = bags.read_run(out / "bag")
     assert not run.warnings and len(run.signals["acceleration"].data) > 0
+    _check_reported_against_bag(s, run, small_params, "interrupted")
 
 
 def test_recorder_sigkill_leaves_a_readable_bag(tmp_path, small_params):

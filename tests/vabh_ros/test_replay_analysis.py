@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from vabh_core import bags, params
-from vabh_core.analysis import analyze_bag
+from vabh_core.analysis import analyze_bag, table
 from vabh_ros import bench
 from vabh_ros.replay import replay
 
@@ -117,3 +117,29 @@ def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_p
     for a in att:
         assert a["std_error_db"] > 0
         assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5 + 3 * a["std_error_db"], a
+
+
+def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_params, tmp_path):
+    """Cut inside the VABH segment's settling: the baseline and its resonances are still
+    reported, and the cut segment says why it has no table."""
+    cut = tmp_path / "cut"
+    shutil.copytree(long_run["bag"], cut)
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(len(data) * 0.6)])
+    cfg = params.load(small_params)
+    run = bags.read_run(cut)
+    on = run.states[1]
+    left_s = (len(run.signals["acceleration"].data) - on.effective_from_sample) / 1e5
+    assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
+    r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
+    assert len(r["resonances"]) >= 6
+    base, cut_seg = r["segments"]
+    assert base["periods"] == 4 and "baseline" in base["note"]
+    assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
+    assert cut_seg["note"].startswith(f"config {on.config_id} (on): 0 whole periods of 0.1 s "
+                                      "after 2 s settling")
+    text = table(r)
+    assert cut_seg["note"] in text and "baseline resonances (Hz)" in text
+    assert cut_seg["note"] in (tmp_path / "a" / "report.md").read_text()
