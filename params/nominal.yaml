@@ -24,7 +24,16 @@
       shaker_mass_kg: 0.150
       k_ground_n_m: 6.5e+3
       k_stinger_n_m: 4.0e+5
-      modal_damping: [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191]
+      # Identified bending modes, paper Table 2 (experimental modes 1, 2, 4, 5, 7, 9, 11;
+      # 3, 6, 8, 10 are stinger coupling and torsion, not in this bending model). The
+      # paper withholds the measured f_res: modes 1-9 are placed at this model's own
+      # bending frequencies, mode 11 at its reported 458 Hz. Each FE mode takes the xi
+      # of the identified mode nearest in frequency, within damping_match_tolerance
+      # (relative); the others take modal_damping_rest. Replace both lists with your
+      # rig's identification.
+      identified_frequencies_hz: [17.0, 30.2, 79.1, 158.9, 265.2, 372.6, 458.0]
+      identified_damping: [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191, 0.0741]
+      damping_match_tolerance: 0.1
       modal_damping_rest: 0.02
       f_max_hz: 20000.0
       force_gain_n_per_v: 160.0

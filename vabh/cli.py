@@ -1,8 +1,8 @@
 """The ``vabh`` command: design, study, bench over ROS 2, analyze, replay and export a VABH.
 
-``vabh design --params FILE [--json] [--out DIR]``
+``vabh design --params FILE [--delay-s S] [--json] [--out DIR]``
 ``vabh paper --out DIR [--json]``
-``vabh study --param NAME --values V1,V2,... [--params FILE] [--out DIR] [--json]``
+``vabh study --param NAME --values V1,V2,... [--params FILE] [--delay-s S] [--out DIR] [--json]``
 ``vabh export --params FILE --format c|json --out DIR [--float32]``
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
@@ -32,15 +32,18 @@ def _load(path: str | None) -> _params.Config:
 def cmd_design(args: argparse.Namespace) -> int:
     from vabh_core import design as vd
 
-    d = vd.design(_load(args.params))
+    cfg = _load(args.params)
+    d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s))
     if args.out:
         from vabh_core.figures import design_figures
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "controller.json").write_text(json.dumps(vd.controller_file(d), indent=2))
-        design_figures(d, out)
-        (out / "design.json").write_text(json.dumps(vd.to_json(d), indent=2))
+        sweep = vd.delay_sweep(d, vd.DELAY_SWEEP_S)
+        design_figures(d, out, delay_sweep=sweep)
+        (out / "design.json").write_text(json.dumps({**vd.to_json(d), "delay_sweep": sweep},
+                                                    indent=2))
     if args.json:
         print(json.dumps(vd.to_json(d)))
     else:
@@ -63,7 +66,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     values = [float(v) for v in args.values.split(",")] if args.values else None
     result = study.run(_load(args.params), args.param, values, Path(args.out),
-                       progress=not args.json)
+                       progress=not args.json, delay_s=args.delay_s)
     print(json.dumps(result) if args.json else study.summary(result))
     return 0
 
@@ -188,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--params", help="ROS 2 params YAML (default params/nominal.yaml)")
     d.add_argument("--json", action="store_true", help="one JSON object on stdout")
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
+    d.add_argument("--delay-s", type=float,
+                   help="loop delay of the design (default: one block of the params)")
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
     pp.add_argument("--out", required=True)
@@ -200,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--values", help="comma-separated values (default: the paper's three)")
     s.add_argument("--params")
     s.add_argument("--out", default="out/study")
+    s.add_argument("--delay-s", type=float,
+                   help="loop delay of the study (default: one block of the params)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study)
     b = sub.add_parser("bench", help="run the nodes over ROS 2 in lockstep, record, analyze")

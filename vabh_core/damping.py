@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import ParamsError
 from .modes import normal_modes
 
 Array = np.ndarray
@@ -110,3 +111,70 @@ def modal_damping(
         ratios = (1 - frac) * ratios + frac * xi_layer
     ratios = np.where(omega < 2 * np.pi * rigid_tol_hz, 0.0, ratios)
     return ModalDamping(U=M @ Phi, d=2 * ratios * omega, omega=omega, xi=ratios)
+
+
+@dataclass(frozen=True)
+class DampingMatch:
+    """Which identified mode gave each model mode its damping ratio.
+
+    ``identified[k]`` is the index of the identified mode matched to model mode
+    ``k`` (-1: none, the default ratio), ``xi`` the ratios in use.
+    """
+
+    f_model_hz: Array
+    xi: Array
+    identified: Array
+    f_identified_hz: Array
+
+    def rows(self, f_max_hz: float | None = None) -> list[dict]:
+        """(FE frequency, identified frequency, ξ used, source) per model mode."""
+        out = []
+        for k, (f, z, i) in enumerate(zip(self.f_model_hz, self.xi, self.identified,
+                                          strict=True)):
+            if f_max_hz is not None and f > f_max_hz and i < 0:
+                continue
+            out.append({"mode": k + 1, "fe_frequency_hz": float(f),
+                        "identified_frequency_hz": float(self.f_identified_hz[i]) if i >= 0
+                        else None, "damping_ratio": float(z),
+                        "source": f"identified mode at {self.f_identified_hz[i]:g} Hz" if i >= 0
+                        else "default (plant.modal_damping_rest)"})
+        return out
+
+
+def match_identified(f_model_hz: Array, f_identified_hz: Sequence[float],
+                     xi_identified: Sequence[float], *, rel_tol: float,
+                     xi_rest: float) -> DampingMatch:
+    """Give each model mode the damping of the identified mode nearest in frequency.
+
+    Every identified mode must find a model mode within ``rel_tol`` of its
+    frequency, and no two identified modes may claim the same model mode: a
+    damping ratio that lands nowhere, or twice, is a wrong identification or a
+    wrong model, and is refused. Model modes left unmatched get ``xi_rest``.
+
+    Raises
+    ------
+    ParamsError
+        Naming the identified frequency that matches no mode, or the pair that
+        match the same one.
+
+    Examples
+    --------
+    >>> m = match_identified(np.array([10.0, 31.0, 80.0]), [30.0], [0.05], rel_tol=0.1,
+    ...                      xi_rest=0.02)
+    >>> m.xi.tolist(), m.identified.tolist()
+    ([0.02, 0.05, 0.02], [-1, 0, -1])
+    """
+    f = np.asarray(f_model_hz, float)
+    xi = np.full(len(f), float(xi_rest))
+    owner = np.full(len(f), -1)
+    for i, (fi, zi) in enumerate(zip(f_identified_hz, xi_identified, strict=True)):
+        k = int(np.argmin(np.abs(f - fi))) if len(f) else -1
+        if k < 0 or abs(f[k] - fi) > rel_tol * fi:
+            near = f"nearest FE mode {f[k]:.4g} Hz" if k >= 0 else "no FE mode"
+            raise ParamsError(f"plant.identified_frequencies_hz: no FE bending mode within "
+                              f"{100 * rel_tol:g} % of the identified {fi:g} Hz ({near})")
+        if owner[k] >= 0:
+            raise ParamsError(f"plant.identified_frequencies_hz: {f_identified_hz[owner[k]]:g} "
+                              f"Hz and {fi:g} Hz both match the FE mode at {f[k]:.4g} Hz")
+        owner[k], xi[k] = i, zi
+    return DampingMatch(f, xi, owner, np.asarray(f_identified_hz, float))

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import __version__
 from .controller import DiscreteVabh, synthesize
+from .errors import ParamsError
 from .indicators import f_cut
 from .loop import (
     GM_NEAR_DB,
@@ -25,11 +26,15 @@ from .loop import (
     closed_loop_response,
     discretize_plant,
     margins,
+    max_pole_magnitude,
+    max_stable_delay,
 )
 from .params import Config
 from .structures import PlantModal, experimental_plant
 
 Array = np.ndarray
+DELAY_SWEEP_S = np.linspace(0.0, 1e-3, 41)  # the delay figure: 0 (one sample) to 1 ms
+DELAY_LIMIT = 1000  # samples: the largest-stable-delay search stops here (10 ms at 100 kHz)
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,14 @@ class Design:
     max_pole_magnitude: float
     margins: Margins
     attenuation: list[ModeAttenuation]
+    max_stable_delay_samples: int | None = None  # None: not searched
+    delay_limit_samples: int = DELAY_LIMIT
+
+    @property
+    def max_stable_delay_s(self) -> float | None:
+        """Largest loop delay at which this VABH keeps the loop stable (bisection)."""
+        k = self.max_stable_delay_samples
+        return None if k is None else k / self.cfg.sample_rate_hz
 
     @property
     def cut_on_hz(self) -> float:
@@ -82,9 +95,23 @@ def attenuation(plant_d: DiscretePlant, plant: PlantModal, ctrl: DiscreteVabh, d
     return out
 
 
+def delay_samples_of(cfg: Config, delay_s: float | None) -> int:
+    """The loop delay in samples: ``delay_s`` rounded (at least one), else one block."""
+    if delay_s is None:
+        return cfg.block_size
+    if not math.isfinite(delay_s) or delay_s < 0:
+        raise ParamsError(f"--delay-s: {delay_s!r} must be a finite delay >= 0")
+    return max(1, int(round(delay_s * cfg.sample_rate_hz)))
+
+
 def design(cfg: Config, *, plant: PlantModal | None = None,
-           plant_d: DiscretePlant | None = None) -> Design:
+           plant_d: DiscretePlant | None = None, delay_samples: int | None = None,
+           delay_search: bool = True, controller: DiscreteVabh | None = None) -> Design:
     """Synthesize and check the VABH of ``cfg`` (plant models may be passed in to reuse).
+
+    ``delay_samples``: the loop delay (default: one block, as the bench runs it).
+    ``delay_search``: also find the largest stable delay (:func:`max_stable_delay`).
+    ``controller``: the already synthesized VABH of ``cfg``, to reuse.
 
     Examples
     --------
@@ -95,12 +122,40 @@ def design(cfg: Config, *, plant: PlantModal | None = None,
     """
     plant = experimental_plant(cfg) if plant is None else plant
     plant_d = discretize_plant(plant, cfg.sample_rate_hz) if plant_d is None else plant_d
-    ctrl = synthesize(cfg)
-    delay = cfg.block_size
+    ctrl = synthesize(cfg) if controller is None else controller
+    delay = cfg.block_size if delay_samples is None else delay_samples
     r = check_stable(plant_d, ctrl, delay)
     m = margins(plant_d, ctrl, delay)
     att = attenuation(plant_d, plant, ctrl, delay)
-    return Design(cfg, plant, plant_d, ctrl, delay, r, m, att)
+    k_max = max_stable_delay(plant_d, ctrl, start=delay, limit=DELAY_LIMIT) \
+        if delay_search else None
+    return Design(cfg, plant, plant_d, ctrl, delay, r, m, att, k_max)
+
+
+def delay_sweep(d: Design, delays_s: Array, *, f_max_hz: float = 500.0,
+                n_grid: int = 4000) -> list[dict]:
+    """Attenuation per plant resonance of ``d``'s VABH at each loop delay (None: unstable).
+
+    Same bands and grids as :func:`attenuation`; ``P`` and ``Q`` on them do not
+    depend on the delay and are evaluated once.
+    """
+    fs = d.cfg.sample_rate_hz
+    fm = d.plant.frequency_hz[d.plant.frequency_hz <= f_max_hz]
+    grids = [np.geomspace(lo, hi, n_grid) for lo, hi in resonance_bands(fm)]
+    PQ = [(d.plant_d.freqresp(f), d.controller.freqresp(f)) for f in grids]
+    out = []
+    for t in delays_s:
+        k = max(1, int(round(t * fs)))
+        stable = max_pole_magnitude(d.plant_d, d.controller, k) < 1.0
+        att = None
+        if stable:
+            att = []
+            for f, (P, Q) in zip(grids, PQ, strict=True):
+                zd = np.exp(-2j * np.pi * f * k / fs)
+                T = P / (1 + zd * P * Q)
+                att.append(float(20 * np.log10(np.abs(P).max() / np.abs(T).max())))
+        out.append({"delay_s": k / fs, "stable": stable, "attenuation_db": att})
+    return out
 
 
 def _num(x: float | None) -> float | None:
@@ -117,7 +172,10 @@ def to_json(d: Design) -> dict:
                             if f <= 2000.0]},
         "controller": {
             "order": d.controller.order, "stable": True,
-            "sample_rate_hz": c.sample_rate_hz, "loop_delay_s": c.loop_delay_s,
+            "sample_rate_hz": c.sample_rate_hz,
+            "loop_delay_s": d.delay_samples / c.sample_rate_hz,
+            "max_stable_delay_s": d.max_stable_delay_s,
+            "max_stable_delay_capped": d.max_stable_delay_samples == d.delay_limit_samples,
             "max_pole_magnitude": d.max_pole_magnitude,
             "gain_margin_db": _num(d.margins.gain_margin_db),
             "phase_margin_deg": _num(d.margins.phase_margin_deg),
@@ -132,6 +190,7 @@ def to_json(d: Design) -> dict:
             "wedge_mass_kg": _wedge_mass_kg(d),
         },
         "attenuation": [asdict(a) for a in d.attenuation],
+        "plant_damping": d.plant.damping.rows(f_max_hz=500.0) if d.plant.damping else [],
     }
 
 
@@ -168,7 +227,7 @@ def summary(d: Design) -> str:
     a = c.controller.abh
     lines = [
         "VABH design",
-        f"  wedge        L_ABH = {a.length_m:g} m, m = {a.exponent:g}, x0 = {a.truncation_m:g} m, "
+        f"  wedge        L_ABH = {a.length_m:g} m, m = {a.exponent:g}, x0 = {a.x0_m:g} m, "
         f"E = {a.youngs_modulus_pa:.3g} Pa, rho = {a.density_kg_m3:g} kg/m^3, "
         f"xi = {a.damping_ratio:g}",
         f"  cut-on       f_cut = {d.cut_on_hz:.2f} Hz",
@@ -177,14 +236,33 @@ def summary(d: Design) -> str:
         f"static gain {d.controller.dc_gain():.6g} kg (wedge mass "
         f"{_wedge_mass_kg(d):.6g} kg)",
         f"  loop         fs = {c.sample_rate_hz:g} Hz, delay {d.delay_samples} samples "
-        f"({c.loop_delay_s * 1e6:.0f} µs), stable (max |z| = {d.max_pole_magnitude:.8f})",
+        f"({d.delay_samples / c.sample_rate_hz * 1e6:.0f} µs), stable "
+        f"(max |z| = {d.max_pole_magnitude:.8f}){_max_delay_text(d)}",
         *margin_lines(m),
         "  predicted attenuation of the plant resonances:",
         "    mode  f (Hz)   attenuation (dB)",
     ]
     lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
               for x in d.attenuation]
+    if d.plant.damping is not None:
+        lines += ["  plant damping (identified, matched by frequency):",
+                  "    mode  FE f (Hz)  identified f (Hz)  xi (%)  source"]
+        for r in d.plant.damping.rows(f_max_hz=500.0):
+            f_id = r["identified_frequency_hz"]
+            lines.append(f"    {r['mode']:>4}  {r['fe_frequency_hz']:9.2f}  "
+                         f"{'-' if f_id is None else format(f_id, '.1f'):>17}  "
+                         f"{100 * r['damping_ratio']:6.2f}  {r['source']}")
+        lines.append(f"    modes above 500 Hz: xi = {100 * c.plant.modal_damping_rest:g} % "
+                     "unless identified")
     return "\n".join(lines)
+
+
+def _max_delay_text(d: Design) -> str:
+    k = d.max_stable_delay_samples
+    if k is None:
+        return ""
+    more = " or more" if k == d.delay_limit_samples else ""
+    return f"; stable up to {k} samples ({k / d.cfg.sample_rate_hz * 1e6:.0f} µs{more})"
 
 
 def margin_lines(m: Margins) -> list[str]:

@@ -22,8 +22,10 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def design_figures(d: Design, out: Path) -> list[Path]:
-    """Controller Bode, plant vs closed-loop FRF and Nyquist of the loop."""
+def design_figures(d: Design, out: Path, *, delay_sweep: list[dict] | None = None
+                   ) -> list[Path]:
+    """Controller Bode, plant vs closed-loop FRF, Nyquist of the loop with its margins,
+    and (given :func:`~vabh_core.design.delay_sweep`) attenuation against loop delay."""
     out.mkdir(parents=True, exist_ok=True)
     f = np.geomspace(0.5, d.cfg.sample_rate_hz / 2 * 0.999, 4000)
     q, c = d.controller, d.controller.continuous
@@ -75,4 +77,28 @@ def design_figures(d: Design, out: Path) -> list[Path]:
     ax.set_aspect("equal")
     ax.set_title("Nyquist of z^-d P Q (margins with their crossover frequencies)", fontsize=9)
     paths.append(_save(fig, out / "nyquist.png"))
+    if delay_sweep:
+        paths.append(delay_figure(d, delay_sweep, out / "attenuation_vs_delay.png"))
     return paths
+
+
+def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
+    """Attenuation of each plant resonance against the loop delay; unstable delays shaded."""
+    t_us = np.array([s["delay_s"] for s in sweep]) * 1e6
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, a in enumerate(d.attenuation):
+        y = [s["attenuation_db"][k] if s["stable"] else np.nan for s in sweep]
+        ax.plot(t_us, y, "o-", ms=2.5, lw=0.9, label=f"mode {a.mode} ({a.frequency_hz:.0f} Hz)")
+    for s, t in zip(sweep, t_us, strict=True):
+        if not s["stable"]:
+            ax.axvspan(t - 12.5, t + 12.5, color="0.9", lw=0, zorder=0)
+    ax.axvline(d.delay_samples / d.cfg.sample_rate_hz * 1e6, ls="--", color="k", lw=0.8,
+               label="design delay")
+    if d.max_stable_delay_s is not None:
+        ax.axvline(d.max_stable_delay_s * 1e6, ls=":", color="C3", lw=1.0,
+                   label=f"largest stable {d.max_stable_delay_s * 1e6:.0f} µs")
+    ax.set_xlabel("loop delay (µs)")
+    ax.set_ylabel("predicted attenuation (dB)")
+    ax.set_title("unstable delays shaded", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    return _save(fig, path)

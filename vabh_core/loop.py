@@ -107,6 +107,48 @@ def max_pole_magnitude(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> 
     return float(np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(plant, ctrl, delay)))))
 
 
+def max_stable_delay(plant: DiscretePlant, ctrl: DiscreteVabh, *, start: int = 1,
+                     limit: int = 2000) -> int | None:
+    """Largest loop delay (samples) of the exact discrete loop before it goes unstable.
+
+    Exponential search up from ``start``, then bisection between the last stable
+    and the first unstable delay, each step an eigenvalue test of
+    :func:`closed_loop_matrix` (not a phase-margin estimate, which is first
+    order and misses crossings that move with the delay). The result ``d`` is
+    stable and ``d + 1`` is not; delays below ``d`` are assumed stable (the
+    boundary the bisection finds is the one that matters for a rig whose delay
+    grows). Returns ``None`` when the loop is unstable with one sample of
+    delay, and ``limit`` when it is still stable there (the search stops).
+
+    Examples
+    --------
+    >>> from vabh_core import params, design
+    >>> d = design.design(params.defaults())
+    >>> max_stable_delay(d.plant_d, d.controller, start=20)  # doctest: +SKIP
+    110
+    """
+    def stable(k: int) -> bool:
+        return max_pole_magnitude(plant, ctrl, k) < 1.0
+
+    if not stable(1):
+        return None
+    lo, k = 1, max(2, start)
+    while True:
+        if k >= limit:
+            if stable(limit):
+                return limit
+            hi = limit
+            break
+        if not stable(k):
+            hi = k
+            break
+        lo, k = k, 2 * k
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
+
+
 # ----------------------------------------------------------------------------- margins
 @dataclass(frozen=True)
 class Margins:

@@ -43,7 +43,7 @@ def feedback_equivalence_error(cfg: Config) -> float:
 
 def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    steps = tqdm(total=7, desc="vabh paper", disable=not progress, leave=False)
+    steps = tqdm(total=8, desc="vabh paper", disable=not progress, leave=False)
     f = np.geomspace(1.0, 1000.0, 1500)
     a = cfg.controller.abh
     fcut = ind.f_cut(cfg.beam.thickness_m, a.length_m, a.youngs_modulus_pa, a.density_kg_m3)
@@ -125,21 +125,100 @@ def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     ax.set_xlabel("frequency (Hz)")
     ax.legend()
     _save(fig, out / "fig14_open_loop.png")
+    from .design import DELAY_SWEEP_S, delay_sweep
     from .figures import design_figures
 
-    design_figures(d, out / "design")
+    design_figures(d, out / "design", delay_sweep=delay_sweep(d, DELAY_SWEEP_S))
+    # the largest stable delay is the controller's, whatever the design delay
+    d_short = replace(design(cfg, plant=d.plant, plant_d=d.plant_d, delay_samples=1,
+                             delay_search=False, controller=d.controller),
+                      max_stable_delay_samples=d.max_stable_delay_samples)
     steps.update()
-    studies = {}
+    # the paper's cases at its real-time controller's short delay and at the bench's
+    studies: dict[str, dict] = {"short": {}, "bench": {}}
     for param in study.PAPER_VALUES:
-        studies[param] = study.run(cfg, param, None, out, progress=False)
+        studies["short"][param] = study.run(cfg, param, None, out, progress=False,
+                                            delay_s=1 / cfg.sample_rate_hz)
+        studies["bench"][param] = study.run(cfg, param, None, out, progress=False)
         steps.update()
     err = feedback_equivalence_error(cfg)
     result = {"cut_on_hz": fcut, "systems": modes, "feedback_equivalence_error": err,
               "feedback_equivalence_mesh": "beam 10 + wedge 20 elements (literal dense E, F, G, H)",
-              "design": to_json(d), "studies": studies, "out": str(out)}
+              "design": to_json(d), "design_short_delay": to_json(d_short),
+              "studies": studies, "out": str(out)}
+    result["quantities"] = quantities(cfg, result)
     steps.close()
     (out / "report.md").write_text(report(result))
     return result
+
+
+# What the paper prints in its text (Sections 3-5) where it is not withheld.
+PAPER_PRINTED: dict[str, float] = {"tip_thickness_m": 0.6e-6}
+WITHHELD = "[withheld]"
+
+
+def _damping_stats(m: dict, f_max_hz: float = 1000.0) -> tuple[float, float, float]:
+    xi = np.array(m["damping_ratio"])[np.array(m["frequency_hz"]) <= f_max_hz]
+    return float(xi.min()), float(xi.max()), float(xi.mean())
+
+
+def quantities(cfg: Config, r: dict) -> list[dict]:
+    """Every quantity the paper's text states, ours beside the paper's (or [withheld]).
+
+    Each row: ``name``, ``ours`` (number or text), ``unit``, ``paper`` (the printed
+    value, or ``[withheld]``), ``difference`` (ours − paper where both are numbers).
+    """
+    rows: list[dict] = []
+
+    def add(name: str, ours: Any, unit: str = "", key: str | None = None) -> None:
+        paper: Any = PAPER_PRINTED.get(key, WITHHELD) if key else WITHHELD
+        diff = ours - paper if isinstance(paper, float) and isinstance(ours, float) else None
+        rows.append({"name": name, "ours": ours, "unit": unit, "paper": paper,
+                     "difference": diff})
+
+    a = cfg.controller.abh
+    add("tip thickness h0 (x0 / L_ABH)^m", cfg.beam.thickness_m * (a.x0_m / a.length_m)
+        ** a.exponent, "m", "tip_thickness_m")
+    lo, hi, mean = _damping_stats(r["systems"]["no ABH"])
+    add("uniform beam + layer: modal damping, modes below 1 kHz (min / max / mean)",
+        f"{100 * lo:.3f} / {100 * hi:.3f} / {100 * mean:.3f} %")
+    for name in ("full ABH", "VABH"):
+        m = r["systems"][name]
+        add(f"{name}: first mode frequency (f_cut = {r['cut_on_hz']:.2f} Hz)",
+            float(m["frequency_hz"][0]), "Hz")
+        add(f"{name}: first mode damping", float(100 * m["damping_ratio"][0]), "%")
+        rest = {"frequency_hz": m["frequency_hz"][1:], "damping_ratio": m["damping_ratio"][1:]}
+        lo, hi, mean = _damping_stats(rest)
+        add(f"{name}: higher modes below 1 kHz, damping (min / max / mean)",
+            f"{100 * lo:.2f} / {100 * hi:.2f} / {100 * mean:.2f} %")
+    for e in r["studies"]["bench"]["abh.length_m"]["values"]:
+        add(f"f_cut, L_ABH = {e['value'] * 1000:g} mm", float(e["cut_on_hz"]), "Hz")
+    for label, key in (("one sample", "design_short_delay"), ("the bench's one block",
+                                                              "design")):
+        c = r[key]["controller"]
+        add(f"nominal gain margin, loop delay {label}", c["gain_margin_db"], "dB")
+        add(f"nominal gain margin frequency, loop delay {label}", c["gain_margin_hz"], "Hz")
+        att = r[key]["attenuation"]
+        add(f"nominal attenuation per plant mode, delay {label}",
+            ", ".join(f"{x['frequency_hz']:.0f} Hz: {x['attenuation_db']:.1f}" for x in att),
+            "dB")
+        add(f"nominal greatest attenuation, delay {label}",
+            max(x["attenuation_db"] for x in att), "dB")
+    for delay in ("short", "bench"):
+        s = r["studies"][delay]
+        xi50 = next(e for e in s["abh.damping_ratio"]["values"] if e["value"] == 0.5)
+        l2 = next(e for e in s["abh.length_m"]["values"] if e["value"] == 2.0)
+        for label, e in (("xi_ABH = 50 %", xi50), ("L_ABH = 2000 mm", l2)):
+            add(f"{label}: first-mode attenuation, {delay} delay",
+                e["attenuation"][0]["attenuation_db"] if e["stable"]
+                else f"unstable ({e['reason']})", "dB")
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "—" if v is None else str(v)
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -157,17 +236,36 @@ def report(r: dict) -> str:
         pairs = ", ".join(f"{f:.1f} ({100 * z:.2f})" for f, z in
                           zip(m["frequency_hz"][:8], m["damping_ratio"][:8], strict=True))
         lines.append(f"- **{name}**: {pairs}")
+    lines += ["", "## What the paper states, ours beside it", "",
+              "Where the paper prints a number, the difference is ours − paper; "
+              "`[withheld]` marks numbers the paper's text leaves for the reader to compute. "
+              "Nothing was tuned to match.", "",
+              "| quantity | ours | unit | paper | difference |", "|---|---|---|---|---|"]
+    lines += [f"| {q['name']} | {_fmt(q['ours'])} | {q['unit']} | {_fmt(q['paper'])} | "
+              f"{_fmt(q['difference'])} |" for q in r["quantities"]]
     lines += ["", "## Nominal VABH — Sections 4-5", ""]
-    c = r["design"]["controller"]
-    lines.append(f"order {c['order']}, gain margin {c['gain_margin_db']} dB, phase margin "
-                 f"{c['phase_margin_deg']} deg, delay margin {c['delay_margin_s']} s")
-    lines += ["", "| mode | f (Hz) | attenuation (dB) |", "|---|---|---|"]
-    lines += [f"| {a['mode']} | {a['frequency_hz']:.2f} | {a['attenuation_db']:.2f} |"
-              for a in r["design"]["attenuation"]]
+    for label, key in (("one sample of delay", "design_short_delay"),
+                       ("one block of delay (the bench)", "design")):
+        c = r[key]["controller"]
+        lines.append(f"- {label}: order {c['order']}, gain margin {_fmt(c['gain_margin_db'])} dB "
+                     f"at {_fmt(c['gain_margin_hz'])} Hz, phase margin "
+                     f"{_fmt(c['phase_margin_deg'])} deg at {_fmt(c['phase_margin_hz'])} Hz, "
+                     f"delay margin {_fmt(c['delay_margin_s'])} s, largest stable delay "
+                     f"{_fmt(c['max_stable_delay_s'])} s")
+    lines += ["", "| mode | f (Hz) | attenuation, one sample (dB) | attenuation, one block (dB) |",
+              "|---|---|---|---|"]
+    lines += [f"| {a['mode']} | {a['frequency_hz']:.2f} | {b['attenuation_db']:.2f} | "
+              f"{a['attenuation_db']:.2f} |" for a, b in
+              zip(r["design"]["attenuation"], r["design_short_delay"]["attenuation"],
+                  strict=True)]
     lines += ["", "## Parametric studies", ""]
-    lines += [study.summary(s) for s in r["studies"].values()]
+    for delay, studies in r["studies"].items():
+        lines += [f"### {'one sample' if delay == 'short' else 'one block'} of loop delay", ""]
+        lines += [study.summary(s) for s in studies.values()]
+        lines.append("")
     lines += ["", "Figures: fig7_frf.png, fig8_reflection.png, fig9_damping.png, "
-              "fig10_energy_ratio.png, fig14_open_loop.png, design/, study_*.png"]
+              "fig10_energy_ratio.png, fig14_open_loop.png, design/ (with "
+              "attenuation_vs_delay.png), study_*_10us.png and study_*_200us.png"]
     return "\n".join(lines) + "\n"
 
 

@@ -94,12 +94,19 @@ SHARED_SPECS: dict[str, Spec] = {
                                  1e-6, 100.0),
     "plant.k_ground_n_m": Spec(6.5e3, "shaker suspension stiffness k_vg", "N/m", 0.0, 1e12),
     "plant.k_stinger_n_m": Spec(4e5, "stinger stiffness k_vs", "N/m", 1e-3, 1e12),
-    "plant.modal_damping": Spec(
-        [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191],
-        "identified modal damping of the plant's modes in order (paper Table 2, "
-        "experimental modes 1, 2, 4, 5, 7, 9)", "", 0.0, 1.0),
-    "plant.modal_damping_rest": Spec(0.02, "damping ratio of the plant modes beyond the list",
-                                     "", 0.0, 1.0),
+    # Identified bending modes (paper Table 2: experimental modes 1, 2, 4, 5, 7, 9, 11;
+    # the paper withholds f_res: see params/nominal.yaml for where these come from).
+    "plant.identified_frequencies_hz": Spec(
+        [17.0, 30.2, 79.1, 158.9, 265.2, 372.6, 458.0],
+        "frequencies of the identified plant modes", "Hz", 0.0, 1e6),
+    "plant.identified_damping": Spec(
+        [0.0265, 0.0179, 0.0028, 0.0041, 0.0041, 0.0191, 0.0741],
+        "identified modal damping ratios, one per identified frequency", "", 0.0, 1.0),
+    "plant.damping_match_tolerance": Spec(
+        0.1, "an FE mode takes the damping of the identified mode nearest in frequency "
+        "within this relative distance", "", 0.0, 1.0),
+    "plant.modal_damping_rest": Spec(0.02, "damping ratio of the plant modes no identified "
+                                     "mode matches", "", 0.0, 1.0),
     "plant.f_max_hz": Spec(20000.0, "highest plant mode kept in the simulator", "Hz", 10.0, 1e6),
     "plant.force_gain_n_per_v": Spec(160.0, "shaker force per command volt", "N/V", 0.0, 1e6),
     "loop.sample_rate_hz": Spec(100000.0, "sample rate of plant, controller and bags", "Hz",
@@ -111,6 +118,8 @@ CONTROLLER_SPECS: dict[str, Spec] = {
     "abh.length_m": Spec(1.0, "virtual wedge length L_ABH", "m", 1e-3, 100.0),
     "abh.exponent": Spec(2.0, "power-law exponent m of the thickness profile", "", 1.0, 10.0),
     "abh.truncation_m": Spec(0.01, "truncation x0 of the wedge tip", "m", 1e-6, 100.0),
+    "abh.truncation_fraction": Spec(0.0, "truncation as a fraction x0 / L_ABH, held when the "
+                                    "length changes (0: use abh.truncation_m)", "", 0.0, 0.999),
     "abh.youngs_modulus_pa": Spec(210e9, "wedge Young's modulus E_ABH", "Pa", 1e6, 1e15),
     "abh.density_kg_m3": Spec(7800.0, "wedge density rho_ABH", "kg/m^3", 1.0, 1e6),
     "abh.damping_ratio": Spec(0.05, "modal damping ratio xi_ABH of the virtual wedge", "",
@@ -222,6 +231,14 @@ class AbhParams:
     density_kg_m3: float
     damping_ratio: float
     n_elements: int
+    truncation_fraction: float = 0.0
+
+    @property
+    def x0_m(self) -> float:
+        """The truncation in use: ``truncation_fraction * L_ABH`` if set, else ``truncation_m``."""
+        if self.truncation_fraction > 0:
+            return self.truncation_fraction * self.length_m
+        return self.truncation_m
 
 
 @dataclass(frozen=True)
@@ -231,7 +248,9 @@ class PlantParams:
     shaker_mass_kg: float
     k_ground_n_m: float
     k_stinger_n_m: float
-    modal_damping: tuple[float, ...]
+    identified_frequencies_hz: tuple[float, ...]
+    identified_damping: tuple[float, ...]
+    damping_match_tolerance: float
     modal_damping_rest: float
     f_max_hz: float
     force_gain_n_per_v: float
@@ -307,10 +326,11 @@ def _controller_from_flat(flat: dict[str, Any]) -> ControllerParams:
 
 
 def _check_controller(c: ControllerParams) -> None:
-    if c.abh.truncation_m >= c.abh.length_m:
+    if c.abh.truncation_fraction == 0 and c.abh.truncation_m >= c.abh.length_m:
         raise ParamsError(
             f"abh.truncation_m: {c.abh.truncation_m} must be shorter than abh.length_m "
-            f"{c.abh.length_m}")
+            f"{c.abh.length_m} (or give abh.truncation_fraction = x0 / L_ABH, which holds "
+            "the tip geometry when the length changes)")
 
 
 def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -337,6 +357,10 @@ def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
             continue
         if key.startswith(QOS_OVERRIDES):
             continue
+        if key == "plant.modal_damping":
+            raise ParamsError(f"{node}: plant.modal_damping (ratios in mode order) was replaced "
+                              "by plant.identified_frequencies_hz and plant.identified_damping "
+                              "(matched by frequency)")
         if key not in specs:
             raise ParamsError(f"{node}: unknown parameter {key!r}")
         out[key] = specs[key].check(key, value)
@@ -372,8 +396,13 @@ def parse(text: str, *, source: str = "<string>") -> Config:
 def _config(sections: dict[str, dict[str, Any]]) -> Config:
     s, e = sections[SHARED], sections["excitation_generator"]
     c = {k: v for k, v in sections["vabh_controller"].items() if k in CONTROLLER_SPECS}
-    plant = _group(PlantParams, {**s, "plant.modal_damping": tuple(s["plant.modal_damping"])},
-                   "plant")
+    ident = {k: tuple(s[k]) for k in ("plant.identified_frequencies_hz",
+                                      "plant.identified_damping")}
+    plant = _group(PlantParams, {**s, **ident}, "plant")
+    if len(plant.identified_frequencies_hz) != len(plant.identified_damping):
+        raise ParamsError(
+            f"plant.identified_damping: {len(plant.identified_damping)} ratios for "
+            f"{len(plant.identified_frequencies_hz)} plant.identified_frequencies_hz")
     ctrl = _controller_from_flat(c)
     _check_controller(ctrl)
     beam = _group(BeamParams, s, "beam")

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .damping import ModalDamping, modal_damping
+from .damping import DampingMatch, ModalDamping, match_identified, modal_damping
 from .fem import DOFS_PER_NODE, PHI, FrameModel, Layer, Section, U, V, abh_thickness, frame
 from .fem import uniform_thickness as _uniform
 from .modes import normal_modes
@@ -93,7 +93,7 @@ def beam_part(
 def wedge_frame(beam: BeamParams, abh: AbhParams, layer: LayerParams | None) -> FrameModel:
     """The tapered wedge on [L, L + L_ABH - x0] (paper eq. 1), free-free."""
     L = beam.length_m
-    x = np.linspace(L, L + abh.length_m - abh.truncation_m, abh.n_elements + 1)
+    x = np.linspace(L, L + abh.length_m - abh.x0_m, abh.n_elements + 1)
     sec = Section(abh.youngs_modulus_pa, abh.density_kg_m3, beam.width_m,
                   abh_thickness(beam.thickness_m, L, abh.length_m, abh.exponent),
                   layer_of(layer) if layer is not None else None)
@@ -114,7 +114,7 @@ def wedge_part(
 
 def wedge_mass(beam: BeamParams, abh: AbhParams) -> float:
     """Analytic mass of the wedge: ∫ ρ b h(x) dx over its length (no layer)."""
-    r = abh.truncation_m / abh.length_m
+    r = abh.x0_m / abh.length_m
     return (abh.density_kg_m3 * beam.width_m * beam.thickness_m * abh.length_m
             * (1 - r ** (abh.exponent + 1)) / (abh.exponent + 1))
 
@@ -260,6 +260,7 @@ class PlantModal:
     omega: Array
     xi: Array
     b: Array
+    damping: DampingMatch | None = field(default=None, compare=False, repr=False)
 
     @property
     def frequency_hz(self) -> Array:
@@ -312,14 +313,20 @@ def experimental_model(cfg: Config) -> Model:
 def experimental_plant(cfg: Config) -> PlantModal:
     """Modal SISO plant with the identified damping (Section 4.2, Table 2).
 
-    The identified ratios are assigned to the model's modes in ascending order
-    (the FE model has no counterpart of the experimental modes 3, 6, 8 and 11:
-    coupling and torsion), modes beyond the list get ``modal_damping_rest``.
-    Modes above ``plant.f_max_hz`` are dropped.
+    Each FE mode takes the ratio of the identified mode nearest in frequency,
+    within ``plant.damping_match_tolerance`` (:func:`~vabh_core.damping.match_identified`);
+    the others get ``plant.modal_damping_rest``. The experimental modes 3, 6, 8
+    and 10 (stinger coupling, torsion) have no counterpart in this bending
+    model and no identified ratio. Modes above ``plant.f_max_hz`` are dropped.
     """
     m = experimental_model(cfg)
     omega, Phi = normal_modes(m.M, m.K, f_max_hz=cfg.plant.f_max_hz)
-    xi = np.asarray(cfg.plant.modal_damping, float)
-    n = len(omega)
-    xi = np.concatenate([xi, np.full(max(0, n - len(xi)), cfg.plant.modal_damping_rest)])[:n]
-    return PlantModal(omega, xi, Phi[m.dofs["shaker"]])
+    match = plant_damping(cfg, omega / (2 * np.pi))
+    return PlantModal(omega, match.xi, Phi[m.dofs["shaker"]], match)
+
+
+def plant_damping(cfg: Config, f_model_hz: Array) -> DampingMatch:
+    """The identified damping of ``cfg`` matched to model modes at ``f_model_hz``."""
+    p = cfg.plant
+    return match_identified(f_model_hz, p.identified_frequencies_hz, p.identified_damping,
+                            rel_tol=p.damping_match_tolerance, xi_rest=p.modal_damping_rest)

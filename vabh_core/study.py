@@ -1,5 +1,14 @@
 """Parametric studies of Section 5.2: sweep one controller parameter, predict the
-closed-loop FRF and the attenuation of each plant resonance for every value."""
+closed-loop FRF and the attenuation of each plant resonance for every value, at
+a chosen loop delay, with the largest loop delay each case stays stable at.
+
+Length rule. A wedge as short as its truncation has no tip: when the study
+sweeps ``abh.length_m`` and the params give the truncation in metres, the
+truncation is held as a fraction of the length (``abh.truncation_fraction =
+x0 / L_ABH`` of the params), which holds the tip thickness ``h0 (x0 /
+L_ABH)^m`` (0.6 µm for the paper's wedge) and the shape of the profile. The
+paper's 10 mm case is then a 10 mm wedge truncated at 0.1 mm.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +17,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .design import design
-from .errors import VabhError
-from .loop import closed_loop_response, discretize_plant
+from .controller import synthesize
+from .design import DELAY_LIMIT, delay_samples_of, design
+from .errors import UnstableLoopError, VabhError
+from .indicators import f_cut
+from .loop import closed_loop_response, discretize_plant, max_stable_delay
 from .params import Config
 from .structures import experimental_plant
 
@@ -22,36 +33,70 @@ PAPER_VALUES: dict[str, list[float]] = {
 }
 
 
+def length_rule(cfg: Config) -> tuple[Config, str | None]:
+    """``cfg`` with the truncation held as a fraction of the length (module doc)."""
+    a = cfg.controller.abh
+    if a.truncation_fraction > 0:
+        return cfg, f"x0 / L_ABH = {a.truncation_fraction:g} (abh.truncation_fraction)"
+    frac = a.truncation_m / a.length_m
+    h_tip = cfg.beam.thickness_m * frac ** a.exponent
+    return (cfg.with_controller(**{"abh.truncation_fraction": frac}),
+            f"x0 / L_ABH held at {frac:g} (tip thickness {h_tip * 1e6:.3g} µm)")
+
+
 def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *,
-        progress: bool = True) -> dict:
-    """Sweep ``param`` over ``values`` (default: the paper's three); figure in ``out``."""
+        progress: bool = True, delay_s: float | None = None) -> dict:
+    """Sweep ``param`` over ``values`` (default: the paper's three); figure in ``out``.
+
+    ``delay_s``: the loop delay of the study (default: the params' one block).
+    Every case reports ``max_stable_delay_s``, also a case refused at ``delay_s``.
+    """
     values = PAPER_VALUES.get(param) if values is None else values
     if values is None:
         raise VabhError(f"no default values for {param!r}; pass --values")
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, cfg.sample_rate_hz)
+    fs = cfg.sample_rate_hz
+    delay = delay_samples_of(cfg, delay_s)
+    base, rule = length_rule(cfg) if param == "abh.length_m" else (cfg, None)
     f = np.linspace(1.0, 500.0, 4000)
     rows, curves = [], []
     for v in tqdm(values, desc=f"study {param}", disable=not progress, leave=False):
         v = int(v) if param == "n_cb" else v
         entry: dict = {"value": v}
         try:
-            d = design(cfg.with_controller(**{param: v}), plant=plant, plant_d=plant_d)
-            entry.update(stable=True, attenuation=[a.__dict__ for a in d.attenuation],
-                         delay_margin_s=d.margins.delay_margin_s, cut_on_hz=d.cut_on_hz)
+            c = base.with_controller(**{param: v})
+            a = c.controller.abh
+            entry["cut_on_hz"] = f_cut(c.beam.thickness_m, a.length_m, a.youngs_modulus_pa,
+                                       a.density_kg_m3)
+            q = synthesize(c)
+            k_max = max_stable_delay(plant_d, q, start=delay, limit=DELAY_LIMIT)
+            entry["max_stable_delay_s"] = None if k_max is None else k_max / fs
+            entry["max_stable_delay_capped"] = k_max == DELAY_LIMIT
+            d = design(c, plant=plant, plant_d=plant_d, delay_samples=delay,
+                       delay_search=False, controller=q)
+            entry.update(stable=True, attenuation=[x.__dict__ for x in d.attenuation],
+                         delay_margin_s=d.margins.delay_margin_s,
+                         gain_margin_db=d.margins.gain_margin_db)
             curves.append((v, np.abs(closed_loop_response(plant_d, d.controller,
                                                           d.delay_samples, f))))
-        except VabhError as exc:  # unstable or impossible: reported, not fatal
+        except UnstableLoopError as exc:  # unstable at this delay: why, and up to what delay
+            entry.update(stable=False, reason=exc.reason)
+        except VabhError as exc:  # an impossible case: reported, not fatal
             entry.update(stable=False, reason=str(exc))
         rows.append(entry)
-    result = {"param": param, "values": rows}
+    result = {"param": param, "delay_s": delay / fs, "values": rows}
+    if rule:
+        result["rule"] = rule
     if out is not None:
-        _figure(out, param, f, np.abs(plant_d.freqresp(f)), curves)
-        result["figure"] = str(Path(out) / f"study_{param}.png")
+        name = f"study_{param}_{round(delay / fs * 1e6)}us"
+        _figure(out, name, param, f, np.abs(plant_d.freqresp(f)), curves)
+        result["figure"] = str(Path(out) / f"{name}.png")
     return result
 
 
-def _figure(out: Path, param: str, f: np.ndarray, P: np.ndarray, curves: list) -> None:
+def _figure(out: Path, name: str, param: str, f: np.ndarray, P: np.ndarray,
+            curves: list) -> None:
     from .figures import plt
 
     Path(out).mkdir(parents=True, exist_ok=True)
@@ -63,16 +108,26 @@ def _figure(out: Path, param: str, f: np.ndarray, P: np.ndarray, curves: list) -
     ax.set_ylabel("|a / f| (m/s² / N)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(Path(out) / f"study_{param}.png", dpi=120)
+    fig.savefig(Path(out) / f"{name}.png", dpi=120)
     plt.close(fig)
 
 
+def _us(t: float | None) -> str:
+    return "unstable at any delay" if t is None else f"{t * 1e6:.0f} µs"
+
+
 def summary(result: dict) -> str:
-    lines = [f"study of {result['param']}"]
+    lines = [f"study of {result['param']} at a loop delay of {result['delay_s'] * 1e6:.0f} µs"
+             + (f"; {result['rule']}" if result.get("rule") else "")]
     for e in result["values"]:
+        head = f"  {e['value']:>10g}:"
+        cut = f" f_cut {e['cut_on_hz']:.3g} Hz," if "cut_on_hz" in e else ""
+        up_to = (f" stable up to {_us(e['max_stable_delay_s'])}"
+                 + (" or more" if e.get("max_stable_delay_capped") else "")
+                 if "max_stable_delay_s" in e else "")
         if not e["stable"]:
-            lines.append(f"  {e['value']:>10g}: refused: {e['reason']}")
+            lines.append(f"{head}{cut} refused: {e['reason']};{up_to}")
             continue
         att = ", ".join(f"{a['attenuation_db']:.1f}" for a in e["attenuation"])
-        lines.append(f"  {e['value']:>10g}: attenuation per mode (dB) {att}")
+        lines.append(f"{head}{cut}{up_to}; attenuation per mode (dB) {att}")
     return "\n".join(lines)

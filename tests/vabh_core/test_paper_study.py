@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 
 def test_paper_json_and_figures(tmp_path):
@@ -21,9 +22,24 @@ def test_paper_json_and_figures(tmp_path):
     no = np.array(j["systems"]["no ABH"]["damping_ratio"])
     assert np.median(np.array(j["systems"]["full ABH"]["damping_ratio"])[2:]) > 2 * np.median(no)
     for png in ("fig7_frf.png", "fig8_reflection.png", "fig9_damping.png",
-                "fig10_energy_ratio.png", "fig14_open_loop.png", "study_n_cb.png"):
+                "fig10_energy_ratio.png", "fig14_open_loop.png", "study_n_cb_200us.png",
+                "study_n_cb_10us.png", "design/attenuation_vs_delay.png"):
         assert (tmp_path / png).stat().st_size > 1000
-    assert "Parametric studies" in (tmp_path / "report.md").read_text()
+    report = (tmp_path / "report.md").read_text()
+    assert "Parametric studies" in report
+    q = {row["name"]: row for row in j["quantities"]}
+    for mm in (10, 1000, 2000):  # f_cut of the paper's three lengths, eq. (5): 1 / L^2
+        assert q[f"f_cut, L_ABH = {mm} mm"]["ours"] == pytest.approx(fcut / (mm / 1000) ** 2)
+    for row in j["quantities"]:
+        assert row["name"] in report
+        if isinstance(row["paper"], float):  # printed by the paper: ours beside it, and the gap
+            assert row["difference"] == pytest.approx(row["ours"] - row["paper"], abs=1e-15)
+        else:
+            assert row["paper"] == "[withheld]"
+    # both delays: the short one lets the paper's stiff wedge run; the bench refuses it
+    stiff = {k: j["studies"][k]["abh.youngs_modulus_pa"]["values"][2] for k in ("short", "bench")}
+    assert stiff["short"]["stable"] and not stiff["bench"]["stable"]
+    assert stiff["bench"]["max_stable_delay_s"] < 2e-4  # and says up to what delay it runs
 
 
 def test_study_reports_unstable_values(tmp_path):
