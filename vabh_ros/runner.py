@@ -64,7 +64,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     d = _Driver(cfg)
     events: dict = {"sets": []}
-    bar = tqdm(total=round(bounds[-1] / d.fs, 3), unit="sim s", disable=not progress,
+    ms = d.fs / 1000  # the bar counts whole simulated milliseconds (no float residue)
+    bar = tqdm(total=int(bounds[-1] / ms), unit="sim ms", disable=not progress,
                mininterval=1.0, desc="bench", leave=False)
     try:
         ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
@@ -86,7 +87,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 events["died"] = dead
                 break
             if d.now != last_now:
-                bar.update(round(d.now / d.fs - bar.n, 3))
+                bar.update(int(d.now / ms) - bar.n)
                 last_progress, last_now = time.monotonic(), d.now
                 if first is None:
                     first = (last_progress, d.now)
@@ -116,7 +117,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                                    "landed_s": round(time.monotonic() - t_set, 3)})
             if seg + 1 == len(schedule):
                 d.set(d.plant, {"duration_s": end / d.fs})
-                bar.total = round(end / d.fs, 3)
+                bar.total = int(end / ms)
         if stop["flag"]:
             events["interrupted"] = True
         events["end_sample"] = d.now
