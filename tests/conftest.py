@@ -1,7 +1,12 @@
+import json
+import subprocess
+import sys
 import warnings
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
+import yaml
 from scipy.linalg import LinAlgWarning
 
 from vabh_core import params
@@ -25,3 +30,19 @@ def _quiet_linalg():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", LinAlgWarning)
         yield
+
+
+@pytest.fixture(scope="session")
+def optimum(tmp_path_factory):
+    """A small `vabh optimize` run from the CLI on the 0.1 s multisine setup."""
+    d = tmp_path_factory.mktemp("optimize")
+    doc = yaml.safe_load(Path("params/nominal.yaml").read_text())
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
+    pf = d / "small.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    r = subprocess.run([sys.executable, "-m", "vabh.cli", "optimize", "--params", str(pf),
+                        "--free", "gain=0.2:1.5", "--free", "abh.damping_ratio",
+                        "--budget", "48", "--workers", "2", "--out", str(d / "out"),
+                        "--json"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return d / "out", json.loads(r.stdout)

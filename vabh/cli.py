@@ -3,6 +3,7 @@
 ``vabh design --params FILE [--delay-s S] [--json] [--out DIR]``
 ``vabh paper --out DIR [--json]``
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--delay-s S] [--out DIR] [--json]``
+``vabh optimize [--params FILE] [--free NAME[=LO:HI[:log]] ...] [--objective ...] --out DIR``
 ``vabh export --params FILE --format c|json --out DIR [--float32]``
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
@@ -69,6 +70,39 @@ def cmd_study(args: argparse.Namespace) -> int:
                        progress=not args.json, delay_s=args.delay_s)
     print(json.dumps(result) if args.json else study.summary(result))
     return 0
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    import yaml
+
+    from vabh_core import optimize as op
+
+    params_file = Path(args.params) if args.params else DEFAULT_PARAMS
+    cfg = _load(str(params_file))
+    free = [op.parse_free(t) for t in (args.free or op.DEFAULT_FREE)]
+    try:
+        f1, f2 = (float(v) for v in args.band.split(":"))
+    except ValueError as exc:
+        raise VabhError(f"--band {args.band}: expected F1:F2 in Hz") from exc
+    cons = op.default_constraints(cfg, min_gain_margin_db=args.min_gain_margin_db,
+                                  min_delay_margin_s=args.min_delay_margin_s,
+                                  max_force_n=args.max_force_n)
+    problem = op.Problem(cfg, free, objective=args.objective, band_hz=(f1, f2),
+                         constraints=cons)
+    result = op.optimize(problem, budget=args.budget, seed=args.seed, workers=args.workers,
+                         progress=not args.json)
+    doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
+    j = op.write(result, Path(args.out), doc or {})
+    if args.json:
+        print(json.dumps({k: v for k, v in j.items() if k != "evaluations"}, default=str))
+    else:
+        print(op.summary(j))
+        print(f"  wrote {args.out}/optimum.yaml, optimize.json, optimize.md, frf.png, "
+              "tradeoff.png")
+    if result.optimum is None:
+        print("vabh: error: no candidate met every constraint", file=sys.stderr)
+        return 1
+    return 130 if result.interrupted else 0
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -209,6 +243,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="loop delay of the study (default: one block of the params)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_study)
+    o = sub.add_parser("optimize", help="the best VABH for the rig under stability, "
+                       "robustness and actuator constraints")
+    o.add_argument("--params")
+    o.add_argument("--free", action="append", metavar="NAME[=LO:HI[:log]]",
+                   help="a free controller parameter, repeated (default: abh.length_m, "
+                   "abh.damping_ratio, abh.youngs_modulus_pa, f_lp_hz, gain)")
+    o.add_argument("--objective", default="band", choices=("band", "mean", "worst"),
+                   help="band: RMS acceleration reduction over --band for the bench's "
+                   "multisine; mean / worst: attenuation of the resonances in the band")
+    o.add_argument("--band", default="5:500", help="F1:F2 in Hz (default 5:500)")
+    o.add_argument("--min-gain-margin-db", type=float, default=6.0)
+    o.add_argument("--min-delay-margin-s", type=float,
+                   help="default: twice the loop delay")
+    o.add_argument("--max-force-n", type=float,
+                   help="peak control force for the bench's excitation (default: the "
+                   "params' force_limit_n)")
+    o.add_argument("--budget", type=int, default=600, help="designs evaluated (about)")
+    o.add_argument("--seed", type=int, default=0)
+    o.add_argument("--workers", type=int, help="processes (default: every core)")
+    o.add_argument("--out", default="out/optimize")
+    o.add_argument("--json", action="store_true")
+    o.set_defaults(func=cmd_optimize)
     b = sub.add_parser("bench", help="run the nodes over ROS 2 in lockstep, record, analyze")
     b.add_argument("--params")
     b.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")

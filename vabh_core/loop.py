@@ -187,18 +187,34 @@ def _roots(fun: Callable[[Array], Array], grid: Array) -> Array:
                      for i in idx])
 
 
+def margin_grid(sample_rate_hz: float, n_grid: int = 20000, f_min_hz: float = 0.1) -> Array:
+    """The frequencies :func:`margins` brackets its crossings on (up to Nyquist)."""
+    return np.geomspace(f_min_hz, sample_rate_hz / 2 * (1 - 1e-9), n_grid)
+
+
 def margins(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, *, f_min_hz: float = 0.1,
-            n_grid: int = 20000) -> Margins:
+            n_grid: int = 20000, P_on_grid: Array | None = None) -> Margins:
     """Gain, phase and delay margins of the discrete loop up to Nyquist.
 
     Gain margin: smallest ``-20 log10 |L|`` where ``L`` crosses the negative
     real axis with ``|L| < 1``. Phase margin: smallest ``180° + arg L`` where
     ``|L| = 1``. Delay margin: smallest extra delay that brings a gain
     crossover onto -1, ``((arg L + 180°) mod 360°) / ω``.
+
+    ``P_on_grid``: the plant on :func:`margin_grid` (``f_min_hz``, ``n_grid``),
+    when many controllers are checked against one plant.
     """
     fs = plant.sample_rate_hz
-    grid = np.geomspace(f_min_hz, fs / 2 * (1 - 1e-9), n_grid)
-    L = lambda f: loop_response(plant, ctrl, delay, f)  # noqa: E731
+    grid = margin_grid(fs, n_grid, f_min_hz)
+    on_grid: dict[int, Array] = {}
+    if P_on_grid is not None:
+        zd = np.exp(-2j * np.pi * grid * delay / fs)
+        on_grid[len(grid)] = zd * P_on_grid * ctrl.freqresp(grid)
+
+    def L(f: Array) -> Array:
+        if f is grid and len(grid) in on_grid:
+            return on_grid[len(grid)]
+        return loop_response(plant, ctrl, delay, f)
     gm = gm_f = pm = pm_f = dm = dm_f = None
     gains: tuple[tuple[float, float], ...] = ()
     phases: tuple[tuple[float, float], ...] = ()

@@ -13,9 +13,12 @@ controller untouched. Faults follow :mod:`vabh_core.guard`: a bad input block
 gets zero force and a reset filter (latched fault, resumes on the next clean
 block); a diverging loop disables the VABH; the force is saturated at
 ``force_limit_n``; a gap in ``first_sample`` resets the filter, a duplicate or
-out-of-order block is dropped, both counted; ``watchdog_s`` without
-acceleration resets the filter and reports a fault (nothing is published
-while nothing arrives; the next output starts from zero state).
+out-of-order block is dropped, both counted; ``watchdog_s`` (steady time)
+without acceleration is reported as a fault (nothing is published while
+nothing arrives). The filter state is reset when continuity is lost, not
+when time passes: a block that continues at the expected ``first_sample``
+after a stall (a lockstep loop waiting for a link) resumes from the state it
+left, so the run stays exact; one that does not is a gap and restarts from zero.
 """
 
 from __future__ import annotations
@@ -89,7 +92,7 @@ class VabhController(Node):
         self._apply_safety(safety)
         self.expected: int | None = None  # next first_sample
         self.gaps = self.duplicates = 0
-        self.last_rx = time.monotonic()
+        self.last_rx = self._stalled_since = time.monotonic()
         self.watchdog_tripped = False
         self.qos = QosWatch(self)
         self.state_pub = self.create_publisher(
@@ -172,6 +175,7 @@ class VabhController(Node):
     def on_acceleration(self, m: SignalBlock) -> None:
         first = int(m.first_sample)
         a = block_data(m)
+        self._stalled_since = self.last_rx
         self.last_rx = time.monotonic()
         if self.expected is not None and first < self.expected:
             self.duplicates += 1  # duplicate or out of order: never merged, never answered
@@ -188,8 +192,12 @@ class VabhController(Node):
             self.gaps += 1  # continuity lost: restart the filter from zero state
             self._fault(f"gap: samples {self.expected}..{first - 1} missing", c)
         self.expected = first + len(a)
-        if self.watchdog_tripped:
+        if self.watchdog_tripped:  # the stall is over; a gap (above) has reset the filter
             self.watchdog_tripped = False
+            stalled = time.monotonic() - self._stalled_since
+            self.get_logger().info(f"acceleration back at sample {first} after {stalled:.2f} s")
+            if self.status.startswith("fault: watchdog"):
+                self.status = "ok"
         reason = self.guard.input_fault(a, first)
         if reason is not None:
             self._fault(reason, c)
@@ -237,12 +245,10 @@ class VabhController(Node):
         if (self.watchdog_s > 0 and self.n_blocks and not self.watchdog_tripped
                 and time.monotonic() - self.last_rx > self.watchdog_s):
             self.watchdog_tripped = True
-            c = self.active
-            if c.filter is not None:
-                c.filter.reset()
             reason = f"watchdog: no acceleration for {self.watchdog_s:g} s"
             self.guard.latch(reason)
-            self.status = f"fault: {reason}; output zero until it returns"
+            self.status = (f"fault: {reason}; no output until it returns (a contiguous block "
+                           "resumes the filter, a gap restarts it)")
             self.get_logger().error(self.status)
             self.publish_state()
 

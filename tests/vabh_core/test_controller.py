@@ -92,12 +92,12 @@ def test_sections_equal_tustin_of_the_state_space(cfg, nominal):
     assert np.max(np.abs(s2 - ss)) < 1e-8 * np.max(np.abs(ss))
 
 
-def test_nominal_loop_stable_at_200us_unstable_at_1ms(cfg, nominal):
+def test_nominal_loop_stable_at_200us_unstable_at_2ms(cfg, nominal):
     assert nominal.max_pole_magnitude < 1
     assert nominal.margins.delay_margin_s > 0
     with pytest.raises(UnstableLoopError) as e:
-        lp.check_stable(nominal.plant_d, nominal.controller, 100)
-    assert "1000 µs" in str(e.value)
+        lp.check_stable(nominal.plant_d, nominal.controller, 200)
+    assert "2000 µs" in str(e.value)
     # delay margin is consistent with the pole test: just inside and just beyond it
     fs = cfg.sample_rate_hz
     extra = int(nominal.margins.delay_margin_s * fs)

@@ -124,11 +124,15 @@ def test_watchdog(controller):
 
 
 def test_divergence_guard_disables_a_loop_beyond_its_delay_margin(small_params, tmp_path):
-    """4 extra blocks in the plant: 1 ms of delay, beyond the 586 µs margin."""
+    """Extra blocks of delay in the plant, two blocks beyond the largest stable delay."""
+    from vabh_core.design import design
     from vabh_ros import bench
 
+    cfg = params.load(small_params)
+    k_max = design(cfg).max_stable_delay_samples
+    extra = -(-(k_max - cfg.block_size) // cfg.block_size) + 2  # ceil, then two more blocks
     doc = yaml.safe_load(small_params.read_text())
-    doc["plant_simulator"] = {"ros__parameters": {"extra_delay_blocks": 4}}
+    doc["plant_simulator"] = {"ros__parameters": {"extra_delay_blocks": extra}}
     pf = tmp_path / "p.yaml"
     pf.write_text(yaml.safe_dump(doc))
     sf = tmp_path / "s.yaml"

@@ -10,6 +10,7 @@ import yaml
 
 from vabh_core import bags, params
 from vabh_core.analysis import analyze_bag, table
+from vabh_core.structures import experimental_plant
 from vabh_ros import bench
 from vabh_ros.replay import replay
 
@@ -57,7 +58,7 @@ def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_pat
     seg = [s for s in r["segments"] if s["attenuation"]]
     assert len(seg) == 1 and seg[0]["periods"] == 4
     att = seg[0]["attenuation"]
-    assert len(att) >= 6  # the plant's resonances below 500 Hz
+    _check_resonances_found(att, small_params)
     for a in att:
         assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
     assert (tmp_path / "frf.png").exists() and (tmp_path / "report.md").exists()
@@ -113,7 +114,7 @@ def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_p
     assert np.std(np.diff(acc)) > 0.02  # the noise is really there (white: diff std ~ 1.4 σ)
     r = analyze_bag(s["bag"], cfg=params.load(pf), settle_s=2.0)
     att = [a for seg in r["segments"] for a in seg["attenuation"]]
-    assert len(att) >= 6
+    _check_resonances_found(att, pf)
     for a in att:
         assert a["std_error_db"] > 0
         assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5 + 3 * a["std_error_db"], a
@@ -134,7 +135,7 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     left_s = (len(run.signals["acceleration"].data) - on.effective_from_sample) / 1e5
     assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
     r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
-    assert len(r["resonances"]) >= 6
+    _check_resonances_found(r["resonances"], small_params)
     base, cut_seg = r["segments"]
     assert base["periods"] == 4 and "baseline" in base["note"]
     assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
@@ -143,3 +144,41 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     text = table(r)
     assert cut_seg["note"] in text and "baseline resonances (Hz)" in text
     assert cut_seg["note"] in (tmp_path / "a" / "report.md").read_text()
+
+
+def _check_resonances_found(found, params_file):
+    """What the analysis finds on the baseline are the plant's modes: each within one
+    multisine line of a natural frequency, and every lightly damped mode with lines on
+    both sides of it found (a 7.41 % mode, 65 Hz wide, has no 3 dB peak on 10 Hz
+    lines; a 17 Hz mode has no line below it when the lines start at 10 Hz)."""
+    cfg = params.load(params_file)
+    plant = experimental_plant(cfg)
+    ex = cfg.excitation
+    line_hz = 1 / ex.period_s
+    fn = plant.frequency_hz
+    f = np.array([a["frequency_hz"] for a in found])
+    assert all(np.min(np.abs(fn - x)) <= line_hz for x in f), f
+    sharp = fn[(fn >= ex.f_min_hz + 2 * line_hz) & (fn < 500) & (plant.xi < 0.05)]
+    assert len(sharp) >= 5
+    for fm in sharp:
+        assert np.min(np.abs(f - fm)) <= line_hz, (fm, f)
+
+
+def test_bench_with_an_optimum_measures_its_prediction(optimum, tmp_path):
+    """An optimum of `vabh optimize`, run over ROS: measured attenuation = predicted."""
+    out, j = optimum
+    pf = out / "optimum.yaml"
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": 1.5, "periods": 3},
+        {"name": "optimum", "set": {"enabled": True}, "settle_s": 1.5, "periods": 3}]))
+    s = bench.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s, s
+    r = analyze_bag(s["bag"], cfg=params.load(pf), settle_s=1.5)
+    seg = [x for x in r["segments"] if x["attenuation"]]
+    assert len(seg) == 1
+    for k, v in j["optimum"]["values"].items():
+        assert seg[0]["parameters"][k] == pytest.approx(v, rel=1e-12)
+    _check_resonances_found(seg[0]["attenuation"], pf)
+    for a in seg[0]["attenuation"]:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
