@@ -6,9 +6,20 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup netfilter demo test lint bench clean
 
-setup: $(STAMP)
+setup: $(STAMP) netfilter
+
+# The two-host tests inject link faults with nftables (or iptables) and tc; as root,
+# install what is missing from Debian's packages (a user without root gets a clear
+# error from `vabh bench --topology two-hosts` instead).
+netfilter:
+	@if ! command -v nft >/dev/null || ! command -v tc >/dev/null; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      nftables iptables iproute2 >/dev/null; \
+	  else echo "note: nftables/iproute2 missing and not root: two-host tests will skip"; fi; \
+	fi
 
 MSGS := $(wildcard msg_defs/vabh_msgs/msg/*.msg) msg_defs/vabh_msgs/CMakeLists.txt
 

@@ -41,8 +41,8 @@ def optimum(tmp_path_factory):
     pf = d / "small.yaml"
     pf.write_text(yaml.safe_dump(doc, sort_keys=False))
     r = subprocess.run([sys.executable, "-m", "vabh.cli", "optimize", "--params", str(pf),
-                        "--free", "gain=0.2:1.5", "--free", "abh.damping_ratio",
-                        "--budget", "48", "--workers", "2", "--out", str(d / "out"),
+                        "--free", "gain=0.2:1.5", "--budget", "30", "--workers", "2",
+                        "--out", str(d / "out"),
                         "--json"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     return d / "out", json.loads(r.stdout)

@@ -143,6 +143,17 @@ def _in_netns_or_reexec() -> int | None:
     return child.wait()
 
 
+def _bits(text: str | None) -> float | None:
+    """``10M``, ``1.5M``, ``800k`` or a number: bits per second."""
+    if not text:
+        return None
+    mult = {"k": 1e3, "M": 1e6, "G": 1e9}.get(text[-1], 1.0)
+    try:
+        return float(text[:-1] if mult != 1.0 else text) * mult
+    except ValueError as exc:
+        raise VabhError(f"--link-rate {text}: expected bits/s, e.g. 10M or 800k") from exc
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     code = _in_netns_or_reexec()
     if code is not None:
@@ -154,7 +165,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     s = bench.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
                   out=Path(args.out), composed=args.composed, progress=not args.json,
                   monitors=args.monitors, compression=args.compression,
-                  domain_id=args.domain_id)
+                  domain_id=args.domain_id, topology=args.topology,
+                  link=bench.LinkFaults(loss_percent=args.link_loss,
+                                        rate_bit_s=_bits(args.link_rate),
+                                        down_at_s=args.link_down_at, down_s=args.link_down_s,
+                                        timeout_s=args.link_timeout_s))
     if args.json:
         print(json.dumps(s, default=str))
     else:
@@ -275,6 +290,18 @@ def build_parser() -> argparse.ArgumentParser:
                    "nodes) listen on every loop topic, so that they get every block")
     b.add_argument("--domain-id", type=int,
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else random)")
+    b.add_argument("--topology", choices=("one-host", "two-hosts"), default="one-host",
+                   help="two-hosts: plant + excitation and controller + recorder on two "
+                   "network hosts joined by a link (README)")
+    b.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                   help="two-hosts: drop P %% of the packets each way")
+    b.add_argument("--link-rate", metavar="R", help="two-hosts: limit the link, e.g. 10M")
+    b.add_argument("--link-down-at", type=float, metavar="T",
+                   help="two-hosts: take the link down at T s of simulated time ...")
+    b.add_argument("--link-down-s", type=float, default=2.0, metavar="D",
+                   help="... for D s (wall clock)")
+    b.add_argument("--link-timeout-s", type=float, default=10.0,
+                   help="two-hosts: stop the run when nothing moves for this long")
     b.add_argument("--compression", choices=("none", "zstd"), default="none",
                    help="MCAP chunk compression of the bag")
     b.add_argument("--json", action="store_true")

@@ -31,6 +31,10 @@ from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.schedule import Segment, load_schedule, segment_samples
 
+from .hosts import TwoHosts, die_with_parent
+
+STALL_S = 60.0  # one host: no simulated progress for this long ends the run
+
 NODES = ("vabh_controller", "plant_simulator", "excitation_generator", "bag_recorder")
 NETNS_FLAG = "VABH_NETNS"
 
@@ -106,6 +110,17 @@ def _set_nested(d: dict, dotted: str, value) -> None:
     d[leaf] = value
 
 
+@dataclass(frozen=True)
+class LinkFaults:
+    """Faults of the link between the hosts (``--topology two-hosts``)."""
+
+    loss_percent: float = 0.0
+    rate_bit_s: float | None = None
+    down_at_s: float | None = None  # simulated time at which the link goes down
+    down_s: float = 0.0             # for this long (wall clock)
+    timeout_s: float = 10.0         # no progress for this long: stop, name the silent side
+
+
 @dataclass
 class Proc:
     name: str
@@ -114,7 +129,7 @@ class Proc:
 
 
 def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
-                record: bool = True) -> list[Proc]:
+                record: bool = True, hosts: TwoHosts | None = None) -> list[Proc]:
     (out / "ros_logs").mkdir(parents=True, exist_ok=True)
     names = [n for n in NODES if record or n != "bag_recorder"]
     mods = ["vabh_ros.composed"] if composed else [f"vabh_ros.{n}" for n in names]
@@ -126,18 +141,11 @@ def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
         extra = ["--no-recorder"] if composed and not record else []
         cmd = [sys.executable, "-m", mod, *extra,
                "--ros-args", "--params-file", str(run_params)]
+        if hosts is not None:  # on its host: inside that host's network namespace
+            cmd = hosts.command(name, cmd)
         procs.append(Proc(name, subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT,
-                                                 preexec_fn=_die_with_parent), log))
+                                                 preexec_fn=die_with_parent), log))
     return procs
-
-
-def _die_with_parent() -> None:
-    """In the child: SIGTERM when the bench dies, so no node outlives its run (Linux)."""
-    import contextlib
-    import ctypes
-
-    with contextlib.suppress(OSError):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
@@ -153,6 +161,24 @@ def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
             p.popen.kill()
             codes[p.name] = p.popen.wait()
     return codes
+
+
+ROS_KEYS = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "ROS_STATIC_PEERS",
+            "FASTRTPS_DEFAULT_PROFILES_FILE", "RMW_FASTRTPS_USE_QOS_FROM_XML")
+
+
+def _two_hosts(out: Path, link: LinkFaults, monitor: bool) -> TwoHosts:
+    """The two hosts, their link made faulty as asked (removed again on any error)."""
+    hosts = TwoHosts(out, monitor=monitor).__enter__()
+    try:
+        if link.loss_percent > 0:
+            hosts.loss(link.loss_percent)
+        if link.rate_bit_s:
+            hosts.rate(link.rate_bit_s)
+    except BaseException:
+        hosts.close()
+        raise
+    return hosts
 
 
 def reached_samples(bag: Path | None, events: dict) -> tuple[int, str]:
@@ -178,7 +204,14 @@ def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> st
     if died:
         return f"{died} ({at})"
     if "stalled_at_sample" in events:
-        return f"the loop stalled {at}: no /clock for {events.get('stall_s', 60):g} s"
+        silent = events.get("silent_hosts") or []
+        where = ""
+        if "link" in events or "topology" in events:
+            name = (events.get("link") or {}).get("name", "the link")
+            sides = ", ".join(f"{h} host" for h in silent) or "no host"
+            where = f"; link {name}: {sides} stopped answering"
+        return (f"the loop stalled {at}: no progress for {events.get('stall_s', 60):g} s"
+                + where)
     if failed:
         return "; ".join(f"node {k} exited with code {v}" for k, v in failed.items())
     return None
@@ -200,13 +233,22 @@ def summary_line(s: dict) -> str:
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         composed: bool = False, progress: bool = True, analyze: bool = True,
         record: bool = True, monitors: int = 0, compression: str = "none",
-        domain_id: int | None = None) -> dict:
+        domain_id: int | None = None, topology: str = "one-host",
+        link: LinkFaults | None = None, monitor_host: bool = False) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary.
 
     ``monitors`` more subscribers (a user's own nodes, on the same ROS domain:
     ``domain_id``, else ``ROS_DOMAIN_ID``, else a random one) must listen on every
     loop topic before the loop starts, so that they receive every block.
+
+    ``topology="two-hosts"``: plant and excitation on one network host, the
+    controller and the recorder on another, joined by a link (:mod:`.hosts`)
+    with ``link`` faults; ``monitor_host`` adds a third host on the link.
     """
+    if topology not in ("one-host", "two-hosts"):
+        raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
+    if topology == "two-hosts" and composed:
+        raise BenchError("--composed runs every node in one process: not on two hosts")
     cfg = vp.load(params_file)
     schedule = load_schedule(schedule_file, cfg)
     out = Path(out).resolve()
@@ -220,19 +262,44 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
                                  monitors=monitors, compression=compression)
     env = ros_env(out, domain_id)
-    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                            "ROS_LOG_DIR")})
-    from .runner import drive  # rclpy only past this point, inside the namespace
+    hosts = _two_hosts(out, link or LinkFaults(), monitor_host) if topology == "two-hosts" \
+        else None
+    if hosts is not None:
+        env = hosts.env(env)
+    saved = {k: os.environ.get(k) for k in ROS_KEYS}
+    os.environ.update({k: env[k] for k in ROS_KEYS if k in env})
+    from .runner import LinkControl, drive  # rclpy only past this point, inside the namespace
 
     stop = {"flag": False}  # SIGINT at any time: stop the run, close the bag, report
     prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
     t0 = time.monotonic()
-    procs = start_nodes(run_params, env, out, composed=composed, record=record)
+    lf = link or LinkFaults()
+    control = None
+    if hosts is not None and lf.down_at_s is not None:
+        control = LinkControl(hosts.link, hosts.set_link,
+                              down_at_sample=int(round(lf.down_at_s * cfg.sample_rate_hz)),
+                              down_s=lf.down_s)
     try:
-        events = drive(cfg, schedule, bounds, procs, progress=progress, stop=stop)
+        procs = start_nodes(run_params, env, out, composed=composed, record=record, hosts=hosts)
+        try:
+            events = drive(cfg, schedule, bounds, procs, progress=progress, stop=stop,
+                           stall_s=lf.timeout_s if hosts is not None else STALL_S,
+                           link=control)
+        finally:
+            codes = stop_nodes(procs)
+            signal.signal(signal.SIGINT, prev)
+        if hosts is not None:
+            events["topology"] = {"hosts": {h.name: {"address": h.addr, "link": h.dev}
+                                            for h in hosts.hosts.values()},
+                                  "faults": hosts.faults, "dropped_packets": hosts.dropped()}
     finally:
-        codes = stop_nodes(procs)
-        signal.signal(signal.SIGINT, prev)
+        if hosts is not None:
+            hosts.close()
+        for k, v in saved.items():  # this process's own ROS environment as it was
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     wall = time.monotonic() - t0
     fs = cfg.sample_rate_hz
     reached, source = reached_samples(out / "bag" if record else None, events)

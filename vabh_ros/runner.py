@@ -4,9 +4,11 @@ segment boundaries through the parameter services, ends the plant's run."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import rclpy
 import rclpy.executors
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rosgraph_msgs.msg import Clock
@@ -35,6 +37,9 @@ class _Driver:
         self.node.create_subscription(Clock, "/clock", self._clock, CLOCK_QOS)
         self.node.create_subscription(ControllerState, "controller_state", self.states.append,
                                       STATE_QOS)
+        # who is still heard: the plant by its /clock, the controller by its diagnostics
+        self.heard = {"plant": time.monotonic(), "controller": time.monotonic()}
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diagnostics, 10)
         self.ctrl = AsyncParameterClient(self.node, "vabh_controller")
         self.plant = AsyncParameterClient(self.node, "plant_simulator")
         self.ex = rclpy.executors.SingleThreadedExecutor()
@@ -42,6 +47,11 @@ class _Driver:
 
     def _clock(self, c: Clock) -> None:
         self.now = samples_at(c.clock, self.fs)
+        self.heard["plant"] = time.monotonic()
+
+    def _diagnostics(self, m: DiagnosticArray) -> None:
+        if any(s.name == "vabh_controller" for s in m.status):
+            self.heard["controller"] = time.monotonic()
 
     def spin_until(self, cond, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s
@@ -58,9 +68,36 @@ class _Driver:
         return [(r.successful, r.reason) for r in fut.result().results]
 
 
+class LinkControl:
+    """A link the bench takes down at a simulated time, for a wall-clock while."""
+
+    def __init__(self, name: str, set_link: Callable[[bool], None], *, down_at_sample: int,
+                 down_s: float) -> None:
+        self.name, self._set = name, set_link
+        self.down_at, self.down_s = down_at_sample, down_s
+        self.down_since: float | None = None
+        self.log: list[dict] = []
+
+    def step(self, now_sample: int) -> None:
+        t = time.monotonic()
+        if self.down_since is None and not self.log and now_sample >= self.down_at:
+            self._set(False)
+            self.down_since = t
+            self.log.append({"down_at_sample": now_sample, "wall": t})
+        elif self.down_since is not None and t - self.down_since >= self.down_s:
+            self._set(True)
+            self.log.append({"up_after_s": t - self.down_since})
+            self.down_since = None
+
+
 def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
-          stop: dict) -> dict:
-    """Run the schedule until its end or ``stop["flag"]``; return the events."""
+          stop: dict, stall_s: float = STALL_S, link: LinkControl | None = None) -> dict:
+    """Run the schedule until its end or ``stop["flag"]``; return the events.
+
+    ``stall_s`` without progress of simulated time stops the run (the hosts not
+    heard from for that long are named); ``link`` is taken down and up on its
+    schedule.
+    """
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     d = _Driver(cfg)
     events: dict = {"sets": []}
@@ -82,6 +119,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         first = None
         while not stop["flag"]:
             d.ex.spin_once(timeout_sec=0.02)
+            if link is not None:
+                link.step(d.now)
             dead = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
             if dead:
                 events["died"] = dead
@@ -91,9 +130,12 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 last_progress, last_now = time.monotonic(), d.now
                 if first is None:
                     first = (last_progress, d.now)
-            elif time.monotonic() - last_progress > STALL_S:
+            elif time.monotonic() - last_progress > stall_s:
                 events["stalled_at_sample"] = d.now
-                events["stall_s"] = STALL_S
+                events["stall_s"] = stall_s
+                t = time.monotonic()
+                events["silent_hosts"] = sorted(h for h, seen in d.heard.items()
+                                                if t - seen > stall_s)
                 break
             if d.now < end:
                 continue
@@ -125,6 +167,10 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
             events["loop_wall_s"] = last_progress - first[0]
             events["loop_samples"] = d.now - first[1]
     finally:
+        if link is not None:
+            if link.down_since is not None:
+                link._set(True)  # noqa: SLF001 - leave the link as found
+            events["link"] = {"name": link.name, "log": link.log}
         bar.close()
         d.node.destroy_node()
         rclpy.try_shutdown()

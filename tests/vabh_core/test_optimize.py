@@ -32,8 +32,10 @@ def test_one_free_parameter_optimum_matches_a_fine_sweep(cfg):
 def test_constraints_are_never_traded(cfg):
     """A candidate that violates a constraint scores below every feasible one."""
     problem = op.Problem(cfg, [op.parse_free("gain=0.2:3.0")])
-    ok, bad = problem.evaluate({"gain": 1.0}), problem.evaluate({"gain": 2.5})
-    assert ok.feasible and not bad.feasible and bad.objective > ok.objective
+    ok, bad = problem.evaluate({"gain": 1.0}), problem.evaluate({"gain": 1.3})
+    # 1.3 x the gain: 20 log10(1.3) = 2.3 dB off the 7.4 dB margin, below 6 dB; better objective
+    assert ok.feasible and bad.stable and not bad.feasible and bad.objective > ok.objective
+    assert set(bad.violations) == {"gain_margin"}
     assert op.Problem.score(bad) > op.Problem.score(ok)
 
 

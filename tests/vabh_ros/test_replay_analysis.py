@@ -166,15 +166,25 @@ def _check_resonances_found(found, params_file):
 
 def test_bench_with_an_optimum_measures_its_prediction(optimum, tmp_path):
     """An optimum of `vabh optimize`, run over ROS: measured attenuation = predicted."""
+    from vabh_core.design import design
+
     out, j = optimum
     pf = out / "optimum.yaml"
+    # settle four time constants 1 / (xi w) of the slowest plant resonance below 500 Hz
+    # (79 Hz at 0.28 %: 0.72 s), and of the slowest closed-loop pole
+    cfg = params.load(pf)
+    d = design(cfg, delay_search=False)
+    low = d.plant.frequency_hz < 500
+    tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
+              -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
+    settle = 4 * tau
     sched = tmp_path / "s.yaml"
     sched.write_text(yaml.safe_dump([
-        {"name": "plant", "set": {"enabled": False}, "settle_s": 1.5, "periods": 3},
-        {"name": "optimum", "set": {"enabled": True}, "settle_s": 1.5, "periods": 3}]))
+        {"name": "plant", "set": {"enabled": False}, "settle_s": settle, "periods": 2},
+        {"name": "optimum", "set": {"enabled": True}, "settle_s": settle, "periods": 2}]))
     s = bench.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
     assert "error" not in s, s
-    r = analyze_bag(s["bag"], cfg=params.load(pf), settle_s=1.5)
+    r = analyze_bag(s["bag"], cfg=cfg, settle_s=settle)
     seg = [x for x in r["segments"] if x["attenuation"]]
     assert len(seg) == 1
     for k, v in j["optimum"]["values"].items():

@@ -1,0 +1,242 @@
+"""Two network hosts on one machine for ``vabh bench --topology two-hosts``.
+
+Inside the bench's own loopback-only network namespace (which has no link to
+the machine's interfaces), two child namespaces are made, each held by a
+``sleep`` process started with ``unshare -n``, and joined to a bridge:
+
+::
+
+    bench namespace     bridge vabh-br<id>, 192.0.2.254/24: the bench's own node
+                        (and any monitoring host) on the link
+    plant host          vabh-p<id> 192.0.2.1/24  <-veth->  vabh-pb<id> on the bridge
+                        plant_simulator, excitation_generator
+    controller host     vabh-c<id> 192.0.2.2/24  <-veth->  vabh-cb<id> on the bridge
+                        vabh_controller, bag_recorder
+    monitor host        (optional) vabh-m<id> 192.0.2.3/24, a third participant
+
+192.0.2.0/24 is the documentation range (RFC 5737); it exists only inside the
+namespace. Commands: ``ip link add ... type bridge``, ``ip link add ... type
+veth peer name ...``, ``ip link set ... netns PID``, then ``nsenter -t PID -n
+ip addr add / ip link set up / ip route add default dev ...`` in each host.
+Nodes run under ``nsenter -t PID -n``.
+
+DDS across the link: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and
+``ROS_STATIC_PEERS`` = every host's address (unicast discovery, no reliance on
+multicast), and a Fast DDS profile (``FASTRTPS_DEFAULT_PROFILES_FILE``) with
+UDPv4 only — shared memory would carry the data past the link and its faults
+— and a 10 ms heartbeat, so that a reliable sample lost on the link is resent
+after milliseconds, not after the default 3 s.
+
+Link faults on the plant host's veth: random loss with nftables
+(``numgen random mod 10000 < P``, both directions), a ``tbf`` rate limit on both
+ends, ``ip link set ... down`` for a while. Everything is removed by
+:meth:`TwoHosts.close` (and the namespaces vanish with their holder processes),
+also when the bench fails or is interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+import signal
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+
+SUBNET = "192.0.2"
+PLANT_ADDR, CONTROLLER_ADDR, MONITOR_ADDR, BENCH_ADDR = (f"{SUBNET}.{i}" for i in (1, 2, 3, 254))
+HOST_OF_NODE = {"plant_simulator": "plant", "excitation_generator": "plant",
+                "vabh_controller": "controller", "bag_recorder": "controller"}
+
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>vabh_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="vabh_two_hosts" is_default_profile="true">
+    <rtps>
+      <userTransports><transport_id>vabh_udp</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+    </rtps>
+  </participant>
+  <data_writer profile_name="vabh_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>10000000</nanosec></heartbeatPeriod>
+      <nackResponseDelay><sec>0</sec><nanosec>0</nanosec></nackResponseDelay>
+    </times>
+  </data_writer>
+  <data_reader profile_name="vabh_reader" is_default_profile="true">
+    <times>
+      <heartbeatResponseDelay><sec>0</sec><nanosec>0</nanosec></heartbeatResponseDelay>
+    </times>
+  </data_reader>
+</profiles>
+"""
+
+
+class HostsError(RuntimeError):
+    """The two-host topology cannot be made (not root, tools missing, ...)."""
+
+
+def _run(*cmd: str) -> None:
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise HostsError(f"{' '.join(cmd)}: {r.stderr.strip() or r.stdout.strip()}")
+
+
+@dataclass
+class Host:
+    name: str
+    addr: str
+    dev: str      # its end of the veth, inside the host
+    peer: str     # the other end, on the bridge
+    holder: subprocess.Popen
+
+    @property
+    def pid(self) -> int:
+        return self.holder.pid
+
+    def ns(self, *cmd: str) -> list[str]:
+        """``cmd`` run inside this host's network namespace."""
+        return ["nsenter", "-t", str(self.pid), "-n", *cmd]
+
+
+@dataclass
+class TwoHosts:
+    """The topology of the module doc; a context manager that removes it on exit."""
+
+    out: Path
+    monitor: bool = False
+    tag: str = field(default_factory=lambda: f"{os.getpid() % 100000}")
+    hosts: dict[str, Host] = field(default_factory=dict)
+    bridge: str = ""
+    faults: list[str] = field(default_factory=list)
+
+    def __enter__(self) -> TwoHosts:
+        for tool in ("ip", "nsenter", "unshare"):
+            if shutil.which(tool) is None:
+                raise HostsError(f"'{tool}' is missing (make setup installs iproute2)")
+        if os.geteuid() != 0:
+            raise HostsError("two-host topology needs root (CAP_NET_ADMIN) for veth and bridge")
+        try:
+            self._make()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _make(self) -> None:
+        self.bridge = f"vabh-br{self.tag}"
+        _run("ip", "link", "add", self.bridge, "type", "bridge")
+        _run("ip", "addr", "add", f"{BENCH_ADDR}/24", "dev", self.bridge)
+        _run("ip", "link", "set", self.bridge, "up")
+        _run("ip", "route", "add", "default", "dev", self.bridge)  # multicast: onto the link
+        names = [("plant", "p", PLANT_ADDR), ("controller", "c", CONTROLLER_ADDR)]
+        if self.monitor:
+            names.append(("monitor", "m", MONITOR_ADDR))
+        for name, short, addr in names:
+            holder = subprocess.Popen(["unshare", "-n", "sleep", "86400"],
+                                      preexec_fn=die_with_parent)
+            dev, peer = f"vabh-{short}{self.tag}", f"vabh-{short}b{self.tag}"
+            h = Host(name, addr, dev, peer, holder)
+            self.hosts[name] = h
+            _run("ip", "link", "add", dev, "type", "veth", "peer", "name", peer)
+            _run("ip", "link", "set", peer, "master", self.bridge)
+            _run("ip", "link", "set", peer, "up")
+            _run("ip", "link", "set", dev, "netns", str(h.pid))
+            for cmd in (("ip", "link", "set", "lo", "up"),
+                        ("ip", "addr", "add", f"{addr}/24", "dev", dev),
+                        ("ip", "link", "set", dev, "up"),
+                        ("ip", "route", "add", "default", "dev", dev)):
+                _run(*h.ns(*cmd))
+
+    def env(self, base: dict[str, str]) -> dict[str, str]:
+        """The DDS environment of every participant on the link (module doc)."""
+        profile = self.out / "fastdds_two_hosts.xml"
+        profile.write_text(FASTDDS_PROFILE)
+        peers = [PLANT_ADDR, CONTROLLER_ADDR, BENCH_ADDR] + ([MONITOR_ADDR] if self.monitor
+                                                             else [])
+        return {**base, "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                "ROS_STATIC_PEERS": ";".join(peers), "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile),
+                "RMW_FASTRTPS_USE_QOS_FROM_XML": "0"}
+
+    def command(self, node: str, cmd: list[str]) -> list[str]:
+        return self.hosts[HOST_OF_NODE[node]].ns(*cmd)
+
+    # ------------------------------------------------------------------ faults
+    @property
+    def link(self) -> str:
+        """The faulty link's name: the plant host's veth."""
+        return self.hosts["plant"].dev
+
+    def loss(self, percent: float) -> None:
+        """Drop ``percent`` % of the packets in each direction of the plant host's link."""
+        h = self.hosts["plant"]
+        n = int(round(percent * 100))
+        if shutil.which("nft"):
+            rules = self.out / "link_loss.nft"
+            rules.write_text(
+                "table inet vabh {\n"
+                f"  chain in {{ type filter hook input priority 0; iifname \"{h.dev}\" "
+                f"numgen random mod 10000 < {n} counter drop; }}\n"
+                f"  chain out {{ type filter hook output priority 0; oifname \"{h.dev}\" "
+                f"numgen random mod 10000 < {n} counter drop; }}\n"
+                "}\n")
+            _run(*h.ns("nft", "-f", str(rules)))
+        elif shutil.which("iptables"):
+            for chain, flag in (("INPUT", "-i"), ("OUTPUT", "-o")):
+                _run(*h.ns("iptables", "-A", chain, flag, h.dev, "-m", "statistic", "--mode",
+                           "random", "--probability", f"{percent / 100:.6f}", "-j", "DROP"))
+        else:
+            raise HostsError("neither nft nor iptables: make setup installs nftables")
+        self.faults.append(f"loss {percent:g} % on {h.dev}")
+
+    def dropped(self) -> int | None:
+        """Packets the loss rules dropped so far (nftables counters), None without rules."""
+        if not any(f.startswith("loss") for f in self.faults) or not shutil.which("nft"):
+            return None
+        r = subprocess.run(self.hosts["plant"].ns("nft", "list", "table", "inet", "vabh"),
+                           capture_output=True, text=True)
+        return sum(int(w) for w in re.findall(r"packets (\d+)", r.stdout))
+
+    def rate(self, bits_per_s: float) -> None:
+        """Limit both directions of the plant host's link to ``bits_per_s`` (tbf)."""
+        h = self.hosts["plant"]
+        spec = ["tbf", "rate", f"{int(bits_per_s)}bit", "burst", "64kb", "latency", "100ms"]
+        _run(*h.ns("tc", "qdisc", "add", "dev", h.dev, "root", *spec))
+        _run("tc", "qdisc", "add", "dev", h.peer, "root", *spec)
+        self.faults.append(f"rate {bits_per_s:g} bit/s on {h.dev}")
+
+    def set_link(self, up: bool) -> None:
+        h = self.hosts["plant"]
+        _run(*h.ns("ip", "link", "set", h.dev, "up" if up else "down"))
+
+    # ------------------------------------------------------------------ cleanup
+    def close(self) -> None:
+        """Remove the bridge and the veths; end the holders (their namespaces go with them)."""
+        for h in self.hosts.values():
+            with contextlib.suppress(Exception):
+                subprocess.run(["ip", "link", "del", h.peer], capture_output=True)
+            if h.holder.poll() is None:
+                h.holder.send_signal(signal.SIGKILL)
+            with contextlib.suppress(Exception):
+                h.holder.wait(timeout=5)
+        if self.bridge:
+            subprocess.run(["ip", "link", "del", self.bridge], capture_output=True)
+        self.hosts.clear()
+
+
+def die_with_parent() -> None:
+    """In the child: SIGTERM when the bench dies, so no process outlives its run (Linux)."""
+    import ctypes
+
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
