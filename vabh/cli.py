@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -162,10 +163,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from vabh_ros import bench
 
     params_file = Path(args.params) if args.params else DEFAULT_PARAMS
+    os.environ[bench.FRESH_PROCESS] = "1"  # no participant in this process yet
     s = bench.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
                   out=Path(args.out), composed=args.composed, progress=not args.json,
                   monitors=args.monitors, compression=args.compression,
                   domain_id=args.domain_id, topology=args.topology,
+                  analyze=not args.no_analyze, monitor_host=args.monitor_host,
                   link=bench.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
                                         down_at_s=args.link_down_at, down_s=args.link_down_s,
@@ -302,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="... for D s (wall clock)")
     b.add_argument("--link-timeout-s", type=float, default=10.0,
                    help="two-hosts: stop the run when nothing moves for this long")
+    b.add_argument("--monitor-host", action="store_true",
+                   help="two-hosts: a third host on the link (192.0.2.3) for monitoring")
+    b.add_argument("--no-analyze", action="store_true", help="record only")
     b.add_argument("--compression", choices=("none", "zstd"), default="none",
                    help="MCAP chunk compression of the bag")
     b.add_argument("--json", action="store_true")

@@ -181,6 +181,30 @@ def _two_hosts(out: Path, link: LinkFaults, monitor: bool) -> TwoHosts:
     return hosts
 
 
+FRESH_PROCESS = "VABH_FRESH_PROCESS"  # set by the CLI: this process has no DDS participant yet
+
+
+def _in_own_process(params_file: Path, schedule_file: Path | None, out: Path, *, analyze: bool,
+                    monitors: int, compression: str, domain_id: int | None, link: LinkFaults,
+                    monitor_host: bool) -> dict:
+    argv = [sys.executable, "-m", "vabh.cli", "bench", "--params", str(params_file),
+            "--out", str(out), "--json", "--topology", "two-hosts", "--monitors", str(monitors),
+            "--compression", compression, "--link-loss", str(link.loss_percent),
+            "--link-down-s", str(link.down_s), "--link-timeout-s", str(link.timeout_s)]
+    argv += ["--schedule", str(schedule_file)] if schedule_file else []
+    argv += ["--domain-id", str(domain_id)] if domain_id is not None else []
+    argv += ["--link-rate", str(link.rate_bit_s)] if link.rate_bit_s else []
+    argv += ["--link-down-at", str(link.down_at_s)] if link.down_at_s is not None else []
+    argv += [] if analyze else ["--no-analyze"]
+    argv += ["--monitor-host"] if monitor_host else []
+    r = subprocess.run(argv, capture_output=True, text=True)
+    try:
+        return json.loads(r.stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError) as exc:
+        raise BenchError(f"two-host bench failed (exit {r.returncode}): "
+                         f"{r.stderr.strip()[-2000:]}") from exc
+
+
 def reached_samples(bag: Path | None, events: dict) -> tuple[int, str]:
     """Samples the loop really computed: the acceleration in the bag (read up to its
     last whole message), else the last /clock the bench saw."""
@@ -249,6 +273,13 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
     if topology == "two-hosts" and composed:
         raise BenchError("--composed runs every node in one process: not on two hosts")
+    if topology == "two-hosts" and os.environ.get(FRESH_PROCESS) != "1":
+        # Fast DDS reads its XML profile once per process: a two-host bench gets a
+        # process of its own, so that this one's later participants keep their defaults
+        return _in_own_process(params_file, schedule_file, out, analyze=analyze,
+                               monitors=monitors, compression=compression,
+                               domain_id=domain_id, link=link or LinkFaults(),
+                               monitor_host=monitor_host)
     cfg = vp.load(params_file)
     schedule = load_schedule(schedule_file, cfg)
     out = Path(out).resolve()
