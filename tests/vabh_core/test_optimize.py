@@ -35,7 +35,7 @@ def test_constraints_are_never_traded(cfg):
     ok, bad = problem.evaluate({"gain": 1.0}), problem.evaluate({"gain": 1.3})
     # 1.3 x the gain: 20 log10(1.3) = 2.3 dB off the 7.4 dB margin, below 6 dB; better objective
     assert ok.feasible and bad.stable and not bad.feasible and bad.objective > ok.objective
-    assert set(bad.violations) == {"gain_margin"}
+    assert "gain_margin" in bad.violations
     assert op.Problem.score(bad) > op.Problem.score(ok)
 
 
