@@ -36,6 +36,7 @@ from vabh_core.bags import (
 
 from .common import (
     CLOCK_QOS,
+    NO_EVENTS_SUB,
     STATE_QOS,
     STEADY,
     QosWatch,
@@ -68,9 +69,9 @@ class BagRecorder(Node):
         self.create_timer(own["flush_s"], self.writer.flush, clock=STEADY)
 
     def _subscribe(self, cls: type, topic: str, msgtype: str, qos) -> None:
-        self.create_subscription(cls, topic, self._cb(topic, msgtype), qos, raw=True,
-                                 event_callbacks=self.qos.subscription(
-                                     self.resolve_topic_name(topic)))
+        sub = self.create_subscription(cls, topic, self._cb(topic, msgtype), qos, raw=True,
+                                       event_callbacks=NO_EVENTS_SUB)
+        self.qos.watch(self.resolve_topic_name(topic), "subscription", sub)
 
     def _cb(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         self.counts[topic] = 0

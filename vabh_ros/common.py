@@ -3,6 +3,7 @@ specs, block messages, executor loop and clean shutdown on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import copy
 import signal
 import sys
 import threading
@@ -23,10 +24,11 @@ from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    QoSCompatibility,
     QoSPolicyKind,
     QoSProfile,
     ReliabilityPolicy,
-    qos_policy_name_from_kind,
+    qos_check_compatible,
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from vabh_msgs.msg import SignalBlock
@@ -62,35 +64,57 @@ STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when si
 
 
 class QosWatch:
-    """Incompatible-QoS events of a node's topics: logged once per topic and policy,
-    published on ``/diagnostics`` at once and kept for the node's own diagnostics."""
+    """Incompatible QoS between a node's topics and their peers: logged once per topic
+    and policy, published on ``/diagnostics`` at once, kept for the node's diagnostics.
 
-    def __init__(self, node: Node) -> None:
+    Found from the ROS graph by a steady 1 s timer: every peer endpoint's QoS
+    against ours with rclpy's ``qos_check_compatible``, naming the policy and the
+    peer's node. Not with rclpy's incompatible-QoS event callbacks: an event
+    handler on the EventsExecutor that spins the message path halved the loop's
+    blocks/s here (bench/loop.py's lockstep, separate processes: 712 against 1300
+    blocks/s without handlers), while the graph tells the same off the message
+    path. The watched entities get no event handlers at all for that reason.
+    """
+
+    def __init__(self, node: Node, *, period_s: float = 1.0) -> None:
         self.node = node
+        self.entities: list[tuple[str, str, Any]] = []  # (topic, side, publisher|subscription)
         self.problems: dict[str, DiagnosticStatus] = {}
         self.diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        node.create_timer(period_s, self.check, clock=STEADY)
 
-    def subscription(self, topic: str) -> SubscriptionEventCallbacks:
-        return SubscriptionEventCallbacks(
-            incompatible_qos=lambda e: self._report(topic, "subscription", "publisher", e))
+    def watch(self, topic: str, side: str, entity: Any) -> Any:
+        self.entities.append((topic, side, entity))
+        return entity
 
-    def publisher(self, topic: str) -> PublisherEventCallbacks:
-        return PublisherEventCallbacks(
-            incompatible_qos=lambda e: self._report(topic, "publisher", "subscription", e))
+    def check(self) -> None:
+        for topic, side, entity in self.entities:
+            ours = entity.qos_profile
+            peers = (self.node.get_publishers_info_by_topic(topic) if side == "subscription"
+                     else self.node.get_subscriptions_info_by_topic(topic))
+            bad = []
+            for info in peers:
+                pub, sub = (info.qos_profile, ours) if side == "subscription" \
+                    else (ours, info.qos_profile)
+                if qos_check_compatible(pub, sub)[0] == QoSCompatibility.ERROR:
+                    bad.append((incompatible_policy(pub, sub), info.node_name))
+            for policy in sorted({b[0] for b in bad}):
+                self._report(topic, side, policy, sorted(n for pol, n in bad if pol == policy))
 
-    def _report(self, topic: str, side: str, other: str, event: Any) -> None:
-        policy = qos_policy_name_from_kind(event.last_policy_kind)
-        key = f"{topic} {side}"
-        known = self.problems.get(key)
-        text = (f"incompatible QoS on {topic}: a {other} does not match this node's {side} "
-                f"(policy {policy}); no message flows between them")
-        if known is None or known.message != text:
+    def _report(self, topic: str, side: str, policy: str, peers: list[str]) -> None:
+        other = "publisher" if side == "subscription" else "subscription"
+        key = f"{topic} {side} {policy}"
+        text = (f"incompatible QoS on {topic}: {other}(s) of {', '.join(peers)} do not match "
+                f"this node's {side} (policy {policy}); no message flows between them")
+        if key not in self.problems:
             self.node.get_logger().warn(text + f" (override with qos_overrides.{topic}."
                                         f"{side}.{policy.lower()})")
-        st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {key}", hardware_id="vabh",
-                              level=DiagnosticStatus.WARN, message=text)
+        elif self.problems[key].message == text:
+            return
+        st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {topic} {side}",
+                              hardware_id="vabh", level=DiagnosticStatus.WARN, message=text)
         st.values = [KeyValue(key="topic", value=topic), KeyValue(key="policy", value=policy),
-                     KeyValue(key="count", value=str(event.total_count))]
+                     KeyValue(key="peers", value=", ".join(peers))]
         self.problems[key] = st
         self.publish()
 
@@ -102,13 +126,30 @@ class QosWatch:
         self.diag.publish(arr)
 
 
+def incompatible_policy(pub: QoSProfile, sub: QoSProfile) -> str:
+    """The policy by which ``pub`` offers less than ``sub`` requests."""
+    if pub.reliability == ReliabilityPolicy.BEST_EFFORT and \
+            sub.reliability == ReliabilityPolicy.RELIABLE:
+        return "RELIABILITY"
+    if pub.durability == DurabilityPolicy.VOLATILE and \
+            sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+        return "DURABILITY"
+    if pub.deadline > sub.deadline:
+        return "DEADLINE"
+    return "LIVELINESS"
+
+
+NO_EVENTS_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
+NO_EVENTS_PUB = PublisherEventCallbacks(use_default_callbacks=False)
+
+
 def block_subscription(node: Node, topic: str, callback: Any, watch: QosWatch, *,
                        raw: bool = False) -> Any:
     """A SignalBlock subscription with vabh's QoS, overridable and watched."""
-    return node.create_subscription(SignalBlock, topic, callback, BLOCK_SUB_QOS, raw=raw,
-                                    qos_overriding_options=OVERRIDABLE,
-                                    event_callbacks=watch.subscription(node.resolve_topic_name(
-                                        topic)))
+    sub = node.create_subscription(SignalBlock, topic, callback, copy.copy(BLOCK_SUB_QOS),
+                                   raw=raw, qos_overriding_options=OVERRIDABLE,
+                                   event_callbacks=NO_EVENTS_SUB)
+    return watch.watch(node.resolve_topic_name(topic), "subscription", sub)
 
 
 class StartupError(Exception):
@@ -193,10 +234,10 @@ class BlockPublisher:
     building a message and its header costs more than the numerics of a block."""
 
     def __init__(self, node: Node, topic: str, watch: QosWatch) -> None:
-        self.pub = node.create_publisher(SignalBlock, topic, BLOCK_QOS,
+        self.pub = node.create_publisher(SignalBlock, topic, copy.copy(BLOCK_QOS),
                                          qos_overriding_options=OVERRIDABLE,
-                                         event_callbacks=watch.publisher(
-                                             node.resolve_topic_name(topic)))
+                                         event_callbacks=NO_EVENTS_PUB)
+        watch.watch(node.resolve_topic_name(topic), "publisher", self.pub)
         self.msg = SignalBlock()
 
     def publish(self, first_sample: int, sample_rate: float, data: np.ndarray) -> None:
