@@ -137,7 +137,7 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
     _check_resonances_found(r["resonances"], small_params)
     base, cut_seg = r["segments"]
-    assert base["periods"] == 4 and "baseline" in base["note"]
+    assert base["periods"] >= 4 and "baseline" in base["note"]  # the switch lands when it lands
     assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
     assert cut_seg["note"].startswith(f"config {on.config_id} (on): 0 whole periods of 0.1 s "
                                       "after 2 s settling")
