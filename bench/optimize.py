@@ -30,7 +30,7 @@ def main() -> None:
     cons = op.default_constraints(cfg, min_gain_margin_db=6.0, min_delay_margin_s=400e-6)
     problem = op.Problem(cfg, free, constraints=cons)
     t = time.perf_counter()
-    problem.evaluate({f.name: op._nominal_value(cfg, f.name) for f in free})
+    problem.evaluate(op.nominal_values(cfg, free))
     one = time.perf_counter() - t
     t = time.perf_counter()
     r = op.optimize(problem, budget=args.budget, seed=args.seed)

@@ -23,7 +23,6 @@ from .loop import (
     DiscretePlant,
     Margins,
     check_stable,
-    closed_loop_response,
     discretize_plant,
     margins,
     max_pole_magnitude,
@@ -85,14 +84,29 @@ def attenuation(plant_d: DiscretePlant, plant: PlantModal, ctrl: DiscreteVabh, d
     between the geometric midpoints to the neighbouring resonances, so a peak
     that the controller shifts is still compared with its own.
     """
-    fm = plant.frequency_hz[plant.frequency_hz <= f_max_hz]
-    out = []
-    for k, (lo, hi) in enumerate(resonance_bands(fm)):
-        f = np.geomspace(lo, hi, n_grid)
-        P = np.abs(plant_d.freqresp(f)).max()
-        T = np.abs(closed_loop_response(plant_d, ctrl, delay, f)).max()
-        out.append(ModeAttenuation(k + 1, float(fm[k]), float(20 * np.log10(P / T))))
-    return out
+    bands = _Bands(plant_d, plant, ctrl, f_max_hz=f_max_hz, n_grid=n_grid)
+    return [ModeAttenuation(k + 1, float(f), a)
+            for k, (f, a) in enumerate(zip(bands.f_modes, bands.reductions(delay), strict=True))]
+
+
+class _Bands:
+    """``P`` and ``Q`` on the band around each resonance, once: they do not depend on
+    the loop delay, so :func:`attenuation` at many delays costs one product each."""
+
+    def __init__(self, plant_d: DiscretePlant, plant: PlantModal, ctrl: DiscreteVabh, *,
+                 f_max_hz: float, n_grid: int) -> None:
+        self.fs = plant_d.sample_rate_hz
+        self.f_modes = plant.frequency_hz[plant.frequency_hz <= f_max_hz]
+        self.grids = [np.geomspace(lo, hi, n_grid) for lo, hi in resonance_bands(self.f_modes)]
+        self.PQ = [(plant_d.freqresp(f), ctrl.freqresp(f)) for f in self.grids]
+
+    def reductions(self, delay: int) -> list[float]:
+        """``20 log10(max|P| / max|T|)`` per band, ``T = P / (1 + z^-d P Q)``."""
+        out = []
+        for f, (P, Q) in zip(self.grids, self.PQ, strict=True):
+            T = P / (1 + np.exp(-2j * np.pi * f * delay / self.fs) * P * Q)
+            out.append(float(20 * np.log10(np.abs(P).max() / np.abs(T).max())))
+        return out
 
 
 def delay_samples_of(cfg: Config, delay_s: float | None) -> int:
@@ -134,27 +148,16 @@ def design(cfg: Config, *, plant: PlantModal | None = None,
 
 def delay_sweep(d: Design, delays_s: Array, *, f_max_hz: float = 500.0,
                 n_grid: int = 4000) -> list[dict]:
-    """Attenuation per plant resonance of ``d``'s VABH at each loop delay (None: unstable).
-
-    Same bands and grids as :func:`attenuation`; ``P`` and ``Q`` on them do not
-    depend on the delay and are evaluated once.
-    """
+    """Attenuation per plant resonance of ``d``'s VABH at each loop delay (None: unstable),
+    on the bands and grids of :func:`attenuation`."""
     fs = d.cfg.sample_rate_hz
-    fm = d.plant.frequency_hz[d.plant.frequency_hz <= f_max_hz]
-    grids = [np.geomspace(lo, hi, n_grid) for lo, hi in resonance_bands(fm)]
-    PQ = [(d.plant_d.freqresp(f), d.controller.freqresp(f)) for f in grids]
+    bands = _Bands(d.plant_d, d.plant, d.controller, f_max_hz=f_max_hz, n_grid=n_grid)
     out = []
     for t in delays_s:
         k = max(1, int(round(t * fs)))
         stable = max_pole_magnitude(d.plant_d, d.controller, k) < 1.0
-        att = None
-        if stable:
-            att = []
-            for f, (P, Q) in zip(grids, PQ, strict=True):
-                zd = np.exp(-2j * np.pi * f * k / fs)
-                T = P / (1 + zd * P * Q)
-                att.append(float(20 * np.log10(np.abs(P).max() / np.abs(T).max())))
-        out.append({"delay_s": k / fs, "stable": stable, "attenuation_db": att})
+        out.append({"delay_s": k / fs, "stable": stable,
+                    "attenuation_db": bands.reductions(k) if stable else None})
     return out
 
 

@@ -33,6 +33,7 @@ Ctrl-C returns the best so far.
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
 import os
@@ -51,8 +52,9 @@ from .controller import DiscreteVabh, synthesize
 from .design import Design, attenuation, design
 from .errors import ParamsError, VabhError
 from .excitation import multisine_lines, multisine_period
-from .loop import margin_grid, margins, max_pole_magnitude
-from .params import CONTROLLER_SPECS, SAFETY_SPECS, Config
+from .loop import discretize_plant, margin_grid, margins, max_pole_magnitude
+from .params import CONTROLLER_SPECS, SAFETY_SPECS, Config, controller_values
+from .structures import experimental_plant
 
 Array = np.ndarray
 
@@ -192,8 +194,8 @@ class Problem:
         self.cfg, self.free, self.objective, self.band_hz = cfg, free, objective, band_hz
         self.delay = cfg.block_size
         fs = cfg.sample_rate_hz
-        nominal = design(cfg, delay_search=False)
-        self.plant, self.plant_d = nominal.plant, nominal.plant_d
+        self.plant = experimental_plant(cfg)
+        self.plant_d = discretize_plant(self.plant, fs)
         self.constraints = constraints or default_constraints(cfg)
         # margins: the plant on the search grid
         self.grid = margin_grid(fs, SEARCH_GRID)
@@ -210,6 +212,7 @@ class Problem:
             raise ParamsError(f"--band {band_hz[0]}:{band_hz[1]}: no multisine line in it")
         self.inb = inb
         self.P_lines = self.plant_d.freqresp(self.f_lines)
+        self.zd_lines = np.exp(-2j * np.pi * self.f_lines * self.delay / fs)
         self.rms_open = float(np.linalg.norm(self.P_lines[inb] * self.F_lines[inb]))
         fm = self.plant.frequency_hz
         self.f_res = fm[(fm >= band_hz[0]) & (fm <= band_hz[1])]
@@ -253,10 +256,6 @@ class Problem:
         if ev.peak_force_n > c.max_force_n:
             ev.violations["peak_force"] = (ev.peak_force_n - c.max_force_n) / c.max_force_n
         return ev
-
-    @property
-    def zd_lines(self) -> Array:
-        return np.exp(-2j * np.pi * self.f_lines * self.delay / self.cfg.sample_rate_hz)
 
     def peak_force(self, Q_lines: Array, T_lines: Array) -> float:
         """Steady-state peak of the control force ``-Q a`` for the bench's multisine."""
@@ -375,7 +374,7 @@ def optimize(problem: Problem, *, budget: int = 600, seed: int = 0, workers: int
     popsize = max(5, min(15, budget // (dims * 10) or 5))
     n_pop = popsize * dims
     maxiter = max(1, int(budget * (0.9 if polish else 1.0)) // n_pop - 1)
-    nominal = problem.evaluate({f.name: _nominal_value(problem.cfg, f.name) for f in problem.free})
+    nominal = problem.evaluate(nominal_values(problem.cfg, problem.free))
     workers = workers or os.cpu_count() or 1
     ctx = mp.get_context("fork")
     pool = ctx.Pool(workers, initializer=_quiet_worker) if workers > 1 else None
@@ -414,10 +413,10 @@ def optimize(problem: Problem, *, budget: int = 600, seed: int = 0, workers: int
     return result
 
 
-def _nominal_value(cfg: Config, name: str) -> float | int:
-    from .params import _flatten_controller
-
-    return _flatten_controller(cfg.controller)[name]
+def nominal_values(cfg: Config, free: list[Free]) -> dict[str, float | int]:
+    """The params file's values of the free parameters."""
+    flat = controller_values(cfg.controller)
+    return {f.name: flat[f.name] for f in free}
 
 
 def _polish(problem: Problem, rec: _Recorder, budget: int) -> None:
@@ -557,7 +556,7 @@ def write(result: Result, out: Any, params_doc: dict) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     j = to_json(result)
-    (out / "optimize.json").write_text(__import__("json").dumps(j, indent=1, default=str))
+    (out / "optimize.json").write_text(json.dumps(j, indent=1, default=str))
     (out / "optimize.md").write_text("```\n" + summary(j) + "\n```\n")
     if result.optimum is not None:
         (out / "optimum.yaml").write_text(

@@ -298,7 +298,7 @@ class Config:
 
     def with_controller(self, **changes: Any) -> Config:
         """A copy with controller fields (dotted ``abh.*`` keys allowed) changed and validated."""
-        flat = {k: v for k, v in _flatten_controller(self.controller).items()}
+        flat = {k: v for k, v in controller_values(self.controller).items()}
         for key, value in changes.items():
             key = key.replace("__", ".")
             if key not in CONTROLLER_SPECS:
@@ -313,7 +313,8 @@ def _group(cls: Any, flat: dict[str, Any], prefix: str) -> Any:
     return cls(**{f.name: flat[f"{prefix}.{f.name}"] for f in fields(cls)})
 
 
-def _flatten_controller(c: ControllerParams) -> dict[str, Any]:
+def controller_values(c: ControllerParams) -> dict[str, Any]:
+    """The controller's parameters by their dotted ROS names."""
     out = {f"abh.{f.name}": getattr(c.abh, f.name) for f in fields(AbhParams)}
     out.update({k: getattr(c, k) for k in ("n_cb", "f_lp_hz", "gain", "enabled", "prewarp")})
     return out

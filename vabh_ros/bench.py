@@ -293,8 +293,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
                                  monitors=monitors, compression=compression)
     env = ros_env(out, domain_id)
-    hosts = _two_hosts(out, link or LinkFaults(), monitor_host) if topology == "two-hosts" \
-        else None
+    lf = link or LinkFaults()
+    hosts = _two_hosts(out, lf, monitor_host) if topology == "two-hosts" else None
     if hosts is not None:
         env = hosts.env(env)
     saved = {k: os.environ.get(k) for k in ROS_KEYS}
@@ -304,7 +304,6 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     stop = {"flag": False}  # SIGINT at any time: stop the run, close the bag, report
     prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
     t0 = time.monotonic()
-    lf = link or LinkFaults()
     control = None
     if hosts is not None and lf.down_at_s is not None:
         control = LinkControl(hosts.link, hosts.set_link,

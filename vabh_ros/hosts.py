@@ -45,6 +45,8 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from vabh_core.errors import VabhError
+
 SUBNET = "192.0.2"
 PLANT_ADDR, CONTROLLER_ADDR, MONITOR_ADDR, BENCH_ADDR = (f"{SUBNET}.{i}" for i in (1, 2, 3, 254))
 HOST_OF_NODE = {"plant_simulator": "plant", "excitation_generator": "plant",
@@ -79,7 +81,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-class HostsError(RuntimeError):
+class HostsError(VabhError):
     """The two-host topology cannot be made (not root, tools missing, ...)."""
 
 

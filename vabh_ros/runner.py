@@ -85,8 +85,13 @@ class LinkControl:
             self.down_since = t
             self.log.append({"down_at_sample": now_sample, "wall": t})
         elif self.down_since is not None and t - self.down_since >= self.down_s:
+            self.restore()
+
+    def restore(self) -> None:
+        """The link up again, if this took it down."""
+        if self.down_since is not None:
             self._set(True)
-            self.log.append({"up_after_s": t - self.down_since})
+            self.log.append({"up_after_s": time.monotonic() - self.down_since})
             self.down_since = None
 
 
@@ -168,8 +173,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
             events["loop_samples"] = d.now - first[1]
     finally:
         if link is not None:
-            if link.down_since is not None:
-                link._set(True)  # noqa: SLF001 - leave the link as found
+            link.restore()  # leave the link as found
             events["link"] = {"name": link.name, "log": link.log}
         bar.close()
         d.node.destroy_node()

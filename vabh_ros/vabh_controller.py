@@ -92,7 +92,7 @@ class VabhController(Node):
         self._apply_safety(safety)
         self.expected: int | None = None  # next first_sample
         self.gaps = self.duplicates = 0
-        self.last_rx = self._stalled_since = time.monotonic()
+        self.last_rx = time.monotonic()
         self.watchdog_tripped = False
         self.qos = QosWatch(self)
         self.state_pub = self.qos.watch(
@@ -175,8 +175,8 @@ class VabhController(Node):
     def on_acceleration(self, m: SignalBlock) -> None:
         first = int(m.first_sample)
         a = block_data(m)
-        self._stalled_since = self.last_rx
-        self.last_rx = time.monotonic()
+        now = time.monotonic()
+        idle_s, self.last_rx = now - self.last_rx, now
         if self.expected is not None and first < self.expected:
             self.duplicates += 1  # duplicate or out of order: never merged, never answered
             self.get_logger().warn(f"block at {first} while expecting {self.expected}: dropped")
@@ -194,8 +194,7 @@ class VabhController(Node):
         self.expected = first + len(a)
         if self.watchdog_tripped:  # the stall is over; a gap (above) has reset the filter
             self.watchdog_tripped = False
-            stalled = time.monotonic() - self._stalled_since
-            self.get_logger().info(f"acceleration back at sample {first} after {stalled:.2f} s")
+            self.get_logger().info(f"acceleration back at sample {first} after {idle_s:.2f} s")
             if self.status.startswith("fault: watchdog"):
                 self.status = "ok"
         reason = self.guard.input_fault(a, first)
