@@ -18,12 +18,14 @@ import rclpy.experimental
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration, Infinite
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    LivelinessPolicy,
     QoSCompatibility,
     QoSPolicyKind,
     QoSProfile,
@@ -89,7 +91,7 @@ class QosWatch:
 
     def check(self) -> None:
         for topic, side, entity in self.entities:
-            ours = entity.qos_profile
+            ours = as_matched(entity.qos_profile)
             peers = (self.node.get_publishers_info_by_topic(topic) if side == "subscription"
                      else self.node.get_subscriptions_info_by_topic(topic))
             bad = []
@@ -124,6 +126,21 @@ class QosWatch:
             return
         arr.header.stamp = self.node.get_clock().now().to_msg()
         self.diag.publish(arr)
+
+
+def as_matched(qos: QoSProfile) -> QoSProfile:
+    """``qos`` as DDS matches it: an endpoint's own ``qos_profile`` is what was
+    asked for, with deadline, liveliness and its lease left "unspecified", which
+    ``qos_check_compatible`` reads as an offer below the infinite ones the graph
+    reports for every peer (a false LIVELINESS mismatch with rclpy's defaults)."""
+    out = copy.copy(qos)
+    if out.deadline == Duration():
+        out.deadline = Infinite
+    if out.liveliness == LivelinessPolicy.SYSTEM_DEFAULT:
+        out.liveliness = LivelinessPolicy.AUTOMATIC
+    if out.liveliness_lease_duration == Duration():
+        out.liveliness_lease_duration = Infinite
+    return out
 
 
 def incompatible_policy(pub: QoSProfile, sub: QoSProfile) -> str:

@@ -200,6 +200,8 @@ def test_domains_isolated_on_one_link_and_a_monitor_host_gets_every_block(small_
         assert not acc.gaps and acc.duplicates == 0 and len(acc.data) == 10000, dom
         a_ref, _ = offline(params.load(pf), run)
         assert rel_err(acc.data, a_ref) < 1e-9, dom
+    for log in tmp_path.glob("*.log"):  # every QoS matches, across hosts too
+        assert "incompatible QoS" not in log.read_text(), log.name
     m = json.loads((tmp_path / "mon.json").read_text())
     run11 = bags.read_run(tmp_path / "bag11")
     for topic in bags.SIGNAL_TOPICS:

@@ -76,6 +76,7 @@ def test_default_qos_publisher_gets_a_force_block_for_each(small_params, tmp_pat
     with started(controller_cmd(BIN / "vabh_controller", small_params), tmp_path / "c.log"):
         got = run_daq(tmp_path / "daq.json")
     check_answers(got, cfg)
+    assert "incompatible QoS" not in (tmp_path / "c.log").read_text()  # none where all match
 
 
 def test_best_effort_publisher_with_qos_override(small_params, tmp_path):
@@ -210,6 +211,8 @@ def test_four_nodes_started_by_hand(small_params, tmp_path):
     a_ref, f_ref = offline(cfg, run)
     assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
     assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
+    for log in tmp_path.glob("?.log"):
+        assert "incompatible QoS" not in log.read_text(), log.name
 
 
 def _colcon_env(ws: Path) -> dict:

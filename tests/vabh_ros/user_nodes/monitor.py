@@ -3,7 +3,8 @@
 Subscribes to every vabh topic with the default QoS (depth 10), or with
 ``qos_profile_sensor_data`` (--sensor-data), prints "ready", and writes the
 first_sample of every block (and the number of other messages) it received
-once nothing has come for IDLE seconds after the first block, or on SIGINT/SIGTERM.
+once nothing has come for IDLE seconds after every block topic has begun, or on
+SIGINT/SIGTERM.
 
     python monitor.py OUT.json [--sensor-data] [--idle S]
 """
@@ -39,13 +40,18 @@ for t, cls in (("controller_state", ControllerState), ("/clock", Clock),
 stop = []
 signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 print("ready", flush=True)
-last, seen = time.monotonic() + 60.0, 0  # up to a minute for the first block
+# Idle counts once every block topic has begun: the excitation's first blocks can
+# come seconds before the plant is up. Up to two minutes for that.
+start, last, seen = time.monotonic(), time.monotonic(), 0
 try:
-    while not stop and time.monotonic() - last < args.idle:
+    while not stop:
         rclpy.spin_once(node, timeout_sec=0.1)
         n = sum(map(len, blocks.values()))
         if n != seen:
             seen, last = n, time.monotonic()
+        now = time.monotonic()
+        if (all(blocks.values()) and now - last > args.idle) or now - start > 120.0:
+            break
 except KeyboardInterrupt:
     pass
 with open(args.out, "w") as f:
