@@ -36,7 +36,6 @@ from vabh_core.bags import (
 
 from .common import (
     CLOCK_QOS,
-    NO_EVENTS_SUB,
     STATE_QOS,
     STEADY,
     QosWatch,
@@ -69,9 +68,7 @@ class BagRecorder(Node):
         self.create_timer(own["flush_s"], self.writer.flush, clock=STEADY)
 
     def _subscribe(self, cls: type, topic: str, msgtype: str, qos) -> None:
-        sub = self.create_subscription(cls, topic, self._cb(topic, msgtype), qos, raw=True,
-                                       event_callbacks=NO_EVENTS_SUB)
-        self.qos.watch(self.resolve_topic_name(topic), "subscription", sub)
+        self.qos.subscription(self, cls, topic, self._cb(topic, msgtype), qos, raw=True)
 
     def _cb(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
         self.counts[topic] = 0

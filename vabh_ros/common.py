@@ -7,6 +7,7 @@ import copy
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -63,45 +64,85 @@ OVERRIDABLE = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.HISTORY, QoSPolic
                                                  QoSPolicyKind.DURABILITY))
 QOS_PREFIX = "qos_overrides."
 STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when sim time stops
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # the graph's name of an endpoint whose node it has not seen
 
 
 class QosWatch:
     """Incompatible QoS between a node's topics and their peers: logged once per topic
     and policy, published on ``/diagnostics`` at once, kept for the node's diagnostics.
 
-    Found from the ROS graph by a steady 1 s timer: every peer endpoint's QoS
-    against ours with rclpy's ``qos_check_compatible``, naming the policy and the
-    peer's node. Not with rclpy's incompatible-QoS event callbacks: an event
-    handler on the EventsExecutor that spins the message path halved the loop's
-    blocks/s here (bench/loop.py's lockstep, separate processes: 712 against 1300
-    blocks/s without handlers), while the graph tells the same off the message
-    path. The watched entities get no event handlers at all for that reason.
+    DDS tells: each watched entity gets rclpy's incompatible-QoS event callback and
+    nothing else (``events``), which gives the policy; the peers that offer or ask
+    for less are then named from the ROS graph. The callback runs only when a
+    match is refused, never per message; a steady 0.2 s timer names the peers once
+    the graph shows them. (rclpy's default event callbacks are off: they log a bare
+    warning of their own.)
     """
 
-    def __init__(self, node: Node, *, period_s: float = 1.0) -> None:
+    def __init__(self, node: Node) -> None:
         self.node = node
-        self.entities: list[tuple[str, str, Any]] = []  # (topic, side, publisher|subscription)
+        self.entities: dict[tuple[str, str], Any] = {}  # (topic, side): publisher|subscription
         self.problems: dict[str, DiagnosticStatus] = {}
         self.diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        node.create_timer(period_s, self.check, clock=STEADY)
+        self.pending: dict[tuple[str, str, str], float] = {}  # refusals to name: give-up time
+        node.create_timer(0.2, self._name_peers, clock=STEADY)
 
-    def watch(self, topic: str, side: str, entity: Any) -> Any:
-        self.entities.append((topic, side, entity))
-        return entity
+    def events(self, topic: str, side: str) -> Any:
+        """The event callbacks of ``topic``'s ``side`` ("publisher" or "subscription")."""
+        def refused(info: Any) -> None:
+            self.refused(topic, side, QoSPolicyKind(info.last_policy_kind).name)
 
-    def check(self) -> None:
-        for topic, side, entity in self.entities:
-            ours = as_matched(entity.qos_profile)
-            peers = (self.node.get_publishers_info_by_topic(topic) if side == "subscription"
-                     else self.node.get_subscriptions_info_by_topic(topic))
-            bad = []
-            for info in peers:
-                pub, sub = (info.qos_profile, ours) if side == "subscription" \
-                    else (ours, info.qos_profile)
-                if qos_check_compatible(pub, sub)[0] == QoSCompatibility.ERROR:
-                    bad.append((incompatible_policy(pub, sub), info.node_name))
-            for policy in sorted({b[0] for b in bad}):
-                self._report(topic, side, policy, sorted(n for pol, n in bad if pol == policy))
+        if side == "subscription":
+            return SubscriptionEventCallbacks(incompatible_qos=refused,
+                                              use_default_callbacks=False)
+        return PublisherEventCallbacks(incompatible_qos=refused, use_default_callbacks=False)
+
+    def subscription(self, node: Node, msg_type: Any, topic: str, callback: Any, qos: Any,
+                     **kw: Any) -> Any:
+        """``node.create_subscription`` with the watch's event callback, watched."""
+        name = node.resolve_topic_name(topic)
+        sub = node.create_subscription(msg_type, topic, callback, qos,
+                                       event_callbacks=self.events(name, "subscription"), **kw)
+        self.entities[(name, "subscription")] = sub
+        return sub
+
+    def publisher(self, node: Node, msg_type: Any, topic: str, qos: Any, **kw: Any) -> Any:
+        """``node.create_publisher`` with the watch's event callback, watched."""
+        name = node.resolve_topic_name(topic)
+        pub = node.create_publisher(msg_type, topic, qos,
+                                    event_callbacks=self.events(name, "publisher"), **kw)
+        self.entities[(name, "publisher")] = pub
+        return pub
+
+    def refused(self, topic: str, side: str, policy: str) -> None:
+        """DDS refused a match on ``topic`` by ``policy``: reported once the graph
+        names the peers (it can lag behind DDS by a moment), or after 2 s without."""
+        self.pending[(topic, side, policy)] = time.monotonic() + 2.0
+        self._name_peers()
+
+    def _name_peers(self) -> None:
+        for (topic, side, policy), give_up in list(self.pending.items()):
+            peers = self._incompatible_peers(topic, side)
+            if (peers and not any(p.startswith(UNKNOWN_NODE) for p in peers)) \
+                    or time.monotonic() > give_up:
+                del self.pending[(topic, side, policy)]
+                self._report(topic, side, policy, peers or ["a peer"])
+
+    def _incompatible_peers(self, topic: str, side: str) -> list[str]:
+        """Node names of the peers whose QoS the graph shows incompatible with ours."""
+        entity = self.entities.get((topic, side))
+        if entity is None:
+            return []
+        ours = as_matched(entity.qos_profile)
+        peers = (self.node.get_publishers_info_by_topic(topic) if side == "subscription"
+                 else self.node.get_subscriptions_info_by_topic(topic))
+        bad = set()
+        for info in peers:
+            pub, sub = (info.qos_profile, ours) if side == "subscription" \
+                else (ours, info.qos_profile)
+            if qos_check_compatible(pub, sub)[0] == QoSCompatibility.ERROR:
+                bad.add(info.node_name)
+        return sorted(bad)
 
     def _report(self, topic: str, side: str, policy: str, peers: list[str]) -> None:
         other = "publisher" if side == "subscription" else "subscription"
@@ -109,8 +150,10 @@ class QosWatch:
         text = (f"incompatible QoS on {topic}: {other}(s) of {', '.join(peers)} do not match "
                 f"this node's {side} (policy {policy}); no message flows between them")
         if key not in self.problems:
-            self.node.get_logger().warn(text + f" (override with qos_overrides.{topic}."
-                                        f"{side}.{policy.lower()})")
+            overridable = policy in {k.name for k in OVERRIDABLE.policy_kinds}
+            hint = (f"override with qos_overrides.{topic}.{side}.{policy.lower()}" if overridable
+                    else f"{policy.lower()} is not overridable here: change the peer's")
+            self.node.get_logger().warn(f"{text} ({hint})")
         elif self.problems[key].message == text:
             return
         st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {topic} {side}",
@@ -143,30 +186,13 @@ def as_matched(qos: QoSProfile) -> QoSProfile:
     return out
 
 
-def incompatible_policy(pub: QoSProfile, sub: QoSProfile) -> str:
-    """The policy by which ``pub`` offers less than ``sub`` requests."""
-    if pub.reliability == ReliabilityPolicy.BEST_EFFORT and \
-            sub.reliability == ReliabilityPolicy.RELIABLE:
-        return "RELIABILITY"
-    if pub.durability == DurabilityPolicy.VOLATILE and \
-            sub.durability == DurabilityPolicy.TRANSIENT_LOCAL:
-        return "DURABILITY"
-    if pub.deadline > sub.deadline:
-        return "DEADLINE"
-    return "LIVELINESS"
-
-
-NO_EVENTS_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
-NO_EVENTS_PUB = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 def block_subscription(node: Node, topic: str, callback: Any, watch: QosWatch, *,
                        raw: bool = False) -> Any:
     """A SignalBlock subscription with vabh's QoS, overridable and watched."""
-    sub = node.create_subscription(SignalBlock, topic, callback, copy.copy(BLOCK_SUB_QOS),
-                                   raw=raw, qos_overriding_options=OVERRIDABLE,
-                                   event_callbacks=NO_EVENTS_SUB)
-    return watch.watch(node.resolve_topic_name(topic), "subscription", sub)
+    return watch.subscription(node, SignalBlock, topic, callback, copy.copy(BLOCK_SUB_QOS),
+                              raw=raw, qos_overriding_options=OVERRIDABLE)
 
 
 class StartupError(Exception):
@@ -251,10 +277,8 @@ class BlockPublisher:
     building a message and its header costs more than the numerics of a block."""
 
     def __init__(self, node: Node, topic: str, watch: QosWatch) -> None:
-        self.pub = node.create_publisher(SignalBlock, topic, copy.copy(BLOCK_QOS),
-                                         qos_overriding_options=OVERRIDABLE,
-                                         event_callbacks=NO_EVENTS_PUB)
-        watch.watch(node.resolve_topic_name(topic), "publisher", self.pub)
+        self.pub = watch.publisher(node, SignalBlock, topic, copy.copy(BLOCK_QOS),
+                                   qos_overriding_options=OVERRIDABLE)
         self.msg = SignalBlock()
 
     def publish(self, first_sample: int, sample_rate: float, data: np.ndarray) -> None:

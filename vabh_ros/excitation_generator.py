@@ -50,7 +50,7 @@ class ExcitationGenerator(Node):
         self.n_subs = own["wait_for_subscribers"]
         self.qos = QosWatch(self)
         self.pub = BlockPublisher(self, "excitation", self.qos)
-        self.create_subscription(Clock, "/clock", self.on_clock, CLOCK_QOS)
+        self.qos.subscription(self, Clock, "/clock", self.on_clock, CLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         # Keep offering the first blocks until the plant shows up (discovery).
         self.create_timer(0.05, self.fill, clock=STEADY)

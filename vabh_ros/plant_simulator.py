@@ -63,7 +63,7 @@ class PlantSimulator(Node):
         self._t0 = None
         self.qos = QosWatch(self)
         self.pub = BlockPublisher(self, "acceleration", self.qos)
-        self.clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.clock = self.qos.publisher(self, Clock, "/clock", CLOCK_QOS)
         block_subscription(self, "excitation", self.on_excitation, self.qos)
         block_subscription(self, "control_force", self.on_control, self.qos)
         self.add_on_set_parameters_callback(self.on_set)

@@ -95,9 +95,7 @@ class VabhController(Node):
         self.last_rx = time.monotonic()
         self.watchdog_tripped = False
         self.qos = QosWatch(self)
-        self.state_pub = self.qos.watch(
-            self.resolve_topic_name("controller_state"), "publisher",
-            self.create_publisher(ControllerState, "controller_state", STATE_QOS))
+        self.state_pub = self.qos.publisher(self, ControllerState, "controller_state", STATE_QOS)
         # the message path: its own node, with this node's QoS overrides and use_sim_time
         self.io = Node("vabh_controller_io", start_parameter_services=False,
                        parameter_overrides=io_overrides(self))

@@ -103,6 +103,19 @@ def test_qos_mismatch_logged_once_and_on_diagnostics(small_params, tmp_path):
     assert any("/acceleration" in d and "RELIABILITY" in d for d in got["diagnostics"])
 
 
+def test_qos_mismatch_on_the_publisher_side_names_the_peer(small_params, tmp_path):
+    """A user subscriber asking for a deadline the controller does not offer: DDS
+    refuses the match, and the controller names the subscriber and the policy."""
+    log = tmp_path / "c.log"
+    with started(controller_cmd(BIN / "vabh_controller", small_params), log):
+        subprocess.run([sys.executable, str(USER / "strict_listener.py"), "6"], check=True,
+                       timeout=60)
+    lines = [ln for ln in log.read_text().splitlines() if "incompatible QoS on" in ln]
+    assert len(lines) == 1, lines
+    assert "/control_force" in lines[0] and "DEADLINE" in lines[0] and "user_strict" in lines[0]
+    assert "change the peer's" in lines[0]  # no override offered for a policy vabh cannot set
+
+
 # ----------------------------------------------------------------------------- a monitored bench
 MONITORED = [
     {"name": "plant", "set": {"enabled": False}, "settle_s": 0.02, "periods": 1},
