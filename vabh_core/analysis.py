@@ -63,18 +63,19 @@ def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
 
 
 def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
-                settle_s: float = 1.0, f_max_hz: float = 500.0, method: str = "auto",
-                nperseg: int = 2**15, window: str = "hann") -> dict:
+                run: Run | None = None, settle_s: float = 1.0, f_max_hz: float = 500.0,
+                method: str = "auto", nperseg: int = 2**15, window: str = "hann") -> dict:
     """Segments, FRFs and attenuation per mode of a recorded run (see module doc).
 
     ``method``: ``multisine`` (per-line DFT ratio over whole periods), ``h1``
     (Welch H1 with ``nperseg`` and ``window``; H2 and coherence reported), or
-    ``auto``: multisine when the run's excitation is one.
+    ``auto``: multisine when the run's excitation is one. ``run``: the bag already
+    read (:func:`~vabh_core.bags.read_run`), to spare a second read.
     """
     if method == "auto":
         method = "multisine" if (cfg or defaults()).excitation.kind == "multisine" else "h1"
     cfg = cfg or defaults()
-    run = read_run(bag)
+    run = run or read_run(bag)
     exc, acc = run.signals["excitation"], run.signals["acceleration"]
     fs = acc.sample_rate
     n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))

@@ -24,6 +24,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -205,18 +206,20 @@ def _in_own_process(params_file: Path, schedule_file: Path | None, out: Path, *,
                          f"{r.stderr.strip()[-2000:]}") from exc
 
 
-def reached_samples(bag: Path | None, events: dict) -> tuple[int, str]:
+def reached_samples(bag: Path | None, events: dict) -> tuple[int, str, Any]:
     """Samples the loop really computed: the acceleration in the bag (read up to its
-    last whole message), else the last /clock the bench saw."""
+    last whole message), else the last /clock the bench saw; and the bag's Run (None
+    without one), for the analysis to use rather than read the bag again."""
     if bag is not None and bag.exists():
         from vabh_core.bags import BagError, read_run
 
         try:
-            acc = read_run(bag, require=("acceleration",)).signals["acceleration"]
-            return acc.first_sample + len(acc.data), "bag"
+            run = read_run(bag, require=("acceleration",))
+            acc = run.signals["acceleration"]
+            return acc.first_sample + len(acc.data), "bag", run
         except (BagError, KeyError):
             pass
-    return int(events.get("end_sample", 0)), "clock"
+    return int(events.get("end_sample", 0)), "clock", None
 
 
 def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> str | None:
@@ -332,7 +335,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
                 os.environ[k] = v
     wall = time.monotonic() - t0
     fs = cfg.sample_rate_hz
-    reached, source = reached_samples(out / "bag" if record else None, events)
+    reached, source, run = reached_samples(out / "bag" if record else None, events)
     summary = {"bag": str(out / "bag"), "status": "completed",
                # what ran: from the bag when there is one, else the last /clock seen
                "samples": reached, "simulated_s": reached / fs, "wall_s": wall,
@@ -353,8 +356,11 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         summary["reason"] = f"interrupted (SIGINT) at {reached / fs:.3f} s simulated"
     if analyze and record and "error" not in summary:
         from vabh_core.analysis import analyze_bag
+        from vabh_core.bags import SIGNAL_TOPICS
 
+        whole = run is not None and all(t in run.signals for t in SIGNAL_TOPICS)
         summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
+                                          run=run if whole else None,
                                           settle_s=min(seg.settle_s for seg in schedule))
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary

@@ -198,6 +198,14 @@ def test_every_message_decodes_with_foxglove_reader(monitored_run):
 
 
 # ----------------------------------------------------------------------------- by hand, colcon
+def _recorded(bag: Path, n: int) -> bool:
+    try:
+        run = bags.read_run(bag)
+    except bags.BagError:
+        return False
+    return all(len(run.signals[t].data) >= n for t in ("acceleration", "control_force"))
+
+
 def test_four_nodes_started_by_hand(small_params, tmp_path):
     """The console scripts one by one with the same params files, no bench: the loop
     runs and the recorder's bag is vabh_core's discrete loop."""
@@ -212,11 +220,11 @@ def test_four_nodes_started_by_hand(small_params, tmp_path):
          started([str(BIN / names[1]), "--ros-args", *files], tmp_path / "c.log"), \
          started([str(BIN / names[2]), "--ros-args", *files], tmp_path / "p.log"), \
          started([str(BIN / names[3]), "--ros-args", *files], tmp_path / "e.log"):
+        # until the open bag (flushed every 0.5 s, read up to its last whole message)
+        # holds the 0.3 s of acceleration and the answers to them
         end = time.monotonic() + 90
-        plant_log = tmp_path / "p.log"
-        while time.monotonic() < end and "reached duration_s" not in plant_log.read_text():
-            time.sleep(0.2)
-        time.sleep(1.0)  # the last answer and its recording
+        while time.monotonic() < end and not _recorded(tmp_path / "bag", 30000):
+            time.sleep(0.3)
     cfg = params.load(small_params)
     run = bags.read_run(tmp_path / "bag")
     acc = run.signals["acceleration"]
