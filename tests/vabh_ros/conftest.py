@@ -1,6 +1,8 @@
 import os
+import signal
 import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,23 @@ from vabh_core.structures import experimental_plant
 from vabh_ros import bench
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+@contextmanager
+def started(cmd: list[str], log: Path, env: dict | None = None):
+    """A node process, stopped with SIGINT (as Ctrl-C) at the end; yields the Popen."""
+    with open(log, "w") as fh:
+        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
+    try:
+        yield p
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,6 +1,5 @@
 """`vabh param` against a running controller; `vabh simulate` against the bench."""
 
-import subprocess
 import sys
 import time
 
@@ -8,14 +7,12 @@ import numpy as np
 
 from vabh_core import bags
 
-from .conftest import run_cli
+from .conftest import run_cli, started
 
 
 def test_param_list_get_set(small_params, tmp_path):
-    with open(tmp_path / "ctrl.log", "w") as log:
-        p = subprocess.Popen([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
-                              "--params-file", str(small_params)], stdout=log, stderr=log)
-    try:
+    with started([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
+                  "--params-file", str(small_params)], tmp_path / "ctrl.log"):
         deadline = time.monotonic() + 60
         while True:
             r = run_cli("param", "list", "vabh_controller")
@@ -45,9 +42,6 @@ def test_param_list_get_set(small_params, tmp_path):
         r = run_cli("param", "set", "vabh_controller", "n_cb", "10")
         assert r.returncode == 0, r.stdout + r.stderr
         assert run_cli("param", "get", "vabh_controller", "n_cb").stdout.strip() == "10"
-    finally:
-        p.terminate()
-        p.wait(timeout=20)
 
 
 def test_simulate_bag_equals_bench_bag(separate_run, small_params, schedule_file, tmp_path):

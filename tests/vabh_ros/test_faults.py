@@ -21,7 +21,7 @@ from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
 from vabh_ros.common import BLOCK_QOS, BLOCK_SUB_QOS, STATE_QOS, block
 
-from .conftest import ROOT
+from .conftest import ROOT, started
 
 
 class Probe:
@@ -70,16 +70,16 @@ def controller(small_params, tmp_path):
     doc["vabh_controller"]["ros__parameters"].update(enabled=True, watchdog_s=0.3)
     pf = tmp_path / "p.yaml"
     pf.write_text(yaml.safe_dump(doc))
-    with open(tmp_path / "ctrl.log", "w") as log:
-        p = subprocess.Popen([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
-                              "--params-file", str(pf)], stdout=log, stderr=log)
-    probe = Probe()
-    assert probe.spin_until(lambda: probe.pub.get_subscription_count() > 0
-                            and probe.params.services_are_ready(), 60)
-    yield probe, params.load(pf)
-    probe.close()
-    p.send_signal(signal.SIGINT)
-    assert p.wait(timeout=20) == 0
+    with started([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
+                  "--params-file", str(pf)], tmp_path / "ctrl.log") as p:
+        probe = Probe()
+        try:
+            assert probe.spin_until(lambda: probe.pub.get_subscription_count() > 0
+                                    and probe.params.services_are_ready(), 60)
+            yield probe, params.load(pf)
+        finally:
+            probe.close()
+    assert p.returncode == 0  # a clean stop on SIGINT
 
 
 def test_input_faults_zero_force_reset_latch_and_recover(controller):

@@ -4,11 +4,9 @@ no vabh code: ``user_nodes/``) talk to vabh's console scripts over real DDS."""
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -21,27 +19,10 @@ from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
 from vabh_ros import bench
 
-from .conftest import ROOT, offline, rel_err
+from .conftest import ROOT, offline, rel_err, started
 
 USER = Path(__file__).parent / "user_nodes"
 BIN = Path(sys.executable).parent
-
-
-@contextmanager
-def started(cmd: list[str], log: Path, env: dict | None = None):
-    """A node process, stopped with SIGINT (as Ctrl-C) at the end; yields the Popen."""
-    with open(log, "w") as fh:
-        p = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env)
-    try:
-        yield p
-    finally:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def controller_cmd(exe: Path, *params_files: Path) -> list[str]:
