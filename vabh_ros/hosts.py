@@ -1,24 +1,28 @@
 """Two network hosts on one machine for ``vabh bench --topology two-hosts``.
 
 Inside the bench's own loopback-only network namespace (which has no link to
-the machine's interfaces), two child namespaces are made, each held by a
-``sleep`` process started with ``unshare -n``, and joined to a bridge:
+the machine's interfaces), child namespaces are made, each held by a ``sleep``
+process started with ``unshare -n`` that dies with the bench: a switch holding
+the bridge, and the hosts, each joined to the bridge by a veth:
 
 ::
 
-    bench namespace     bridge vabh-br<id>, 192.0.2.254/24: the bench's own node
-                        (and any monitoring host) on the link
+    switch              bridge vabh-br<id>, and the bridge end of every veth
+    bench namespace     vabh-s<id> 192.0.2.254/24: the bench's own node on the link
     plant host          vabh-p<id> 192.0.2.1/24  <-veth->  vabh-pb<id> on the bridge
                         plant_simulator, excitation_generator
     controller host     vabh-c<id> 192.0.2.2/24  <-veth->  vabh-cb<id> on the bridge
                         vabh_controller, bag_recorder
     monitor host        (optional) vabh-m<id> 192.0.2.3/24, a third participant
 
-192.0.2.0/24 is the documentation range (RFC 5737); it exists only inside the
-namespace. Commands: ``ip link add ... type bridge``, ``ip link add ... type
-veth peer name ...``, ``ip link set ... netns PID``, then ``nsenter -t PID -n
-ip addr add / ip link set up / ip route add default dev ...`` in each host.
-Nodes run under ``nsenter -t PID -n``.
+Every link has one end in the switch, so a bench killed outright (SIGKILL)
+leaves nothing behind: its holders die with it, and each namespace takes its
+ends of the veths with it. 192.0.2.0/24 is the documentation range (RFC 5737);
+it exists only inside these namespaces. Commands: ``ip link add ... type
+bridge`` and ``ip link add ... type veth peer name ...`` in the switch, ``ip
+link set ... netns PID``, then ``nsenter -t PID -n ip addr add / ip link set up
+/ ip route add default dev ...`` in each host. Nodes run under ``nsenter -t
+PID -n``.
 
 DDS across the link: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and
 ``ROS_STATIC_PEERS`` = every host's address (unicast discovery, no reliance on
@@ -117,6 +121,9 @@ class TwoHosts:
     tag: str = field(default_factory=lambda: f"{os.getpid() % 100000}")
     hosts: dict[str, Host] = field(default_factory=dict)
     bridge: str = ""
+    port: str = ""
+    switch: Host | None = None
+    holders: list[subprocess.Popen] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
 
     def __enter__(self) -> TwoHosts:
@@ -136,29 +143,52 @@ class TwoHosts:
         self.close()
 
     def _make(self) -> None:
+        self.switch = self._holder("switch")
         self.bridge = f"vabh-br{self.tag}"
-        _run("ip", "link", "add", self.bridge, "type", "bridge")
-        _run("ip", "addr", "add", f"{BENCH_ADDR}/24", "dev", self.bridge)
-        _run("ip", "link", "set", self.bridge, "up")
-        _run("ip", "route", "add", "default", "dev", self.bridge)  # multicast: onto the link
+        for cmd in (("ip", "link", "set", "lo", "up"),
+                    ("ip", "link", "add", self.bridge, "type", "bridge"),
+                    ("ip", "link", "set", self.bridge, "up")):
+            _run(*self.switch.ns(*cmd))
+        # the bench's own port: its node (the runner) and any local monitor on the link
+        self.port = f"vabh-s{self.tag}"
+        self._plug(self.port, f"vabh-sb{self.tag}", os.getpid())
+        _run("ip", "addr", "add", f"{BENCH_ADDR}/24", "dev", self.port)
+        _run("ip", "link", "set", self.port, "up")
+        _run("ip", "route", "add", "default", "dev", self.port)  # multicast: onto the link
         names = [("plant", "p", PLANT_ADDR), ("controller", "c", CONTROLLER_ADDR)]
         if self.monitor:
             names.append(("monitor", "m", MONITOR_ADDR))
         for name, short, addr in names:
-            holder = subprocess.Popen(["unshare", "-n", "sleep", "86400"],
-                                      preexec_fn=die_with_parent)
-            dev, peer = f"vabh-{short}{self.tag}", f"vabh-{short}b{self.tag}"
-            h = Host(name, addr, dev, peer, holder)
+            h = self._holder(name, addr, f"vabh-{short}{self.tag}", f"vabh-{short}b{self.tag}")
             self.hosts[name] = h
-            _run("ip", "link", "add", dev, "type", "veth", "peer", "name", peer)
-            _run("ip", "link", "set", peer, "master", self.bridge)
-            _run("ip", "link", "set", peer, "up")
-            _run("ip", "link", "set", dev, "netns", str(h.pid))
+            self._plug(h.dev, h.peer, h.pid)
             for cmd in (("ip", "link", "set", "lo", "up"),
-                        ("ip", "addr", "add", f"{addr}/24", "dev", dev),
-                        ("ip", "link", "set", dev, "up"),
-                        ("ip", "route", "add", "default", "dev", dev)):
+                        ("ip", "addr", "add", f"{addr}/24", "dev", h.dev),
+                        ("ip", "link", "set", h.dev, "up"),
+                        ("ip", "route", "add", "default", "dev", h.dev)):
                 _run(*h.ns(*cmd))
+
+    @property
+    def _switch(self) -> Host:
+        if self.switch is None:
+            raise HostsError("the two-host topology is closed")
+        return self.switch
+
+    def _holder(self, name: str, addr: str = "", dev: str = "", peer: str = "") -> Host:
+        """A new network namespace, held by a ``sleep`` that dies with the bench."""
+        holder = subprocess.Popen(["unshare", "-n", "sleep", "86400"],
+                                  preexec_fn=die_with_parent)
+        self.holders.append(holder)
+        return Host(name, addr, dev, peer, holder)
+
+    def _plug(self, dev: str, peer: str, pid: int) -> None:
+        """A veth made in the switch: ``peer`` on the bridge, ``dev`` moved to ``pid``'s
+        namespace."""
+        sw = self._switch.ns
+        _run(*sw("ip", "link", "add", dev, "type", "veth", "peer", "name", peer))
+        _run(*sw("ip", "link", "set", peer, "master", self.bridge))
+        _run(*sw("ip", "link", "set", peer, "up"))
+        _run(*sw("ip", "link", "set", dev, "netns", str(pid)))
 
     def env(self, base: dict[str, str]) -> dict[str, str]:
         """The DDS environment of every participant on the link (module doc)."""
@@ -214,7 +244,7 @@ class TwoHosts:
         h = self.hosts["plant"]
         spec = ["tbf", "rate", f"{int(bits_per_s)}bit", "burst", "64kb", "latency", "100ms"]
         _run(*h.ns("tc", "qdisc", "add", "dev", h.dev, "root", *spec))
-        _run("tc", "qdisc", "add", "dev", h.peer, "root", *spec)
+        _run(*self._switch.ns("tc", "qdisc", "add", "dev", h.peer, "root", *spec))
         self.faults.append(f"rate {bits_per_s:g} bit/s on {h.dev}")
 
     def set_link(self, up: bool) -> None:
@@ -223,17 +253,20 @@ class TwoHosts:
 
     # ------------------------------------------------------------------ cleanup
     def close(self) -> None:
-        """Remove the bridge and the veths; end the holders (their namespaces go with them)."""
-        for h in self.hosts.values():
+        """Remove the veths, end the holders (their namespaces go with them)."""
+        if self.port:  # at once: a namespace whose holder ended is freed a moment later
+            subprocess.run(["ip", "link", "del", self.port], capture_output=True)
+        if self.switch is not None:
+            for h in self.hosts.values():
+                subprocess.run(self.switch.ns("ip", "link", "del", h.peer), capture_output=True)
+        for holder in self.holders:
+            if holder.poll() is None:
+                holder.send_signal(signal.SIGKILL)
             with contextlib.suppress(Exception):
-                subprocess.run(["ip", "link", "del", h.peer], capture_output=True)
-            if h.holder.poll() is None:
-                h.holder.send_signal(signal.SIGKILL)
-            with contextlib.suppress(Exception):
-                h.holder.wait(timeout=5)
-        if self.bridge:
-            subprocess.run(["ip", "link", "del", self.bridge], capture_output=True)
+                holder.wait(timeout=5)
         self.hosts.clear()
+        self.holders.clear()
+        self.switch, self.port = None, ""
 
 
 def die_with_parent() -> None:

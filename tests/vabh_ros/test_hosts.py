@@ -153,6 +153,29 @@ def test_a_host_process_killed_is_named(small_params, tmp_path):
     assert p.returncode == 1 and "node plant_simulator exited with code -9" in s["reason"]
 
 
+def test_a_bench_killed_outright_leaves_no_interface(small_params, tmp_path):
+    """SIGKILL of a running two-host bench (no cleanup code runs): its namespaces
+    die with it and take the bridge and every veth along."""
+    before = _links()
+    sf = tmp_path / "s.yaml"
+    sf.write_text(yaml.safe_dump([{**ONE_SEGMENT[0], "periods": 200}]))
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "vabh.cli", "bench", "--params",
+                          str(small_params), "--schedule", str(sf), "--out", str(out),
+                          "--topology", "two-hosts", "--json"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, cwd=ROOT)
+    end = time.monotonic() + 90
+    while time.monotonic() < end and not list((out / "bag").glob("*.mcap")):
+        time.sleep(0.2)  # until the loop runs: every link is made by then
+    assert [ln for ln in _links() if ln.startswith("vabh-")], "the bench's end of the link"
+    p.kill()
+    p.wait()
+    end = time.monotonic() + 30  # a namespace is freed shortly after its last process
+    while time.monotonic() < end and _links() != before:
+        time.sleep(0.2)
+    assert _links() == before
+
+
 def test_domains_isolated_on_one_link_and_a_monitor_host_gets_every_block(small_params,
                                                                          tmp_path):
     """Two loops on the same two hosts and link, domains 11 and 12, different
