@@ -237,6 +237,8 @@ def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> st
             name = (events.get("link") or {}).get("name", "the link")
             sides = ", ".join(f"{h} host" for h in silent) or "no host"
             where = f"; link {name}: {sides} stopped answering"
+        if events.get("started") is False:
+            return f"the loop did not start: no first step within {events['stall_s']:g} s" + where
         return (f"the loop stalled {at}: no progress for {events.get('stall_s', 60):g} s"
                 + where)
     if failed:

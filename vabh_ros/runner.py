@@ -21,6 +21,9 @@ from vabh_core.schedule import segment_samples
 from .common import CLOCK_QOS, STATE_QOS, samples_at
 
 STALL_S = 60.0
+# Discovery and the first matches (across a link, on a loaded machine) may take
+# longer than a short link timeout: before the first step only this limit applies.
+START_S = 60.0
 
 
 def _typed(name: str, value):
@@ -100,7 +103,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
     """Run the schedule until its end or ``stop["flag"]``; return the events.
 
     ``stall_s`` without progress of simulated time stops the run (the hosts not
-    heard from for that long are named); ``link`` is taken down and up on its
+    heard from for that long are named; before the loop's first step, at least
+    ``START_S``); ``link`` is taken down and up on its
     schedule.
     """
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -120,7 +124,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         seg = 0
         if len(schedule) == 1:
             d.set(d.plant, {"duration_s": end / d.fs})
-        last_progress, last_now = time.monotonic(), -1
+        last_progress, last_now = time.monotonic(), d.now  # first: the first clock that moves
         first = None
         while not stop["flag"]:
             d.ex.spin_once(timeout_sec=0.02)
@@ -135,12 +139,14 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 last_progress, last_now = time.monotonic(), d.now
                 if first is None:
                     first = (last_progress, d.now)
-            elif time.monotonic() - last_progress > stall_s:
+            elif time.monotonic() - last_progress > (limit := stall_s if first is not None
+                                                     else max(stall_s, START_S)):
                 events["stalled_at_sample"] = d.now
-                events["stall_s"] = stall_s
+                events["stall_s"] = limit
+                events["started"] = first is not None
                 t = time.monotonic()
                 events["silent_hosts"] = sorted(h for h, seen in d.heard.items()
-                                                if t - seen > stall_s)
+                                                if t - seen > limit)
                 break
             if d.now < end:
                 continue
