@@ -75,7 +75,9 @@ class QosWatch:
     nothing else (``events``), which gives the policy; the peers that offer or ask
     for less are then named from the ROS graph. The callback runs only when a
     match is refused, never per message; a steady 0.2 s timer names the peers once
-    the graph shows them. (rclpy's default event callbacks are off: they log a bare
+    the graph shows them, and clears a problem (logged, OK on ``/diagnostics``)
+    once the graph shows no incompatible peer left, e.g. a DAQ driver restarted
+    with the right QoS. (rclpy's default event callbacks are off: they log a bare
     warning of their own.)
     """
 
@@ -85,7 +87,25 @@ class QosWatch:
         self.problems: dict[str, DiagnosticStatus] = {}
         self.diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.pending: dict[tuple[str, str, str], float] = {}  # refusals to name: give-up time
-        node.create_timer(0.2, self._name_peers, clock=STEADY)
+        self.cleared: list[DiagnosticStatus] = []  # OK statuses not yet published
+        self.since: dict[str, float] = {}  # problem key: when last reported
+        node.create_timer(0.2, self._tick, clock=STEADY)
+
+    def _tick(self) -> None:
+        self._name_peers()
+        for key, st in list(self.problems.items()):
+            topic, side = st.values[0].value, st.values[3].value
+            if any(k[:2] == (topic, side) for k in self.pending) \
+                    or time.monotonic() - self.since[key] < 2.0 \
+                    or self._incompatible_peers(topic, side):
+                continue  # (2 s: the graph may not show a peer DDS already refused)
+            del self.problems[key], self.since[key]
+            text = f"QoS on {topic}: no incompatible peer left"
+            self.node.get_logger().info(text)
+            self.cleared.append(DiagnosticStatus(name=st.name, hardware_id="vabh",
+                                                 level=DiagnosticStatus.OK, message=text))
+        if self.cleared:
+            self.publish()
 
     def events(self, topic: str, side: str) -> Any:
         """The event callbacks of ``topic``'s ``side`` ("publisher" or "subscription")."""
@@ -159,12 +179,15 @@ class QosWatch:
         st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {topic} {side}",
                               hardware_id="vabh", level=DiagnosticStatus.WARN, message=text)
         st.values = [KeyValue(key="topic", value=topic), KeyValue(key="policy", value=policy),
-                     KeyValue(key="peers", value=", ".join(peers))]
+                     KeyValue(key="peers", value=", ".join(peers)),
+                     KeyValue(key="side", value=side)]
         self.problems[key] = st
+        self.since[key] = time.monotonic()
         self.publish()
 
     def publish(self, extra: list[DiagnosticStatus] | None = None) -> None:
-        arr = DiagnosticArray(status=[*(extra or []), *self.problems.values()])
+        arr = DiagnosticArray(status=[*(extra or []), *self.problems.values(), *self.cleared])
+        self.cleared = []
         if not arr.status:
             return
         arr.header.stamp = self.node.get_clock().now().to_msg()

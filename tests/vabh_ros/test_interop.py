@@ -74,10 +74,16 @@ def test_best_effort_publisher_with_qos_override(small_params, tmp_path):
 
 def test_qos_mismatch_logged_once_and_on_diagnostics(small_params, tmp_path):
     """A best-effort publisher without the override: no answer, and the controller
-    says why, once, naming the topic and the policy; /diagnostics shows it."""
+    says why, once, naming the topic and the policy; /diagnostics shows it. The DAQ
+    restarted with the default QoS is answered, and the problem is cleared."""
     log = tmp_path / "c.log"
     with started(controller_cmd(BIN / "vabh_controller", small_params), log):
         got = run_daq(tmp_path / "daq.json", "--best-effort", "--answer-timeout", "2")
+        time.sleep(3.0)  # the best-effort DAQ has left the graph; the next one matches
+        again = run_daq(tmp_path / "daq2.json")
+    check_answers(again, params.load(small_params))
+    assert again["diagnostics"] and not any("incompatible" in d for d in again["diagnostics"])
+    assert "QoS on /acceleration: no incompatible peer left" in log.read_text()
     assert got["forces"] == {}
     lines = [ln for ln in log.read_text().splitlines() if "incompatible QoS on /acceleration" in ln]
     assert len(lines) == 1 and "RELIABILITY" in lines[0]
