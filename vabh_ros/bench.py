@@ -24,7 +24,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -33,6 +33,9 @@ from vabh_core.errors import VabhError
 from vabh_core.schedule import Segment, load_schedule, segment_samples
 
 from .hosts import TwoHosts, die_with_parent
+
+if TYPE_CHECKING:
+    from vabh_core.bags import Run
 
 STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 
@@ -206,7 +209,7 @@ def _in_own_process(params_file: Path, schedule_file: Path | None, out: Path, *,
                          f"{r.stderr.strip()[-2000:]}") from exc
 
 
-def reached_samples(bag: Path | None, events: dict) -> tuple[int, str, Any]:
+def reached_samples(bag: Path | None, events: dict) -> tuple[int, str, Run | None]:
     """Samples the loop really computed: the acceleration in the bag (read up to its
     last whole message), else the last /clock the bench saw; and the bag's Run (None
     without one), for the analysis to use rather than read the bag again."""

@@ -84,22 +84,25 @@ class QosWatch:
     def __init__(self, node: Node) -> None:
         self.node = node
         self.entities: dict[tuple[str, str], Any] = {}  # (topic, side): publisher|subscription
-        self.problems: dict[str, DiagnosticStatus] = {}
+        # (topic, side, policy): the status published and when it was last reported
+        self.problems: dict[tuple[str, str, str], tuple[DiagnosticStatus, float]] = {}
         self.diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.pending: dict[tuple[str, str, str], float] = {}  # refusals to name: give-up time
+        # refusals not yet named, with their give-up time; written by the event
+        # callbacks (on the message path's executor), handled on this node's timer
+        self.pending: dict[tuple[str, str, str], float] = {}
+        self.lock = threading.Lock()
         self.cleared: list[DiagnosticStatus] = []  # OK statuses not yet published
-        self.since: dict[str, float] = {}  # problem key: when last reported
         node.create_timer(0.2, self._tick, clock=STEADY)
 
     def _tick(self) -> None:
         self._name_peers()
-        for key, st in list(self.problems.items()):
-            topic, side = st.values[0].value, st.values[3].value
+        for key, (st, since) in list(self.problems.items()):
+            topic, side, _ = key
             if any(k[:2] == (topic, side) for k in self.pending) \
-                    or time.monotonic() - self.since[key] < 2.0 \
+                    or time.monotonic() - since < 2.0 \
                     or self._incompatible_peers(topic, side):
                 continue  # (2 s: the graph may not show a peer DDS already refused)
-            del self.problems[key], self.since[key]
+            del self.problems[key]
             text = f"QoS on {topic}: no incompatible peer left"
             self.node.get_logger().info(text)
             self.cleared.append(DiagnosticStatus(name=st.name, hardware_id="vabh",
@@ -135,18 +138,23 @@ class QosWatch:
         return pub
 
     def refused(self, topic: str, side: str, policy: str) -> None:
-        """DDS refused a match on ``topic`` by ``policy``: reported once the graph
-        names the peers (it can lag behind DDS by a moment), or after 2 s without."""
-        self.pending[(topic, side, policy)] = time.monotonic() + 2.0
-        self._name_peers()
+        """DDS refused a match on ``topic`` by ``policy``: reported by the timer once
+        the graph names the peers (it can lag behind DDS by a moment), or after 2 s
+        without."""
+        with self.lock:
+            self.pending[(topic, side, policy)] = time.monotonic() + 2.0
 
     def _name_peers(self) -> None:
-        for (topic, side, policy), give_up in list(self.pending.items()):
-            peers = self._incompatible_peers(topic, side)
+        with self.lock:
+            pending = list(self.pending.items())
+        for key, give_up in pending:
+            peers = self._incompatible_peers(*key[:2])
             if (peers and not any(p.startswith(UNKNOWN_NODE) for p in peers)) \
                     or time.monotonic() > give_up:
-                del self.pending[(topic, side, policy)]
-                self._report(topic, side, policy, peers or ["a peer"])
+                with self.lock:
+                    if self.pending.get(key) == give_up:  # not refused again meanwhile
+                        del self.pending[key]
+                self._report(*key, peers or ["a peer"])
 
     def _incompatible_peers(self, topic: str, side: str) -> list[str]:
         """Node names of the peers whose QoS the graph shows incompatible with ours."""
@@ -166,7 +174,7 @@ class QosWatch:
 
     def _report(self, topic: str, side: str, policy: str, peers: list[str]) -> None:
         other = "publisher" if side == "subscription" else "subscription"
-        key = f"{topic} {side} {policy}"
+        key = (topic, side, policy)
         text = (f"incompatible QoS on {topic}: {other}(s) of {', '.join(peers)} do not match "
                 f"this node's {side} (policy {policy}); no message flows between them")
         if key not in self.problems:
@@ -174,19 +182,18 @@ class QosWatch:
             hint = (f"override with qos_overrides.{topic}.{side}.{policy.lower()}" if overridable
                     else f"{policy.lower()} is not overridable here: change the peer's")
             self.node.get_logger().warn(f"{text} ({hint})")
-        elif self.problems[key].message == text:
+        elif self.problems[key][0].message == text:
             return
         st = DiagnosticStatus(name=f"{self.node.get_name()}: qos {topic} {side}",
                               hardware_id="vabh", level=DiagnosticStatus.WARN, message=text)
         st.values = [KeyValue(key="topic", value=topic), KeyValue(key="policy", value=policy),
-                     KeyValue(key="peers", value=", ".join(peers)),
-                     KeyValue(key="side", value=side)]
-        self.problems[key] = st
-        self.since[key] = time.monotonic()
+                     KeyValue(key="peers", value=", ".join(peers))]
+        self.problems[key] = (st, time.monotonic())
         self.publish()
 
     def publish(self, extra: list[DiagnosticStatus] | None = None) -> None:
-        arr = DiagnosticArray(status=[*(extra or []), *self.problems.values(), *self.cleared])
+        arr = DiagnosticArray(status=[*(extra or []), *(st for st, _ in self.problems.values()),
+                                      *self.cleared])
         self.cleared = []
         if not arr.status:
             return

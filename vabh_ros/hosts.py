@@ -123,7 +123,6 @@ class TwoHosts:
     bridge: str = ""
     port: str = ""
     switch: Host | None = None
-    holders: list[subprocess.Popen] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
 
     def __enter__(self) -> TwoHosts:
@@ -178,7 +177,6 @@ class TwoHosts:
         """A new network namespace, held by a ``sleep`` that dies with the bench."""
         holder = subprocess.Popen(["unshare", "-n", "sleep", "86400"],
                                   preexec_fn=die_with_parent)
-        self.holders.append(holder)
         return Host(name, addr, dev, peer, holder)
 
     def _plug(self, dev: str, peer: str, pid: int) -> None:
@@ -259,13 +257,12 @@ class TwoHosts:
         if self.switch is not None:
             for h in self.hosts.values():
                 subprocess.run(self.switch.ns("ip", "link", "del", h.peer), capture_output=True)
-        for holder in self.holders:
-            if holder.poll() is None:
-                holder.send_signal(signal.SIGKILL)
+        for h in [*self.hosts.values(), *([self.switch] if self.switch else [])]:
+            if h.holder.poll() is None:
+                h.holder.send_signal(signal.SIGKILL)
             with contextlib.suppress(Exception):
-                holder.wait(timeout=5)
+                h.holder.wait(timeout=5)
         self.hosts.clear()
-        self.holders.clear()
         self.switch, self.port = None, ""
 
 

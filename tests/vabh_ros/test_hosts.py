@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,14 +129,20 @@ def test_link_down_beyond_timeout_stops_cleanly_and_names_the_side(small_params,
     assert (tmp_path / "run" / "bag" / "metadata.yaml").exists()  # closed, readable
 
 
-def test_a_host_process_killed_is_named(small_params, tmp_path):
+def _long_two_host_bench(small_params, tmp_path, **popen_kw) -> tuple[subprocess.Popen, Path]:
+    """A 20 s two-host ``vabh bench --json`` started in the background; its --out."""
     sf = tmp_path / "s.yaml"
     sf.write_text(yaml.safe_dump([{**ONE_SEGMENT[0], "periods": 200}]))
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "vabh.cli", "bench", "--params",
                           str(small_params), "--schedule", str(sf), "--out", str(out),
-                          "--topology", "two-hosts", "--json"], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True, cwd=ROOT)
+                          "--topology", "two-hosts", "--json"], cwd=ROOT, **popen_kw)
+    return p, out
+
+
+def test_a_host_process_killed_is_named(small_params, tmp_path):
+    p, out = _long_two_host_bench(small_params, tmp_path, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)
     end = time.monotonic() + 90
     pid = None
     while time.monotonic() < end and pid is None:
@@ -157,13 +164,8 @@ def test_a_bench_killed_outright_leaves_no_interface(small_params, tmp_path):
     """SIGKILL of a running two-host bench (no cleanup code runs): its namespaces
     die with it and take the bridge and every veth along."""
     before = _links()
-    sf = tmp_path / "s.yaml"
-    sf.write_text(yaml.safe_dump([{**ONE_SEGMENT[0], "periods": 200}]))
-    out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "vabh.cli", "bench", "--params",
-                          str(small_params), "--schedule", str(sf), "--out", str(out),
-                          "--topology", "two-hosts", "--json"], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, cwd=ROOT)
+    p, out = _long_two_host_bench(small_params, tmp_path, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
     end = time.monotonic() + 90
     while time.monotonic() < end and not list((out / "bag").glob("*.mcap")):
         time.sleep(0.2)  # until the loop runs: every link is made by then
