@@ -37,8 +37,6 @@ from .hosts import TwoHosts, die_with_parent
 if TYPE_CHECKING:
     from vabh_core.bags import Run
 
-STALL_S = 60.0  # one host: no simulated progress for this long ends the run
-
 NODES = ("vabh_controller", "plant_simulator", "excitation_generator", "bag_recorder")
 NETNS_FLAG = "VABH_NETNS"
 
@@ -307,7 +305,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         env = hosts.env(env)
     saved = {k: os.environ.get(k) for k in ROS_KEYS}
     os.environ.update({k: env[k] for k in ROS_KEYS if k in env})
-    from .runner import LinkControl, drive  # rclpy only past this point, inside the namespace
+    from .runner import STALL_S, LinkControl, drive  # rclpy only past here, in the namespace
 
     stop = {"flag": False}  # SIGINT at any time: stop the run, close the bag, report
     prev = signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))

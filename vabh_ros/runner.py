@@ -20,7 +20,7 @@ from vabh_core.schedule import segment_samples
 
 from .common import CLOCK_QOS, STATE_QOS, samples_at
 
-STALL_S = 60.0
+STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 # Discovery and the first matches (across a link, on a loaded machine) may take
 # longer than a short link timeout: before the first step only this limit applies.
 START_S = 60.0
