@@ -16,6 +16,9 @@ from vabh_core.structures import experimental_plant
 from vabh_ros import bench
 
 ROOT = Path(__file__).resolve().parents[2]
+# The loop's pace where a user's depth-10 monitor must get every block: 25 blocks/s
+# lets a Python monitor stall 0.4 s (test_interop.monitored_run).
+MONITOR_RTF = 0.005
 
 
 @contextmanager

@@ -19,7 +19,7 @@ from vabh_core import bags, params
 from vabh_ros import bench
 from vabh_ros.hosts import TwoHosts
 
-from .conftest import ROOT, offline, rel_err, run_cli
+from .conftest import MONITOR_RTF, ROOT, offline, rel_err, run_cli
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("nft"),
                                 reason="two hosts need root and nftables (make setup)")
@@ -190,7 +190,7 @@ def test_domains_isolated_on_one_link_and_a_monitor_host_gets_every_block(small_
             doc = yaml.safe_load(small_params.read_text())
             doc["excitation_generator"]["ros__parameters"]["amplitude_v"] = amp
             if dom == 11:  # paced so that the depth-10 monitor keeps up (test_interop)
-                doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": 0.02}}
+                doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": MONITOR_RTF}}
             hand = yaml.safe_load((ROOT / "params" / "by_hand.yaml").read_text())
             for node in ("vabh_controller", "excitation_generator", "plant_simulator"):
                 hand[node]["ros__parameters"]["wait_for_subscribers"] = subs

@@ -19,7 +19,7 @@ from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
 from vabh_ros import bench
 
-from .conftest import ROOT, offline, rel_err, started
+from .conftest import MONITOR_RTF, ROOT, offline, rel_err, started
 
 USER = Path(__file__).parent / "user_nodes"
 BIN = Path(sys.executable).parent
@@ -114,11 +114,12 @@ MONITORED = [
 def monitored_run(tmp_path_factory, small_params):
     """A bench run watched by two user monitors (default QoS, sensor data); /clock
     recorded too. A KEEP_LAST 10 subscriber gets every block only while it never
-    falls 10 blocks behind: the loop is paced to 100 blocks/s for a Python monitor
-    on a loaded 2-core machine (README, "Topics and QoS")."""
+    falls 10 blocks behind: the loop is paced to 25 blocks/s, so a Python monitor
+    may stall 0.4 s on a loaded 2-core machine (at 100 blocks/s one lost 6 blocks
+    in a clean-clone run; README, "Topics and QoS")."""
     d = tmp_path_factory.mktemp("monitored")
     doc = yaml.safe_load(small_params.read_text())
-    doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": 0.02}}
+    doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": MONITOR_RTF}}
     doc["bag_recorder"] = {"ros__parameters": {"record_clock": True}}
     pf, sched = d / "p.yaml", d / "s.yaml"
     pf.write_text(yaml.safe_dump(doc))
