@@ -75,6 +75,7 @@ def modal_damping(
     xi_layer: float = 0.0,
     xi_rest: float | None = None,
     rigid_tol_hz: float = 1e-3,
+    rigid: Array | None = None,
 ) -> ModalDamping:
     """Build the modal damping of one structure.
 
@@ -89,6 +90,8 @@ def modal_damping(
         Highest natural frequency that is damped (the considered modes).
     K_layer, xi_layer : sparse, float
         Stiffness part of a damping layer and its damping ratio (strain-energy mix).
+    rigid : array (n, r), optional
+        The rigid-body modes of a free structure (undamped, at frequency 0).
 
     Returns
     -------
@@ -102,7 +105,7 @@ def modal_damping(
     >>> np.allclose(D.matrix(), np.diag([0.2, 0.4]))
     True
     """
-    omega, Phi = normal_modes(M, K, f_max_hz=f_max_hz)
+    omega, Phi = normal_modes(M, K, f_max_hz=f_max_hz, rigid=rigid)
     ratios = _per_mode(xi, len(omega), xi_rest)
     if K_layer is not None and K_layer.nnz:
         e_layer = np.einsum("ij,ij->j", Phi, K_layer @ Phi)

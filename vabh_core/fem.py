@@ -171,6 +171,19 @@ class FrameModel:
     def n_dofs(self) -> int:
         return self.M.shape[0]
 
+    def rigid_modes(self) -> Array:
+        """The free frame's rigid motions: u translation, v translation, rotation about node 0.
+
+        Columns of shape (n_dofs, 3), exact (``K R = 0`` up to the rounding of ``K``).
+        """
+        x = self.x_nodes - self.x_nodes[0]
+        R = np.zeros((self.n_dofs, 3))
+        R[U::DOFS_PER_NODE, 0] = 1.0
+        R[V::DOFS_PER_NODE, 1] = 1.0
+        R[V::DOFS_PER_NODE, 2] = x
+        R[PHI::DOFS_PER_NODE, 2] = 1.0
+        return R
+
 
 def frame(x_nodes: Array, section: Section, *, n_gauss: int = 6) -> FrameModel:
     """Assemble a chain of frame elements on ``x_nodes`` with the given section.

@@ -169,6 +169,9 @@ PLANT_SPECS: dict[str, Spec] = {
     "real_time_factor": Spec(0.0, "1 paces to the wall clock, 0 as fast as possible", "",
                              0.0, 1000.0),
     "duration_s": Spec(0.0, "stop after this much simulated time (0: never)", "s", 0.0, 1e7),
+    "hold_at_sample": Spec(0, "wait before the block that starts at this sample until the value "
+                           "changes (0: no hold); the bench holds the loop at each schedule "
+                           "boundary so that a set lands there", "samples", 0, 2**62),
     "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
                                  "acceleration (controller, recorder)", "", 0, 100),
     "clock_every_blocks": Spec(10, "publish /clock every this many blocks", "", 1, 10**6),

@@ -48,6 +48,18 @@ class Part:
     def free(self) -> Array:
         return np.setdiff1d(np.arange(self.frame.n_dofs), self.fixed)
 
+    def rigid_modes(self) -> Array:
+        """The part's rigid motions on its free DOFs (none once it is supported)."""
+        return supported_rigid_modes(self.frame, self.fixed)
+
+
+def supported_rigid_modes(fm: FrameModel, fixed: Array) -> Array:
+    """The rigid motions of ``fm`` that its supports ``fixed`` leave free, on its free DOFs."""
+    R = fm.rigid_modes()
+    free = np.setdiff1d(np.arange(fm.n_dofs), fixed)
+    still = np.all(R[fixed] == 0.0, axis=0)
+    return R[np.ix_(free, np.flatnonzero(still))]
+
 
 def make_part(
     name: str, fm: FrameModel, *, fixed: Array, xi: float, xi_layer: float, f_max_hz: float
@@ -57,7 +69,8 @@ def make_part(
     free = np.setdiff1d(np.arange(fm.n_dofs), fixed)
     sub = np.ix_(free, free)
     D = modal_damping(fm.M[sub], fm.K[sub], xi=xi, f_max_hz=f_max_hz,
-                      K_layer=fm.K_layer[sub], xi_layer=xi_layer)
+                      K_layer=fm.K_layer[sub], xi_layer=xi_layer,
+                      rigid=supported_rigid_modes(fm, fixed))
     U_full = np.zeros((fm.n_dofs, D.U.shape[1]))
     U_full[free] = D.U
     return Part(name, fm, fixed, ModalDamping(U_full, D.d, D.omega, D.xi))

@@ -8,8 +8,10 @@ random ``ROS_DOMAIN_ID`` and ``ROS_LOG_DIR`` inside the run's folder.
 
 A schedule (:mod:`vabh_core.schedule`) is a list of segments. The first
 segment's ``set`` is written into the controller's start-up parameters; each
-later one is sent with ``set_parameters`` when the plant's simulated time
-reaches the end of the previous segment, as a user would.
+later one is sent with ``set_parameters``, as a user would, while the plant
+holds the loop at the end of the previous segment (``hold_at_sample``), so
+that it lands on the planned sample and a run repeats, equal to
+``vabh simulate`` of the same schedule.
 """
 
 from __future__ import annotations
@@ -90,8 +92,10 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
     gen["wait_for_subscribers"] = n_subs
     plant = doc.setdefault("plant_simulator", {}).setdefault("ros__parameters", {})
-    # runs until the bench sets the end, once the last segment's start is known
-    plant["duration_s"] = 0.0
+    # held at the first boundary, where the bench sets the next segment (runner.drive)
+    first = segment_samples(schedule[0], cfg)
+    plant["duration_s"] = first / cfg.sample_rate_hz if len(schedule) == 1 else 0.0
+    plant["hold_at_sample"] = 0 if len(schedule) == 1 else first
     plant["wait_for_subscribers"] = n_subs  # the controller and the recorder
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")

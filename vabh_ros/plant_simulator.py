@@ -6,8 +6,11 @@ delay is exactly one block whatever the wall clock does. Publishes
 ``acceleration`` and ``/clock`` (every ``clock_every_blocks`` blocks: each
 /clock message costs every Python subscriber a callback); ``real_time_factor`` 0 runs as fast as
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
-simulated time. It owns the clock: its own ``use_sim_time`` stays false (it never
-reads ROS time), every other node may follow ``/clock``.
+simulated time; ``hold_at_sample`` > 0 waits before the block that starts
+there (a /clock says where) until the value changes, so that whoever holds the
+loop can change the controller on an exact sample. It owns the clock: its own
+``use_sim_time`` stays false (it never reads ROS time), every other node may
+follow ``/clock``.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ class PlantSimulator(Node):
         cfg = vp.config_from_nodes({vp.SHARED: shared})
         self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
+        self.hold = own["hold_at_sample"]
         self.n_subs = own["wait_for_subscribers"]
         self.clock_every = own["clock_every_blocks"]
         self.extra = own["extra_delay_blocks"] * self.B
@@ -88,7 +92,22 @@ class PlantSimulator(Node):
             self.n_subs = new["wait_for_subscribers"]
         if "real_time_factor" in new:
             self.rtf, self._t0 = new["real_time_factor"], None
+        if "hold_at_sample" in new:
+            was_held = self.held()
+            self.hold = new["hold_at_sample"]
+            if was_held and not self.held():
+                self._t0 = None  # paced again from here: no burst to make up the hold
+                # every input of the next block is in already: nothing else would step
+                self._resume = self.create_timer(0.0, self._resume_once)
         return SetParametersResult(successful=True)
+
+    def held(self) -> bool:
+        """At the hold: the next block starts at ``hold_at_sample``."""
+        return self.hold > 0 and self.k * self.B >= self.hold
+
+    def _resume_once(self) -> None:
+        self.destroy_timer(self._resume)
+        self.step()
 
     def done(self) -> bool:
         return self.n_end > 0 and self.k * self.B >= self.n_end
@@ -118,6 +137,8 @@ class PlantSimulator(Node):
             if self.done():
                 self._report_done()
                 return
+            if self.held():
+                return
             start = self.k * self.B
             off = start - self._exc_start
             if off + self.B > len(self._exc):
@@ -136,7 +157,7 @@ class PlantSimulator(Node):
                 a = a + self.noise * self.rng.standard_normal(self.B)
             self.pub.publish(start, self.fs, a)
             self.k += 1
-            if self.k % self.clock_every and not self.done():
+            if self.k % self.clock_every and not self.done() and not self.held():
                 continue
             c = Clock()
             set_time(c.clock, self.k * self.B / self.fs)

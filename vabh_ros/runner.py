@@ -98,6 +98,38 @@ class LinkControl:
             self.down_since = None
 
 
+def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
+                  events: dict) -> bool:
+    """With the plant held at sample ``at``: set the segment's parameters, release the
+    hold (at the segment's end, or the run's end for the last one), and check that an
+    accepted set took effect at ``at``. False when the run cannot go on."""
+    n_states = len(d.states)
+    t_set = time.monotonic()
+    res = d.set(d.ctrl, seg.set)
+    t_answer = time.monotonic() - t_set
+    accepted = all(ok for ok, _ in res)
+    end = at + segment_samples(seg, cfg)
+    release = ({"duration_s": end / d.fs, "hold_at_sample": 0} if last
+               else {"hold_at_sample": end})
+    if not all(ok for ok, _ in d.set(d.plant, release)):
+        events["died"] = f"the plant refused to leave its hold at sample {at}"
+        return False
+    if accepted and not d.spin_until(lambda: len(d.states) > n_states, 30.0):
+        events["died"] = f"accepted set of {seg.name!r} never took effect"
+        return False
+    start = d.states[-1].effective_from_sample if accepted else at
+    events["sets"].append({"segment": seg.name, "set": seg.set, "accepted": accepted,
+                           "reasons": [r for _, r in res if r],
+                           "effective_from_sample": start, "planned_sample": at,
+                           "answer_s": round(t_answer, 3),
+                           "landed_s": round(time.monotonic() - t_set, 3)})
+    if start != at:
+        events["died"] = (f"set of {seg.name!r} took effect at sample {start}, "
+                          f"not at the planned {at}")
+        return False
+    return True
+
+
 def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
           stop: dict, stall_s: float = STALL_S, link: LinkControl | None = None) -> dict:
     """Run the schedule until its end or ``stop["flag"]``; return the events.
@@ -120,10 +152,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         if not ok:
             events["died"] = "nodes did not come up within 60 s"
             return events
-        end = bounds[0]
+        end = bounds[0]  # the plant holds here (run_params_file) until the next set is in
         seg = 0
-        if len(schedule) == 1:
-            d.set(d.plant, {"duration_s": end / d.fs})
         last_progress, last_now = time.monotonic(), d.now  # first: the first clock that moves
         first = None
         while not stop["flag"]:
@@ -139,8 +169,8 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 last_progress, last_now = time.monotonic(), d.now
                 if first is None:
                     first = (last_progress, d.now)
-            elif time.monotonic() - last_progress > (limit := stall_s if first is not None
-                                                     else max(stall_s, START_S)):
+            elif d.now < end and time.monotonic() - last_progress > (
+                    limit := stall_s if first is not None else max(stall_s, START_S)):
                 events["stalled_at_sample"] = d.now
                 events["stall_s"] = limit
                 events["started"] = first is not None
@@ -153,23 +183,12 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
             if seg + 1 >= len(schedule):
                 break
             seg += 1
-            n_states = len(d.states)
-            t_set = time.monotonic()
-            res = d.set(d.ctrl, schedule[seg].set)
-            t_answer = time.monotonic() - t_set
-            accepted = all(ok for ok, _ in res)
-            if accepted and not d.spin_until(lambda n=n_states: len(d.states) > n, 30.0):
-                events["died"] = f"accepted set of {schedule[seg].name!r} never took effect"
+            if not _next_segment(d, cfg, schedule[seg], end, last=seg + 1 == len(schedule),
+                                 events=events):
                 break
-            start = d.states[-1].effective_from_sample if accepted else d.now
-            end = start + segment_samples(schedule[seg], cfg)
-            events["sets"].append({"segment": schedule[seg].name, "set": schedule[seg].set,
-                                   "accepted": accepted, "reasons": [r for _, r in res if r],
-                                   "effective_from_sample": start,
-                                   "answer_s": round(t_answer, 3),
-                                   "landed_s": round(time.monotonic() - t_set, 3)})
+            end += segment_samples(schedule[seg], cfg)
+            last_progress = time.monotonic()  # the hold is not a stall
             if seg + 1 == len(schedule):
-                d.set(d.plant, {"duration_s": end / d.fs})
                 bar.total = int(end / ms)
         if stop["flag"]:
             events["interrupted"] = True

@@ -103,6 +103,7 @@ def test_damping_is_modal_and_passive(cfg, coarse):
     assert np.linalg.eigvalsh(C).min() > -1e-12 * abs(C).max()
     free = part.free
     w, Phi = normal_modes(part.frame.M[np.ix_(free, free)], part.frame.K[np.ix_(free, free)],
+                          rigid=part.rigid_modes(),
                           f_max_hz=c.damping_f_max_hz)
     Cm = Phi.T @ C[np.ix_(free, free)] @ Phi
     assert np.allclose(np.diag(Cm), 2 * part.damping.xi * w, rtol=1e-8, atol=1e-10)

@@ -24,13 +24,15 @@ from .conftest import MONITOR_RTF, ROOT, offline, rel_err, run_cli
 pytestmark = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("nft"),
                                 reason="two hosts need root and nftables (make setup)")
 
-ONE_SEGMENT = [{"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0, "periods": 2}]
+# a switch mid-run: it must land on its planned sample on two hosts too
+OFF_ON = [{"name": "plant", "set": {"enabled": False}, "settle_s": 0.0, "periods": 1},
+          {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0, "periods": 2}]
 
 
 @pytest.fixture(scope="module")
 def schedule(tmp_path_factory):
     p = tmp_path_factory.mktemp("hosts") / "s.yaml"
-    p.write_text(yaml.safe_dump(ONE_SEGMENT))
+    p.write_text(yaml.safe_dump(OFF_ON))
     return p
 
 
@@ -132,7 +134,7 @@ def test_link_down_beyond_timeout_stops_cleanly_and_names_the_side(small_params,
 def _long_two_host_bench(small_params, tmp_path, **popen_kw) -> tuple[subprocess.Popen, Path]:
     """A 20 s two-host ``vabh bench --json`` started in the background; its --out."""
     sf = tmp_path / "s.yaml"
-    sf.write_text(yaml.safe_dump([{**ONE_SEGMENT[0], "periods": 200}]))
+    sf.write_text(yaml.safe_dump([{**OFF_ON[1], "periods": 200}]))
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "vabh.cli", "bench", "--params",
                           str(small_params), "--schedule", str(sf), "--out", str(out),

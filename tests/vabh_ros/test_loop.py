@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from vabh_core import bags, params
+from vabh_core import bags, params, simulate
+from vabh_core.schedule import load_schedule, segment_samples
 
 from .conftest import SCHEDULE, offline, rel_err
 
@@ -58,12 +59,32 @@ def test_blocks_contiguous_nothing_lost_or_duplicated(separate_run, small_params
     assert len(e.data) >= len(run.signals["acceleration"].data)
 
 
+def test_bench_equals_simulate_of_the_planned_schedule(separate_run, composed_run, small_params,
+                                                      schedule_file, tmp_path):
+    """Runs repeat: every set lands on its planned sample (the plant holds the loop at
+    each boundary), so separate processes, composed, and ``vabh simulate`` of the same
+    schedule give the same samples, bit for bit, and two runs the same bag."""
+    cfg = params.load(small_params)
+    planned = np.cumsum([0] + [segment_samples(s, cfg) for s in load_schedule(schedule_file, cfg)])
+    simulate.run(cfg, load_schedule(schedule_file, cfg), tmp_path / "sim", progress=False)
+    sim = bags.read_run(tmp_path / "sim")
+    accepted = [0] + [planned[i + 1] for i, e in enumerate(separate_run["events"]["sets"])
+                      if e["accepted"]]
+    for r in (separate_run, composed_run):
+        assert [e["effective_from_sample"] for e in r["events"]["sets"]] == list(planned[1:-1])
+        run = bags.read_run(r["bag"])
+        assert [s.effective_from_sample for s in run.states] == accepted
+        assert len(run.signals["acceleration"].data) == planned[-1]
+        for topic in ("acceleration", "control_force"):
+            assert np.array_equal(run.signals[topic].data, sim.signals[topic].data), topic
+        n = planned[-1]
+        assert np.array_equal(run.signals["excitation"].data[:n], sim.signals["excitation"].data)
+
+
 def test_composed_mode_same_samples(composed_run, separate_run, small_params):
     cfg = params.load(small_params)
     comp, sep = bags.read_run(composed_run["bag"]), bags.read_run(separate_run["bag"])
     _check_exact(comp, cfg)
-    # identical until the first runtime change (its landing sample depends on timing)
-    k = min(comp.states[1].effective_from_sample, sep.states[1].effective_from_sample)
-    for topic in ("acceleration", "control_force", "excitation"):
-        assert np.array_equal(comp.signals[topic].data[:k], sep.signals[topic].data[:k])
+    for topic in ("acceleration", "control_force"):
+        assert np.array_equal(comp.signals[topic].data, sep.signals[topic].data)
     assert len(SCHEDULE) == 5
