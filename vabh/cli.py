@@ -200,7 +200,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise VabhError(f"{out / 'bag'} exists: choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
     schedule = load_schedule(args.schedule, cfg)
-    s = simulate.run(cfg, schedule, out / "bag", progress=not args.json)
+    s = simulate.run(cfg, schedule, out / "bag", progress=not args.json,
+                     model_file=out / "loop_model.json")
     s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
                                 settle_s=min(seg.settle_s for seg in schedule))
     print(json.dumps(s, default=str) if args.json else table(s["analysis"]))

@@ -356,3 +356,45 @@ def simulate(plant: DiscretePlant, controller: DiscreteVabh | None | Schedule,
             force[sl] = -Q.step(acc[sl])
             pending[:m] = force[sl]
     return acc, force
+
+
+# ----------------------------------------------------------------------------- model file
+LOOP_MODEL_FORMAT = "vabh loop model 1"
+
+
+def loop_model_doc(plant: PlantModal, plant_d: DiscretePlant, schedule: Schedule, *,
+                   block_size: int) -> dict:
+    """The loop of a run as plain numbers: modal plant, its discretization and every
+    configuration (start sample, sections or None), floats written exactly (JSON
+    round-trips a double), so that a bag can be recomputed on any machine.
+    """
+    def sections(q: DiscreteVabh | None) -> dict | None:
+        return None if q is None else {"b1": q.b1.tolist(), "b2": q.b2.tolist(),
+                                       "a1": q.a1.tolist(), "a2": q.a2.tolist(), "d": q.d}
+    return {"format": LOOP_MODEL_FORMAT, "sample_rate_hz": plant_d.sample_rate_hz,
+            "block_size": block_size,
+            "plant": {"omega_rad_s": plant.omega.tolist(), "xi": plant.xi.tolist(),
+                      "b": plant.b.tolist()},
+            "plant_discrete": {"A": plant_d.A.tolist(), "B": plant_d.B.tolist(),
+                               "C": plant_d.C.tolist(), "D": plant_d.D},
+            "configurations": [{"from_sample": int(s), "controller": sections(q)}
+                               for s, q in schedule]}
+
+
+def loop_model_from_doc(doc: dict) -> tuple[PlantModal, DiscretePlant, Schedule, int]:
+    """Inverse of :func:`loop_model_doc`: (plant, discrete plant, schedule, block size)."""
+    if doc.get("format") != LOOP_MODEL_FORMAT:
+        raise ValueError(f"not a {LOOP_MODEL_FORMAT!r} document: {doc.get('format')!r}")
+    fs = float(doc["sample_rate_hz"])
+    p, pd = doc["plant"], doc["plant_discrete"]
+    plant = PlantModal(np.array(p["omega_rad_s"]), np.array(p["xi"]), np.array(p["b"]))
+    plant_d = DiscretePlant(np.array(pd["A"]), np.array(pd["B"]), np.array(pd["C"]),
+                            float(pd["D"]), fs)
+    sched: Schedule = []
+    for c in doc["configurations"]:
+        s = c["controller"]
+        q = None if s is None else DiscreteVabh(np.array(s["b1"]), np.array(s["b2"]),
+                                                 np.array(s["a1"]), np.array(s["a2"]),
+                                                 float(s["d"]), fs)
+        sched.append((int(c["from_sample"]), q))
+    return plant, plant_d, sched, int(doc["block_size"])

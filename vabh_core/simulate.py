@@ -9,6 +9,7 @@ samples. The bag has the recorder's format and is analyzed the same way.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -18,16 +19,17 @@ from .bags import BagWriter, ControllerState
 from .controller import DiscreteVabh, synthesize
 from .errors import VabhError
 from .excitation import excitation_force
-from .loop import check_stable, discretize_plant, margins, simulate
+from .loop import DiscretePlant, check_stable, discretize_plant, loop_model_doc, margins, simulate
 from .params import CONTROLLER_SPECS, Config
 from .schedule import Segment, segment_samples
 from .structures import experimental_plant
 
 
-def plan(cfg: Config, schedule: list[Segment]) -> tuple[list[ControllerState],
-                                                          list[DiscreteVabh | None], list[dict]]:
+def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = None
+         ) -> tuple[list[ControllerState], list[DiscreteVabh | None], list[dict]]:
     """Configurations of the schedule: states, controllers and the result of each set."""
-    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    if plant_d is None:
+        plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     flat = {k: v for k, v in cfg.raw["vabh_controller"].items() if k in CONTROLLER_SPECS}
     states: list[ControllerState] = []
     ctrls: list[DiscreteVabh | None] = []
@@ -58,14 +60,21 @@ def plan(cfg: Config, schedule: list[Segment]) -> tuple[list[ControllerState],
 
 
 def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
-        publish_samples: int = 1000) -> dict:
-    """Simulate the schedule and write the bag; returns a summary."""
+        publish_samples: int = 1000, model_file: Path | None = None) -> dict:
+    """Simulate the schedule and write the bag; returns a summary.
+
+    ``model_file``: also write the loop it ran (plant, discretization, every
+    configuration) there, as :func:`~vabh_core.loop.loop_model_doc`.
+    """
     fs, B = cfg.sample_rate_hz, cfg.block_size
     n = sum(segment_samples(s, cfg) for s in schedule)
-    states, ctrls, events = plan(cfg, schedule)
+    plant = experimental_plant(cfg)
+    plant_d = discretize_plant(plant, fs)
+    states, ctrls, events = plan(cfg, schedule, plant_d)
     exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
-    plant_d = discretize_plant(experimental_plant(cfg), fs)
     sched = [(s.effective_from_sample, q) for s, q in zip(states, ctrls, strict=True)]
+    if model_file is not None:
+        model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched, block_size=B)))
     acc, force = simulate(plant_d, sched, exc, block_size=B)
     with BagWriter(bag) as w:
         for s in states:

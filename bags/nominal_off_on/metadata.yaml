@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3697200000
+    nanoseconds: 3600000000
   files:
   - duration:
-      nanoseconds: 3697200000
-    message_count: 37372
+      nanoseconds: 3600000000
+    message_count: 36420
     path: bag.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 37372
+  message_count: 36420
   relative_file_paths:
   - bag.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 374
+  - message_count: 364
     topic_metadata:
       name: excitation
       offered_qos_profiles: []
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: vabh_msgs/msg/ControllerState
       type_description_hash: 
         RIHS01_20d4ebbae5fbd54e0f3a8654971de65fd3131cb94380d6459245ce252f22cf70
-  - message_count: 18486
+  - message_count: 18000
     topic_metadata:
       name: acceleration
       offered_qos_profiles: []
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: vabh_msgs/msg/SignalBlock
       type_description_hash: 
         RIHS01_74b7f7073896da65d49eaf936c1da1ec322788ee4c451da52bcb8ea720874784
-  - message_count: 18486
+  - message_count: 18000
     topic_metadata:
       name: control_force
       offered_qos_profiles: []
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: vabh_msgs/msg/SignalBlock
       type_description_hash: 
         RIHS01_74b7f7073896da65d49eaf936c1da1ec322788ee4c451da52bcb8ea720874784
-  - message_count: 24
+  - message_count: 54
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []
