@@ -35,10 +35,19 @@ demo: setup
 	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
 	$(VENV)/bin/vabh bench --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
+# The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
+# CPU): a tolerance that only this machine's kernel meets fails here too.
+SECOND_KERNEL ?= Prescott
+KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
+  tests/vabh_core/test_controller.py tests/vabh_core/test_formulation.py \
+  tests/vabh_core/test_plant_indicators.py tests/vabh_core/test_estimation.py \
+  tests/vabh_core/test_export.py tests/vabh_core/test_paper_gaps.py
+
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	tools/in_netns.sh $(PY) -m pytest -q tests
+	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
 
 lint: setup
 	$(VENV)/bin/ruff check .

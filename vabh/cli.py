@@ -27,8 +27,15 @@ DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params" / "nominal.ya
 
 
 def _load(path: str | None) -> _params.Config:
+    """The params file given (refused when it does not exist), else the shipped nominal."""
+    if path and not Path(path).is_file():
+        raise VabhError(f"--params {path}: no such file")
     p = Path(path) if path else DEFAULT_PARAMS
     return _params.load(p) if p.exists() else _params.defaults()
+
+
+PARAMS_HELP = "ROS 2 params YAML of the setup (default: params/nominal.yaml)"
+JSON_HELP = "print one JSON object on stdout instead of the text summary"
 
 
 def cmd_design(args: argparse.Namespace) -> int:
@@ -214,6 +221,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     r = analyze_bag(Path(args.bag), out=Path(args.out) if args.out else None,
                     cfg=_load(args.params), settle_s=args.settle_s, method=args.method,
                     nperseg=args.nperseg, window=args.window)
+    if not args.json:
+        print(f"settling dropped per configuration: {r['settle_s']:g} s ({r['settle_from']})")
     for w in r["warnings"]:
         print(f"vabh: warning: {w}", file=sys.stderr)
     print(json.dumps(r, default=str) if args.json else table(r))
@@ -237,34 +246,45 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("vabh")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0].replace("``", "'"))
+    p.add_argument("--version", action="version", version=f"vabh {_version()}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     d = sub.add_parser("design", help="synthesize a VABH and report its loop")
-    d.add_argument("--params", help="ROS 2 params YAML (default params/nominal.yaml)")
-    d.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    d.add_argument("--params", help=PARAMS_HELP)
+    d.add_argument("--json", action="store_true", help=JSON_HELP)
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
     d.add_argument("--delay-s", type=float,
                    help="loop delay of the design (default: one block of the params)")
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
-    pp.add_argument("--out", required=True)
-    pp.add_argument("--params")
-    pp.add_argument("--json", action="store_true")
+    pp.add_argument("--out", required=True, help="folder for the figures and report.md")
+    pp.add_argument("--params", help=PARAMS_HELP)
+    pp.add_argument("--json", action="store_true", help=JSON_HELP)
     pp.set_defaults(func=cmd_paper)
     s = sub.add_parser("study", help="parametric sweep of one controller parameter")
     s.add_argument("--param", default="n_cb",
                    help="n_cb | abh.damping_ratio | abh.length_m | abh.youngs_modulus_pa | ...")
     s.add_argument("--values", help="comma-separated values (default: the paper's three)")
-    s.add_argument("--params")
-    s.add_argument("--out", default="out/study")
+    s.add_argument("--params", help=PARAMS_HELP)
+    s.add_argument("--out", default="out/study",
+                   help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=float,
                    help="loop delay of the study (default: one block of the params)")
-    s.add_argument("--json", action="store_true")
+    s.add_argument("--json", action="store_true", help=JSON_HELP)
     s.set_defaults(func=cmd_study)
     o = sub.add_parser("optimize", help="the best VABH for the rig under stability, "
                        "robustness and actuator constraints")
-    o.add_argument("--params")
+    o.add_argument("--params", help=PARAMS_HELP)
     o.add_argument("--free", action="append", metavar="NAME[=LO:HI[:log]]",
                    help="a free controller parameter, repeated (default: abh.length_m, "
                    "abh.damping_ratio, abh.youngs_modulus_pa, f_lp_hz, gain)")
@@ -272,22 +292,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="band: RMS acceleration reduction over --band for the bench's "
                    "multisine; mean / worst: attenuation of the resonances in the band")
     o.add_argument("--band", default="5:500", help="F1:F2 in Hz (default 5:500)")
-    o.add_argument("--min-gain-margin-db", type=float, default=6.0)
+    o.add_argument("--min-gain-margin-db", type=float, default=6.0,
+                   help="smallest gain margin accepted (dB, default 6)")
     o.add_argument("--min-delay-margin-s", type=float,
                    help="default: twice the loop delay")
     o.add_argument("--max-force-n", type=float,
                    help="peak control force for the bench's excitation (default: the "
                    "params' force_limit_n)")
     o.add_argument("--budget", type=int, default=600, help="designs evaluated (about)")
-    o.add_argument("--seed", type=int, default=0)
+    o.add_argument("--seed", type=int, default=0,
+                   help="seed of the differential evolution (default 0)")
     o.add_argument("--workers", type=int, help="processes (default: every core)")
-    o.add_argument("--out", default="out/optimize")
-    o.add_argument("--json", action="store_true")
+    o.add_argument("--out", default="out/optimize",
+                   help="folder for optimum.yaml, optimize.json/.md and figures")
+    o.add_argument("--json", action="store_true", help=JSON_HELP)
     o.set_defaults(func=cmd_optimize)
     b = sub.add_parser("bench", help="run the nodes over ROS 2 in lockstep, record, analyze")
-    b.add_argument("--params")
+    b.add_argument("--params", help=PARAMS_HELP)
     b.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
-    b.add_argument("--out", default="out/bench")
+    b.add_argument("--out", default="out/bench",
+                   help="folder of the run: bag/, bench.json, analysis/ (default out/bench)")
     b.add_argument("--composed", action="store_true", help="all nodes in one process")
     b.add_argument("--monitors", type=int, default=0,
                    help="start the loop only once this many extra subscribers (your own "
@@ -311,44 +335,54 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-analyze", action="store_true", help="record only")
     b.add_argument("--compression", choices=("none", "zstd"), default="none",
                    help="MCAP chunk compression of the bag")
-    b.add_argument("--json", action="store_true")
+    b.add_argument("--json", action="store_true", help=JSON_HELP)
     b.set_defaults(func=cmd_bench)
     sm = sub.add_parser("simulate", help="the bench's schedule offline (no ROS), same bag")
-    sm.add_argument("--params")
-    sm.add_argument("--schedule")
-    sm.add_argument("--out", default="out/simulate")
-    sm.add_argument("--json", action="store_true")
+    sm.add_argument("--params", help=PARAMS_HELP)
+    sm.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
+    sm.add_argument("--out", default="out/simulate",
+                    help="folder of the run: bag/, loop_model.json, analysis/ "
+                    "(default out/simulate)")
+    sm.add_argument("--json", action="store_true", help=JSON_HELP)
     sm.set_defaults(func=cmd_simulate)
     an = sub.add_parser("analyze", help="FRFs and attenuation per segment of a bag")
-    an.add_argument("bag")
+    an.add_argument("bag", help="rosbag2 folder (or .mcap file) of a run")
     an.add_argument("--params", help="params of the run (excitation period, plant)")
-    an.add_argument("--out")
-    an.add_argument("--settle-s", type=float, default=1.0, dest="settle_s")
-    an.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto")
+    an.add_argument("--out", help="folder for report.md, analysis.json and figures")
+    an.add_argument("--settle-s", type=float, dest="settle_s",
+                    help="settling dropped at the start of each configuration (s; default: "
+                    "what the run recorded, else 1.0)")
+    an.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto",
+                    help="multisine: per-line ratio over whole periods; h1: Welch H1 with "
+                    "coherence; auto (default): multisine for a multisine excitation")
     an.add_argument("--nperseg", type=int, default=2**15, help="H1: Welch segment length")
     an.add_argument("--window", default="hann", help="H1: scipy window name")
-    an.add_argument("--json", action="store_true")
+    an.add_argument("--json", action="store_true", help=JSON_HELP)
     an.set_defaults(func=cmd_analyze)
     pa = sub.add_parser("param", help="list/get/set/describe node parameters (standard "
                         "services)")
-    pa.add_argument("action", choices=("list", "get", "set", "describe"))
-    pa.add_argument("node")
-    pa.add_argument("name", nargs="?")
-    pa.add_argument("value", nargs="?")
+    pa.add_argument("action", choices=("list", "get", "set", "describe"),
+                    help="list a node's parameters, get / set / describe one")
+    pa.add_argument("node", help="node name, e.g. vabh_controller")
+    pa.add_argument("name", nargs="?", help="parameter name, e.g. abh.length_m")
+    pa.add_argument("value", nargs="?", help="new value (set), converted to the declared type")
     pa.set_defaults(func=cmd_param)
     rp = sub.add_parser("replay", help="republish a bag's blocks over ROS 2 (with /clock)")
-    rp.add_argument("bag")
+    rp.add_argument("bag", help="rosbag2 folder of a run")
     rp.add_argument("--topics", nargs="+", help="default: every signal topic of the bag")
     rp.add_argument("--rate", type=float, default=1.0, help="x real time; 0: as fast as possible")
     rp.add_argument("--lockstep", help="wait for this topic's answer to each block")
-    rp.add_argument("--from-sample", type=int, default=0, dest="from_sample")
-    rp.add_argument("--to-sample", type=int, dest="to_sample")
+    rp.add_argument("--from-sample", type=int, default=0, dest="from_sample",
+                    help="first sample replayed (default 0)")
+    rp.add_argument("--to-sample", type=int, dest="to_sample",
+                    help="replay up to this sample (default: the end)")
     rp.add_argument("--out", help="bag of the lockstep answers")
     rp.set_defaults(func=cmd_replay)
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
-    e.add_argument("--params")
-    e.add_argument("--format", choices=("c", "json"), default="c")
-    e.add_argument("--out", required=True)
+    e.add_argument("--params", help=PARAMS_HELP)
+    e.add_argument("--format", choices=("c", "json"), default="c",
+                   help="c: vabh_controller.h/.c (C99); json: the sections")
+    e.add_argument("--out", required=True, help="folder for the exported files")
     e.add_argument("--float32", action="store_true", help="single-precision coefficients")
     e.set_defaults(func=cmd_export)
     return p

@@ -29,6 +29,7 @@ from .params import Config, defaults
 from .structures import experimental_plant
 
 Array = np.ndarray
+DEFAULT_SETTLE_S = 1.0  # dropped at the start of each configuration when nothing says more
 
 
 @dataclass
@@ -63,7 +64,7 @@ def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
 
 
 def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
-                run: Run | None = None, settle_s: float = 1.0, f_max_hz: float = 500.0,
+                run: Run | None = None, settle_s: float | None = None, f_max_hz: float = 500.0,
                 method: str = "auto", nperseg: int = 2**15, window: str = "hann") -> dict:
     """Segments, FRFs and attenuation per mode of a recorded run (see module doc).
 
@@ -81,6 +82,9 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
     e = exc.data[acc.first_sample - exc.first_sample:][:n]
     a = acc.data[:n]
+    settle_from = "--settle-s" if settle_s is not None else "default"
+    if settle_s is None:
+        settle_s = DEFAULT_SETTLE_S
     n_settle = int(round(settle_s * fs))
     segs = []
     coherence = {}
@@ -105,6 +109,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
     result: dict[str, Any] = {
         "bag": str(bag), "method": method, "warnings": run.warnings,
+        "settle_s": settle_s, "settle_from": settle_from,
         "median_coherence": coherence, "gaps": {t: s.gaps for t, s in run.signals.items()},
         "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "resonances": [],
         "segments": [{"config": s.state.config_id, "enabled": s.state.enabled,

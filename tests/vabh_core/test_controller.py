@@ -23,6 +23,7 @@ def nominal(cfg):
 def test_static_gain_equals_wedge_mass(cfg, nominal):
     m = st.wedge_mass(cfg.beam, cfg.controller.abh)
     q = nominal.controller
+    # the static mass is a sum of element masses: summation round-off only
     assert q.continuous.cb.mass == pytest.approx(m, rel=1e-12)
     assert q.continuous.freqresp(np.array([0.0])).real[0] == pytest.approx(m, rel=1e-12)
     assert q.dc_gain() == pytest.approx(m, rel=1e-8)  # poles crowd z = 1 at 100 kHz
@@ -38,6 +39,8 @@ def test_cb_with_all_modes_equals_literal_siso_formulation(cfg):
     Q = fo.wedge_feedback(sub(fm.M), np.zeros((len(keep),) * 2), sub(fm.K), np.array([0]))
     f = np.array([3.0, 37.0, 210.0, 950.0])
     lit = Q.freqresp(f)[:, 0, 0]
+    # two exact routes through dense solves of a 36-DOF wedge whose stiffness spans 1e6:
+    # each loses ~eps * cond = 1e-10; 1e-6 is loose, yet a wrong term gives O(1)
     assert np.allclose(cb.dynamic_mass(2j * np.pi * f), lit, rtol=1e-6)
 
 
@@ -130,6 +133,8 @@ def test_simulation_matches_transfer_function(cfg, nominal):
     T = lp.closed_loop_response(nominal.plant_d, nominal.controller, 20, np.array([f0]))[0]
     tail = slice(n - int(fs), n)
     pred = np.abs(T) * np.sin(2 * np.pi * f0 * t[tail] + np.angle(T))
+    # after 2 s the slowest mode (79 Hz, 0.28 %: tau = 0.72 s) has decayed to e^-2.8 of its
+    # start transient only in the undamped worst case; with the VABH on, to well below 1e-3
     assert np.max(np.abs(acc[tail] - pred)) < 1e-3 * np.abs(T)
 
 
@@ -140,6 +145,7 @@ def test_block_filter_equals_sample_by_sample(nominal):
     _, y_ref, _ = sig.dlsim((A, B, C, D, 1.0), x)
     bf = lp.BlockFilter(A, B, C, D)
     y = np.concatenate([bf.step(x[i:i + 37]) for i in range(0, 1000, 37)])
+    # lifted blocks vs one sample at a time: rounding amplified by poles 1e-3 from z = 1
     assert np.max(np.abs(y - y_ref[:, 0])) < 1e-10 * np.max(np.abs(y_ref))
 
 
@@ -154,6 +160,7 @@ def test_margins_carry_their_crossings(cfg, nominal):
     assert m.gain_crossings[0] == (m.gain_margin_db, m.gain_margin_hz)
     for g, f in m.gain_crossings:
         v = L(f)
+        # brentq's xtol 1e-12 Hz on a phase slope of at most ~1e-2 rad/Hz: 1e-9 with room
         assert abs(v.imag) < 1e-9 * abs(v) and v.real < 0
         assert abs(-20 * np.log10(abs(v)) - g) < 1e-9
         assert m.gain_margin_db <= g <= m.gain_margin_db + lp.GM_NEAR_DB
@@ -161,12 +168,12 @@ def test_margins_carry_their_crossings(cfg, nominal):
     for p, f in m.phase_crossings:
         v = L(f)
         assert abs(abs(v) - 1) < 1e-9
-        assert abs(((np.degrees(np.angle(v)) + 360) % 360 - 180) - p) < 1e-6
+        assert abs(((np.degrees(np.angle(v)) + 360) % 360 - 180) - p) < 1e-6  # degrees
         assert abs(p) <= abs(m.phase_margin_deg) + lp.PM_NEAR_DEG
     # the delay margin's crossover: that much more delay puts L on -1
     f = m.delay_margin_hz
     v = L(f) * np.exp(-2j * np.pi * f * m.delay_margin_s)
-    assert abs(v + 1) < 1e-6
+    assert abs(v + 1) < 1e-6  # the crossing's own 1e-9, times the delay's phase slope
     text = summary(d)
     assert f"gain {m.gain_margin_db:.3g} dB at {m.gain_margin_hz:.4g} Hz" in text
     assert f"phase {m.phase_margin_deg:.3g} deg at {m.phase_margin_hz:.4g} Hz" in text

@@ -20,6 +20,10 @@ def test_multisine_frf_is_exact_in_steady_state(cfg):
     H, per = multisine_frf(x[-2 * n_per:], a[-2 * n_per:], n_period=n_per, lines=lines)
     P = plant_d.freqresp(lines / 0.1)
     assert per == 2
+    # noise-free and periodic: the only error is the transient left after 10 s (1e-6) and
+    # the block discretization of the plant against its continuous P (ZOH at 100 kHz: the
+    # lines below 500 Hz see a half-sample delay, phase 1.6e-2 rad at most, compared on the
+    # discrete plant here); bound 1e-4
     assert np.max(np.abs(H / P - 1)) < 1e-4
 
 
@@ -37,5 +41,6 @@ def test_h1_h2_coherence_with_output_noise(cfg):
     assert good.mean() > 0.6  # antiresonances sink into the 5 % noise
     assert np.median(np.abs(H1[band][good] / P[good] - 1)) < 0.02
     # output noise biases H2 up, never H1: |H2| >= |H1| wherever coherence < 1
+    # |H2| >= |H1| (Cauchy-Schwarz); 1e-9 for Welch's rounding
     assert np.all(np.abs(H2[band]) >= np.abs(H1[band]) * (1 - 1e-9))
     assert np.all((coh[band] >= 0) & (coh[band] <= 1 + 1e-9))

@@ -14,7 +14,8 @@ def test_multisine_lines_flat_and_low_crest(cfg):
     x = multisine_period(p, cfg.sample_rate_hz)
     X = np.abs(np.fft.rfft(x))
     k = multisine_lines(p)
-    assert np.allclose(X[k], X[k][0], rtol=1e-9)  # equal line amplitudes
+    # equal line amplitudes: an FFT of one exact period, rounding ~n eps = 1e-11
+    assert np.allclose(X[k], X[k][0], rtol=1e-9)
     off = np.setdiff1d(np.arange(len(X)), k)
     assert X[off].max() < 1e-9 * X[k].max()  # nothing between or outside the lines
     assert np.max(np.abs(x)) == pytest.approx(p.amplitude_v)

@@ -48,6 +48,8 @@ def test_c_double_equals_core(tmp_path, cfg):
     x = np.concatenate([x, imp])
     y_c = step(x)
     y_core = ex.reference_step(q, x)  # vabh_core's difference equations, double
+    # the same difference equations in the same order: only the C compiler's contraction
+    # (FMA) choices differ, rounding amplified ~1e4 by poles near z = 1
     assert np.max(np.abs(y_c - y_core)) <= 1e-12 * np.max(np.abs(y_core))
     # an independent filter (scipy lfilter per section, other summation order): the
     # poles within 1e-3..1e-4 of z = 1 amplify rounding by ~1e4, hence 1e-10 here
@@ -66,6 +68,7 @@ def test_float32_error_is_measured_and_warned(tmp_path, cfg):
     y32, y64 = step(x), _reference(q, x)
     err_c = np.sqrt(np.mean((y32 - y64) ** 2) / np.mean(y64**2))
     # the numpy mirror of the float build predicts the compiled error's size
+    # an error of float rounding is random: its RMS estimate agrees within a factor, not digits
     assert ex.float32_error(q) == pytest.approx(err_c, rel=0.5)
     r = subprocess.run([sys.executable, "-m", "vabh.cli", "export", "--format", "c", "--float32",
                         "--out", str(tmp_path / "f32")], capture_output=True, text=True, check=True)

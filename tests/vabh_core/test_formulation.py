@@ -11,7 +11,8 @@ def test_feedback_equals_assembled(coarse, vabh, tol):
 
     Measured: ~1.8e-6 (full) and ~6e-9 (VABH) of the largest receptance; the
     dense companion matrices M^-1 K lose digits as the mesh is refined
-    (2.5e-3 at 50 + 100 elements), see the issue note.
+    (2.5e-3 at 50 + 100 elements). The bounds are about five times the measured
+    value, and the same under the default, Haswell, Prescott and Sandybridge kernels.
     """
     c, abh = coarse
     assert fo.equivalence_error(c, abh, vabh=vabh) < tol

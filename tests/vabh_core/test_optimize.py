@@ -24,7 +24,9 @@ def test_one_free_parameter_optimum_matches_a_fine_sweep(cfg):
     assert any(not e.feasible for e in sweep)  # the constraint cuts the box
     r = op.optimize(problem, budget=40, seed=1, workers=2, progress=False)
     assert r.optimum is not None and r.optimum.feasible
-    assert r.optimum.objective >= best.objective - 0.02  # as good as the 0.01 sweep
+    # the sweep steps the gain by 0.01, so its best is within one step of the true one; the
+    # optimizer may land anywhere in that step, at most 0.02 dB (the objective's slope) worse
+    assert r.optimum.objective >= best.objective - 0.02
     assert abs(r.optimum.values["gain"] - best.values["gain"]) <= 0.02
     assert r.active_constraints() == ["gain_margin"]
 
@@ -64,6 +66,8 @@ def test_returned_design_meets_every_constraint_in_vabh_design(optimum):
     problem = op.Problem(cfg, [op.parse_free("gain=0.2:1.5")])
     ev = problem.evaluate({"gain": cfg.controller.gain})
     assert ev.feasible and ev.peak_force_n <= c["max_force_n"]
+    # optimum.yaml writes the values as YAML floats (repr: exact), so the objective repeats;
+    # 1e-9 dB allows another summation order in the re-evaluation
     assert ev.objective == pytest.approx(j["optimum"]["objective_db"], abs=1e-9)
     assert j["gain_over_nominal_db"] > 0
     hist = json.loads((out / "optimize.json").read_text())

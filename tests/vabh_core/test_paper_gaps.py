@@ -66,6 +66,8 @@ def test_length_rule_wedges_against_closed_forms(cfg, length_m):
     assert "0.6 µm" in rule
     c = base.with_controller(**{"abh.length_m": length_m})
     a = c.controller.abh
+    # closed forms against the model's own arithmetic: round-off room only (rel 1e-12 for
+    # sums of up to 800 terms, 1e-9 for a tip thickness that is a difference of near-equals)
     assert a.x0_m == pytest.approx(0.01 * length_m, rel=1e-12)
     fm = st.wedge_frame(c.beam, a, None)
     ones_v = np.zeros(fm.n_dofs)
@@ -119,6 +121,7 @@ def test_delay_sweep_equals_designs_at_each_delay(cfg, nominal):
         k = round(s["delay_s"] * cfg.sample_rate_hz)
         d = design(cfg, plant=nominal.plant, plant_d=nominal.plant_d, delay_samples=k,
                    delay_search=False, controller=nominal.controller)
+        # the same computation by two call paths: equal up to summation order
         assert s["attenuation_db"] == pytest.approx([a.attenuation_db for a in d.attenuation],
                                                     abs=1e-12)
 

@@ -12,7 +12,7 @@ def test_paper_json_and_figures(tmp_path):
     r = subprocess.run([sys.executable, "-m", "vabh.cli", "paper", "--out", str(tmp_path),
                         "--json"], capture_output=True, text=True, check=True)
     j = json.loads(r.stdout)
-    assert j["feedback_equivalence_error"] < 1e-5
+    assert j["feedback_equivalence_error"] < 1e-5  # as test_formulation (coarse mesh, 1.8e-6)
     fcut = j["cut_on_hz"]
     for name in ("full ABH", "VABH"):
         f = np.array(j["systems"][name]["frequency_hz"])
@@ -33,6 +33,7 @@ def test_paper_json_and_figures(tmp_path):
     for row in j["quantities"]:
         assert row["name"] in report
         if isinstance(row["paper"], float):  # printed by the paper: ours beside it, and the gap
+            # the reported gap is that subtraction (JSON round-trips doubles)
             assert row["difference"] == pytest.approx(row["ours"] - row["paper"], abs=1e-15)
         else:
             assert row["paper"] == "[withheld]"

@@ -32,6 +32,7 @@ def test_plant_receptance_phase_in_minus_180_0(cfg):
     f = np.linspace(plant.frequency_hz[0] * 1.01, 1000.0, 5000)
     receptance = plant.freqresp(f) / -((2 * np.pi * f) ** 2)
     ph = np.degrees(np.angle(receptance))
+    # passive collocated receptance: phase in [-180, 0]; 1e-9 deg is angle()'s rounding
     assert ph.min() >= -180.0 and ph.max() <= 1e-9
     assert plant.frequency_hz[0] < 20.0  # "the one below 20 Hz"
 
@@ -45,6 +46,8 @@ def test_plant_truncation_is_accurate_below_1khz(cfg):
     K, M = m.K.toarray(), m.M.toarray()
     direct = np.array([-(2 * np.pi * x) ** 2 * np.linalg.solve(K - (2 * np.pi * x) ** 2 * M,
                                                               np.eye(m.n)[sh])[sh] for x in f])
+    # the modes above plant.f_max_hz (20 kHz) are left out: their static share below 1 kHz
+    # is (1 kHz / 20 kHz)^2 of their modal mass, ~1e-5 of the response; bound 1e-4
     assert np.allclose(undamped.freqresp(f), direct, rtol=1e-4)
 
 
@@ -56,6 +59,8 @@ def test_modal_superposition_matches_direct(coarse):
         sol = ind.modal_solution(m, f_basis_hz=20000.0)
         X = sol.response(m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
         D = ind.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
+        # modes up to 20 kHz for responses below 1 kHz: truncation ~1e-7 with the static
+        # residual; the dense direct solve is exact to ~1e-10
         assert np.max(np.abs(X - D)) / np.max(np.abs(D)) < 1e-6
 
 
@@ -72,12 +77,16 @@ def test_reflection_of_undamped_free_end_is_one(cfg):
     rA = b.density_kg_m3 * b.width_m * b.thickness_m
     f = np.array([103.0, 251.0, 517.0, 888.0])
     R = ind.reflection_coefficient(model, sol, f, EI=EI, rhoA=rA, x_exc=0.1, x_meas=(0.3, 0.8))
+    # the two-point wave split assumes exact Euler-Bernoulli waves: the 200-element mesh's
+    # dispersion error at 888 Hz, (k h)^4 / 1440 ~ 1e-7, and the near field at 0.3 m from the
+    # source (e^-k x < 1e-4) bound |R| - 1; 1e-3 with room
     assert np.allclose(R, 1.0, atol=1e-3)
 
 
 def test_f_cut_formula():
     # f_cut = h0 / (2 pi L^2) sqrt(40 E / (12 rho)), quadratic in 1/L
     a = ind.f_cut(0.006, 1.0, 210e9, 7800.0)
+    # the closed form, computed another way: pytest's default rel 1e-6 is round-off room
     assert a == pytest.approx(0.006 / (2 * np.pi) * np.sqrt(40 * 210e9 / (12 * 7800.0)))
     assert ind.f_cut(0.006, 2.0, 210e9, 7800.0) == pytest.approx(a / 4)
 

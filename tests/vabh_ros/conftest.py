@@ -107,6 +107,13 @@ def offline(cfg, run: bags.Run):
 
 
 def rel_err(x, ref):
+    """Largest difference relative to the reference's RMS.
+
+    Bounds used with it: 1e-9 where the nodes and vabh_core run the same filters on
+    the same machine (equal to the last bit in practice; the margin covers another
+    summation order inside BLAS, 1e-13 at most after 1e6 samples of these stable
+    filters), 1e-12 for one block through one controller (no accumulation).
+    """
     return float(np.max(np.abs(x - ref)) / np.sqrt(np.mean(ref**2)))
 
 

@@ -112,7 +112,7 @@ def test_force_limit_saturates(controller):
     probe, cfg = controller
     assert probe.set(force_limit_n=1e-4).successful
     y = probe.send(0, 50 * np.ones(20))
-    assert np.max(np.abs(y)) <= 1e-4 and np.max(np.abs(y)) == pytest.approx(1e-4)
+    assert np.max(np.abs(y)) <= 1e-4 and np.max(np.abs(y)) == pytest.approx(1e-4)  # clipped
     r = probe.set(force_limit_n=float("nan"))
     assert not r.successful and "nan" in r.reason
 
@@ -209,7 +209,7 @@ def _check_reported_against_bag(s, run, params_file, status):
     n = len(run.signals["acceleration"].data)
     assert s["status"] == status and s["samples"] == n and s["reached_from"] == "bag"
     assert s["simulated_s"] == n / fs and s["planned"]["samples"] > n
-    assert abs(s["real_time_factor"] - s["simulated_s"] / s["wall_s"]) < 1e-12
+    assert abs(s["real_time_factor"] - s["simulated_s"] / s["wall_s"]) < 1e-12  # one division
     assert f"at {s['simulated_s']:.3f} s simulated" in s["reason"]
 
 

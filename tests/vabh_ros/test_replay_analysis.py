@@ -53,6 +53,14 @@ def long_run(tmp_path_factory, small_params):
     return s
 
 
+# Measured against predicted attenuation, noise-free: the estimate is exact on the lines
+# but a resonance's attenuation is read on the 10 Hz line grid, where the prediction is
+# evaluated on the same lines; what is left is the transient that the settling leaves
+# (e^-(2 pi f xi t): 0.28 % at 79 Hz after 2 s gives 6 % of a line's amplitude in the worst
+# case, 0.5 dB).
+ATTENUATION_DB = 0.5
+
+
 def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
     r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), settle_s=2.0)
     seg = [s for s in r["segments"] if s["attenuation"]]
@@ -60,7 +68,7 @@ def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_pat
     att = seg[0]["attenuation"]
     _check_resonances_found(att, small_params)
     for a in att:
-        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < ATTENUATION_DB, a
     assert (tmp_path / "frf.png").exists() and (tmp_path / "report.md").exists()
 
 
@@ -117,7 +125,8 @@ def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_p
     _check_resonances_found(att, pf)
     for a in att:
         assert a["std_error_db"] > 0
-        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5 + 3 * a["std_error_db"], a
+        bound = ATTENUATION_DB + 3 * a["std_error_db"]
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < bound, a
 
 
 def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_params, tmp_path):
@@ -188,7 +197,7 @@ def test_bench_with_an_optimum_measures_its_prediction(optimum, tmp_path):
     seg = [x for x in r["segments"] if x["attenuation"]]
     assert len(seg) == 1
     for k, v in j["optimum"]["values"].items():
-        assert seg[0]["parameters"][k] == pytest.approx(v, rel=1e-12)
+        assert seg[0]["parameters"][k] == pytest.approx(v, rel=1e-12)  # YAML/JSON round trip
     _check_resonances_found(seg[0]["attenuation"], pf)
     for a in seg[0]["attenuation"]:
-        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < ATTENUATION_DB, a
