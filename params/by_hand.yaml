@@ -14,7 +14,8 @@ excitation_generator:
 plant_simulator:
   ros__parameters:            # owns /clock: no use_sim_time here
     wait_for_subscribers: 2   # the controller and the recorder
-    duration_s: 22.0          # then it stops; Ctrl-C the nodes
+    duration_s: 22.0          # then it stops and exits; Ctrl-C the other nodes
+    exit_at_end: true
 bag_recorder:
   ros__parameters:
     use_sim_time: true        # log time = simulated time

@@ -174,6 +174,8 @@ PLANT_SPECS: dict[str, Spec] = {
                            "boundary so that a set lands there", "samples", 0, 2**62),
     "wait_for_subscribers": Spec(1, "start only when this many nodes subscribe to "
                                  "acceleration (controller, recorder)", "", 0, 100),
+    "exit_at_end": Spec(False, "exit once duration_s is reached and every subscriber has the "
+                        "last block (nodes started by hand)"),
     "clock_every_blocks": Spec(10, "publish /clock every this many blocks", "", 1, 10**6),
     "sensor_noise_m_s2": Spec(0.0, "RMS of white noise added to the measured acceleration",
                               "m/s^2", 0.0, 1e6),

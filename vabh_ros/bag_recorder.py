@@ -49,8 +49,10 @@ OWN = vp.RECORDER_SPECS
 
 
 class BagRecorder(Node):
+    NAME = "bag_recorder"
+
     def __init__(self, **kw) -> None:
-        super().__init__("bag_recorder", **kw)
+        super().__init__(self.NAME, **kw)
         declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))

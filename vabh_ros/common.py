@@ -251,7 +251,11 @@ def declare(node: Node, specs: dict[str, vp.Spec]) -> dict[str, Any]:
 
     Raises StartupError naming the key for an override of an unknown name or a bad value.
     """
+    overrides = node._parameter_overrides
     for name, spec in specs.items():
+        ov = overrides.get(name)
+        if ov is not None and isinstance(spec.default, float) and type(ov.value) is int:
+            overrides[name] = Parameter(name, value=float(ov.value))  # -p x:=2 for a double
         try:
             node.declare_parameter(name, spec.default, descriptor(name, spec))
         except (rclpy.exceptions.InvalidParameterValueException,
@@ -344,10 +348,12 @@ def init() -> Stopper:
     return Stopper()
 
 
-def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()) -> None:
+def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = (),
+         until: Any = None) -> None:
     """Spin ``nodes`` on one EventsExecutor in a spin_once loop (its spin() ignores
-    signals, ROS_NOTES) until stopped; ``background`` nodes (configuration,
-    parameter services) get a SingleThreadedExecutor in a thread of their own."""
+    signals, ROS_NOTES) until stopped, or until ``until()`` is true; ``background``
+    nodes (configuration, parameter services) get a SingleThreadedExecutor in a
+    thread of their own."""
     ex = rclpy.experimental.EventsExecutor()
     for n in nodes:
         ex.add_node(n)
@@ -359,7 +365,7 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
         thread = threading.Thread(target=_spin_bg, args=(bg, stopper), daemon=True)
         thread.start()
     try:
-        while rclpy.ok() and not stopper.stop:
+        while rclpy.ok() and not stopper.stop and not (until is not None and until()):
             ex.spin_once(timeout_sec=0.05)
     finally:
         stopper.stop = True
@@ -377,11 +383,43 @@ def _spin_bg(ex, stopper: Stopper) -> None:
             return
 
 
+def command_line_overrides(node_name: str, argv: Sequence[str] | None = None
+                           ) -> list[Parameter]:
+    """The ``-p NAME:=VALUE`` (or ``-p NODE:NAME:=VALUE``) of the command line's ROS args.
+
+    ROS 2's rule is that these override every params file, but rcl keeps them as
+    ``/**`` entries, so a node-specific key of a params file beats them. Handing
+    them to the node as its own ``parameter_overrides`` restores the rule. Values
+    are read as YAML, as rcl reads them.
+    """
+    import yaml
+
+    argv = list(sys.argv if argv is None else argv)
+    out: dict[str, Parameter] = {}
+    inside = False
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a in ("-p", "--param") and i + 1 < len(argv) and ":=" in argv[i + 1]:
+            key, text = argv[i + 1].split(":=", 1)
+            node, _, name = key.rpartition(":")
+            if node and node.lstrip("/") != node_name:
+                continue
+            try:
+                value = yaml.safe_load(text) if text else ""
+            except yaml.YAMLError:
+                value = text
+            out[name] = Parameter(name, value=value)
+    return list(out.values())
+
+
 def run_node(factory, *, split_io: bool = False) -> int:
     """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code."""
     stopper = init()
     try:
-        node = factory()
+        node = factory(parameter_overrides=command_line_overrides(factory.NAME))
     except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
@@ -390,7 +428,7 @@ def run_node(factory, *, split_io: bool = False) -> int:
         if split_io:  # message path on node.io, parameters on node
             spin([node.io], stopper, background=[node])
         else:
-            spin([node], stopper)
+            spin([node], stopper, until=getattr(node, "finished", None))
         close = getattr(node, "close", None)
         if close:
             close()

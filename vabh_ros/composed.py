@@ -15,7 +15,7 @@ import rclpy
 from vabh_core import params as vp
 
 from .bag_recorder import BagRecorder
-from .common import StartupError, init, spin
+from .common import StartupError, command_line_overrides, init, spin
 from .excitation_generator import ExcitationGenerator
 from .plant_simulator import PlantSimulator
 from .vabh_controller import VabhController
@@ -30,7 +30,7 @@ def main() -> int:
     classes = (BagRecorder, VabhController, PlantSimulator, ExcitationGenerator)
     try:
         for cls in classes if record else classes[1:]:
-            nodes.append(cls())
+            nodes.append(cls(parameter_overrides=command_line_overrides(cls.NAME)))
     except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         for n in nodes:

@@ -33,8 +33,10 @@ OWN = {k: vp.EXCITATION_NODE_SPECS[k]
 
 
 class ExcitationGenerator(Node):
+    NAME = "excitation_generator"
+
     def __init__(self, **kw) -> None:
-        super().__init__("excitation_generator", **kw)
+        super().__init__(self.NAME, **kw)
         shared = declare(self, vp.SHARED_SPECS)
         ex = declare(self, vp.EXCITATION_SPECS)
         own = declare(self, OWN)

@@ -43,8 +43,10 @@ OWN = vp.PLANT_SPECS
 
 
 class PlantSimulator(Node):
+    NAME = "plant_simulator"
+
     def __init__(self, **kw) -> None:
-        super().__init__("plant_simulator", **kw)
+        super().__init__(self.NAME, **kw)
         shared = declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
@@ -52,6 +54,7 @@ class PlantSimulator(Node):
         self.fs, self.B = cfg.sample_rate_hz, cfg.block_size
         self.rtf, self.n_end = own["real_time_factor"], int(round(own["duration_s"] * self.fs))
         self.hold = own["hold_at_sample"]
+        self.exit_at_end = own["exit_at_end"]
         self.n_subs = own["wait_for_subscribers"]
         self.clock_every = own["clock_every_blocks"]
         self.extra = own["extra_delay_blocks"] * self.B
@@ -100,6 +103,14 @@ class PlantSimulator(Node):
                 # every input of the next block is in already: nothing else would step
                 self._resume = self.create_timer(0.0, self._resume_once)
         return SetParametersResult(successful=True)
+
+    def finished(self) -> bool:
+        """Done, asked to exit then, and every subscriber has every block (run_node ends)."""
+        if not (self.exit_at_end and self.done()):
+            return False
+        from rclpy.duration import Duration
+
+        return self.pub.pub.wait_for_all_acked(Duration(seconds=5.0))
 
     def held(self) -> bool:
         """At the hold: the next block starts at ``hold_at_sample``."""

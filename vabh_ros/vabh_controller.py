@@ -69,8 +69,10 @@ class Config:
 
 
 class VabhController(Node):
+    NAME = "vabh_controller"
+
     def __init__(self, **kw) -> None:
-        super().__init__("vabh_controller", **kw)
+        super().__init__(self.NAME, **kw)
         shared = declare(self, vp.SHARED_SPECS)
         flat = declare(self, vp.CONTROLLER_SPECS)
         self.n_subs = declare(self, {"wait_for_subscribers": vp.WAIT_SPEC})["wait_for_subscribers"]

@@ -261,3 +261,29 @@ def test_colcon_workspace_builds_and_runs(tmp_path):
                  tmp_path / "c.log", env=run_env):
         got = run_daq(tmp_path / "daq.json", "--blocks", "40", env=run_env)
     check_answers(got, params.load(params_file))
+
+
+def _readme_block(heading: str) -> str:
+    text = (ROOT / "README.md").read_text()
+    after = text[text.index(heading):]
+    start = after.index("```\n") + 4
+    return after[start:after.index("```", start)]
+
+
+def test_readme_by_hand_recipe_as_written(tmp_path):
+    """The README's recipe, line for line, in a folder of its own (params and .venv
+    linked in): the recorder's -p bag_path wins over by_hand.yaml's, the plant's
+    -p duration_s too (the one line the test adds, for time), the plant exits by
+    itself, the bag closes and `vabh analyze` reads it."""
+    for name in ("params", ".venv"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    script = _readme_block("### The four nodes by hand")
+    assert "-p bag_path:=out/hand1/bag" in script
+    script = script.replace("--ros-args $F     #", "--ros-args $F -p duration_s:=0.3  #")
+    r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert not (tmp_path / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
+    run = bags.read_run(tmp_path / "out" / "hand1" / "bag")
+    assert len(run.signals["acceleration"].data) == 30000  # 0.3 s: the -p won
+    assert (tmp_path / "out" / "hand1" / "analysis" / "report.md").exists()
