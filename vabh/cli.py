@@ -73,11 +73,26 @@ def cmd_paper(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     from vabh_core import study
 
-    values = [float(v) for v in args.values.split(",")] if args.values else None
+    values = _numbers("--values", args.values) if args.values else None
     result = study.run(_load(args.params), args.param, values, Path(args.out),
                        progress=not args.json, delay_s=args.delay_s)
-    print(json.dumps(result) if args.json else study.summary(result))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(study.summary(result))
+        print(f"  wrote {result['figure']}")
     return 0
+
+
+def _numbers(option: str, text: str) -> list[float]:
+    """``1,2.5,-3e-2`` as numbers (integers stay integers), or a clear refusal."""
+    out: list[float] = []
+    for t in (t.strip() for t in text.split(",")):
+        try:
+            out.append(int(t) if t.lstrip("+-").isdigit() else float(t))
+        except ValueError:
+            raise VabhError(f"{option} {text}: {t!r} is not a number") from None
+    return out
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
@@ -184,10 +199,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(json.dumps(s, default=str))
     else:
         print(bench.summary_line(s))
-        for e in s["events"].get("sets", []):
-            verdict = "accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"])
-            print(f"  set {e['set']} ({e['segment']}): {verdict}, from sample "
-                  f"{e['effective_from_sample']}")
+        _print_sets(s["events"].get("sets", []))
         if "analysis" in s:
             print(table(s["analysis"]))
     if "error" in s:
@@ -196,22 +208,34 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 130 if s["status"] == "interrupted" else 0
 
 
+def _print_sets(sets: list[dict]) -> None:
+    """Each runtime set of a run: accepted from which sample, or refused and why."""
+    for e in sets:
+        verdict = "accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"])
+        print(f"  set {e['set']} ({e['segment']}): {verdict}, from sample "
+              f"{e['effective_from_sample']}")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from vabh_core import simulate
     from vabh_core.analysis import analyze_bag, table
     from vabh_core.schedule import load_schedule
 
     cfg = _load(args.params)
+    schedule = load_schedule(args.schedule, cfg)  # checked before anything is written
     out = Path(args.out)
     if (out / "bag").exists():
         raise VabhError(f"{out / 'bag'} exists: choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
-    schedule = load_schedule(args.schedule, cfg)
     s = simulate.run(cfg, schedule, out / "bag", progress=not args.json,
                      model_file=out / "loop_model.json")
-    s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
-                                settle_s=min(seg.settle_s for seg in schedule))
-    print(json.dumps(s, default=str) if args.json else table(s["analysis"]))
+    s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg)
+    if args.json:
+        print(json.dumps(s, default=str))
+        return 0
+    print(f"simulate: {s['simulated_s']:.2f} s simulated; bag {out / 'bag'}")
+    _print_sets(s["events"]["sets"])
+    print(table(s["analysis"]))
     return 0
 
 
@@ -222,7 +246,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                     cfg=_load(args.params), settle_s=args.settle_s, method=args.method,
                     nperseg=args.nperseg, window=args.window)
     if not args.json:
-        print(f"settling dropped per configuration: {r['settle_s']:g} s ({r['settle_from']})")
+        settle = r["settle_s"] if isinstance(r["settle_s"], list) else [r["settle_s"]]
+        print(f"settling dropped per configuration: {', '.join(f'{v:g}' for v in settle)} s "
+              f"({r['settle_from']})")
     for w in r["warnings"]:
         print(f"vabh: warning: {w}", file=sys.stderr)
     print(json.dumps(r, default=str) if args.json else table(r))
@@ -240,7 +266,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     r = replay(Path(args.bag), topics=args.topics, rate=args.rate, lockstep=args.lockstep,
                from_sample=args.from_sample, to_sample=args.to_sample,
-               out=Path(args.out) if args.out else None)
+               out=Path(args.out) if args.out else None, timeout_s=args.wait_s,
+               say=lambda text: print(text, file=sys.stderr))
     print(f"replayed {r['blocks']} blocks in {r['wall_s']:.1f} s"
           + (f", {len(r['answers'])} answers on {args.lockstep}" if args.lockstep else ""))
     return 0
@@ -274,7 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("study", help="parametric sweep of one controller parameter")
     s.add_argument("--param", default="n_cb",
                    help="n_cb | abh.damping_ratio | abh.length_m | abh.youngs_modulus_pa | ...")
-    s.add_argument("--values", help="comma-separated values (default: the paper's three)")
+    s.add_argument("--values", help="comma-separated values, negative ones too (default: the "
+                   "paper's three)")
     s.add_argument("--params", help=PARAMS_HELP)
     s.add_argument("--out", default="out/study",
                    help="folder for the figures and study.json (default out/study)")
@@ -377,6 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--to-sample", type=int, dest="to_sample",
                     help="replay up to this sample (default: the end)")
     rp.add_argument("--out", help="bag of the lockstep answers")
+    rp.add_argument("--wait-s", type=float, default=30.0, dest="wait_s",
+                    help="wait this long for the subscribers (and each lockstep answer)")
     rp.set_defaults(func=cmd_replay)
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
     e.add_argument("--params", help=PARAMS_HELP)
@@ -388,8 +418,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--values -1,1``: argparse would read ``-1,1`` as an option; join it to its flag."""
+    out: list[str] = []
+    for a in argv:
+        if out and out[-1] == "--values" and a.startswith("-") and a[1:2].isdigit():
+            out[-1] = f"--values={a}"
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_negative_values(sys.argv[1:] if argv is None
+                                                           else argv))
     try:
         return args.func(args)
     except VabhError as exc:

@@ -82,10 +82,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
     e = exc.data[acc.first_sample - exc.first_sample:][:n]
     a = acc.data[:n]
-    settle_from = "--settle-s" if settle_s is not None else "default"
-    if settle_s is None:
-        settle_s = DEFAULT_SETTLE_S
-    n_settle = int(round(settle_s * fs))
+    settle, settle_from = _settling(run, settle_s)
     segs = []
     coherence = {}
     if method == "multisine":
@@ -93,6 +90,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         lines = multisine_lines(cfg.excitation)
         f = lines / cfg.excitation.period_s
     for state, s0, s1 in segments(run, n_total=n):
+        n_settle = int(round(settle(s0) * fs))
         start = min(s0 + n_settle, s1)
         rel = None
         if method == "multisine":
@@ -109,13 +107,17 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     base = next((s for s in segs if not s.state.enabled and s.periods), None)
     result: dict[str, Any] = {
         "bag": str(bag), "method": method, "warnings": run.warnings,
-        "settle_s": settle_s, "settle_from": settle_from,
+        "settle_s": settle_s if settle_s is not None else
+        sorted({settle(s.state.effective_from_sample) for s in segs}),
+        "settle_from": settle_from,
         "median_coherence": coherence, "gaps": {t: s.gaps for t, s in run.signals.items()},
         "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "resonances": [],
         "segments": [{"config": s.state.config_id, "enabled": s.state.enabled,
                       "parameters": s.state.parameters, "start_sample": s.start,
                       "periods": s.periods, "attenuation": [],
-                      "note": _note(s, base, fs=fs, n_settle=n_settle, method=method,
+                      "settle_s": settle(s.state.effective_from_sample),
+                      "note": _note(s, base, fs=fs, settle_s=settle(s.state.effective_from_sample),
+                                    method=method,
                                     period_s=cfg.excitation.period_s)} for s in segs]}
     if base is None:
         result["warnings"].append("no baseline segment (controller off) with a whole period")
@@ -126,14 +128,26 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     return result
 
 
-def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, n_settle: int, method: str,
+def _settling(run: Run, settle_s: float | None) -> tuple[Any, str]:
+    """Settling per configuration, by its first sample, and where it comes from: the
+    value given, else the segment the run planned to start there (the bag's recorded
+    schedule), else :data:`DEFAULT_SETTLE_S`."""
+    if settle_s is not None:
+        return (lambda _s0: settle_s), "given"
+    planned = {int(seg["from_sample"]): float(seg["settle_s"]) for seg in run.schedule or ()}
+    if planned:
+        return (lambda s0: planned.get(s0, DEFAULT_SETTLE_S)), "recorded with the run"
+    return (lambda _s0: DEFAULT_SETTLE_S), "default: the bag records no schedule"
+
+
+def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, settle_s: float, method: str,
           period_s: float) -> str:
     """What the segment's entry holds, or why it holds no estimate (in words)."""
     label = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
     if not s.periods:
         have_s = (s.stop - s.start) / fs
         if method == "multisine":
-            return (f"{label}: 0 whole periods of {period_s:g} s after {n_settle / fs:g} s "
+            return (f"{label}: 0 whole periods of {period_s:g} s after {settle_s:g} s "
                     f"settling ({have_s:.3g} s left): nothing to estimate")
         return f"{label}: {have_s:.3g} s after settling, too short for H1: nothing to estimate"
     if s is base:

@@ -29,6 +29,7 @@ SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
 CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
+SCHEDULE_KEY = "vabh.schedule"  # custom_data of the metadata: the run's planned segments
 CLOCK, CLOCK_TOPIC = "rosgraph_msgs/msg/Clock", "/clock"
 DIAGNOSTICS, DIAGNOSTICS_TOPIC = "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics"
 
@@ -120,6 +121,12 @@ class BagWriter:
         self.write_raw(STATE_TOPIC, CONTROLLER_STATE, int(round(t * 1e9)),
                        self.ts.serialize_cdr(msg, CONTROLLER_STATE))
 
+    def set_schedule(self, segments: list[dict]) -> None:
+        """Record the run's planned segments (``name``, ``from_sample``, ``settle_s``,
+        ``periods``) in the bag's metadata (``custom_data["vabh.schedule"]``), so that an
+        analysis drops the settling the run planned."""
+        self._w.set_custom_data(SCHEDULE_KEY, json.dumps(segments))
+
     def flush(self) -> None:
         """Put everything written so far on disk as whole MCAP records.
 
@@ -176,6 +183,7 @@ class Run:
     signals: dict[str, Signal]
     states: list[ControllerState]
     warnings: list[str]
+    schedule: list[dict] | None = None  # the planned segments, when the bag records them
 
 
 def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
@@ -198,7 +206,8 @@ def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
     return Signal(first, data, rate, len(blocks), gaps, dups, starts)
 
 
-def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]]]:
+def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]],
+                                           list[dict] | None]:
     reader = Reader(path)
     reader.open()
     try:
@@ -207,7 +216,18 @@ def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, 
         msgs = [(c.topic, c.msgtype, bytes(raw)) for c, _, raw in reader.messages(wanted)]
     finally:
         reader.close()
-    return conns, msgs
+    return conns, msgs, _recorded_schedule(path)
+
+
+def _recorded_schedule(path: Path) -> list[dict] | None:
+    """The planned segments in ``metadata.yaml``'s custom_data, if the bag has them."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        return json.loads((info.get("custom_data") or {})[SCHEDULE_KEY])
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
 
 
 def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]], bool]:
@@ -243,10 +263,15 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     warnings: list[str] = []
     if not path.exists():
         raise BagError(f"{path}: no such bag")
+    schedule = None
     try:
-        conns, msgs = _messages_rosbags(path)
+        conns, msgs, schedule = _messages_rosbags(path)
     except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
         conns, msgs, cut = _messages_scan(path)
+        if not msgs and require:
+            raise BagError(f"{path}: cut short before its first whole message "
+                           f"({'cut' if cut else 'no index or metadata'}): nothing to read"
+                           ) from None
         warnings.append(f"bag cut short or not closed: read {len(msgs)} whole messages "
                         + ("up to the cut" if cut else "(no index or metadata)"))
     missing = [t for t in require if t not in conns]
@@ -271,7 +296,7 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     for t, sgl in signals.items():
         if sgl.gaps or sgl.duplicates:
             warnings.append(f"{t}: {len(sgl.gaps)} gap(s), {sgl.duplicates} duplicate block(s)")
-    return Run(signals, states, warnings)
+    return Run(signals, states, warnings, schedule)
 
 
 def _state(msg: Any) -> ControllerState:

@@ -55,11 +55,11 @@ def design_figures(d: Design, out: Path, *, delay_sweep: list[dict] | None = Non
 
     L = loop_response(d.plant_d, q, d.delay_samples, f)
     fig, ax = plt.subplots(figsize=(5, 5))
-    ax.plot(L.real, L.imag, lw=0.8)
-    ax.plot(L.real, -L.imag, lw=0.5, color="0.6")
-    ax.plot([-1], [0], "r+", ms=12)
+    ax.plot(L.real, L.imag, lw=0.8, label="L, 0 to Nyquist")
+    ax.plot(L.real, -L.imag, lw=0.5, color="0.6", label="its mirror (negative frequencies)")
+    ax.plot([-1], [0], "r+", ms=12, label="critical point -1")
     t = np.linspace(0, 2 * np.pi, 361)
-    ax.plot(np.cos(t), np.sin(t), ":", lw=0.6, color="0.5")
+    ax.plot(np.cos(t), np.sin(t), ":", lw=0.6, color="0.5", label="|L| = 1")
     m = d.margins  # every near-critical crossing, labelled with its frequency
     for g, fc in m.gain_crossings:
         Lc = loop_response(d.plant_d, q, d.delay_samples, np.array([fc]))[0]
@@ -75,7 +75,9 @@ def design_figures(d: Design, out: Path, *, delay_sweep: list[dict] | None = Non
     ax.set_xlim(-3, 3)
     ax.set_ylim(-3, 3)
     ax.set_aspect("equal")
-    ax.set_title("Nyquist of z^-d P Q (margins with their crossover frequencies)", fontsize=9)
+    ax.set_title(rf"Nyquist of $L = z^{{-d}} P Q$, d = {d.delay_samples} samples "
+                 f"({d.delay_samples / d.cfg.sample_rate_hz * 1e6:.0f} µs)", fontsize=9)
+    ax.legend(fontsize=7, loc="lower left")
     paths.append(_save(fig, out / "nyquist.png"))
     if delay_sweep:
         paths.append(delay_figure(d, delay_sweep, out / "attenuation_vs_delay.png"))
@@ -89,9 +91,9 @@ def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
     for k, a in enumerate(d.attenuation):
         y = [s["attenuation_db"][k] if s["stable"] else np.nan for s in sweep]
         ax.plot(t_us, y, "o-", ms=2.5, lw=0.9, label=f"mode {a.mode} ({a.frequency_hz:.0f} Hz)")
-    for s, t in zip(sweep, t_us, strict=True):
-        if not s["stable"]:
-            ax.axvspan(t - 12.5, t + 12.5, color="0.9", lw=0, zorder=0)
+    unstable = [t for s, t in zip(sweep, t_us, strict=True) if not s["stable"]]
+    for t in unstable:
+        ax.axvspan(t - 12.5, t + 12.5, color="0.9", lw=0, zorder=0)
     ax.axvline(d.delay_samples / d.cfg.sample_rate_hz * 1e6, ls="--", color="k", lw=0.8,
                label="design delay")
     if d.max_stable_delay_s is not None:
@@ -99,6 +101,7 @@ def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
                    label=f"largest stable {d.max_stable_delay_s * 1e6:.0f} µs")
     ax.set_xlabel("loop delay (µs)")
     ax.set_ylabel("predicted attenuation (dB)")
-    ax.set_title("unstable delays shaded", fontsize=9)
+    ax.set_title("unstable delays shaded grey" if unstable else
+                 f"stable at every delay shown (up to {t_us.max():.0f} µs)", fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)

@@ -13,6 +13,7 @@ CLI and the nodes validate the same way. Unknown keys and bad values raise
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -55,7 +56,7 @@ class Spec:
                 self._range(key, v)
             return vals
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParamsError(f"{key}: expected a number, got {value!r}")
+            raise ParamsError(f"{key}: expected a number, got {value!r}{_yaml_hint(value)}")
         if kind is int:
             if isinstance(value, float) and not value.is_integer():
                 raise ParamsError(f"{key}: expected an integer, got {value!r}")
@@ -72,6 +73,23 @@ class Spec:
             raise ParamsError(f"{key}: {v!r} is below the minimum {self.lo!r} {self.unit}".rstrip())
         if self.hi is not None and v > self.hi:
             raise ParamsError(f"{key}: {v!r} is above the maximum {self.hi!r} {self.unit}".rstrip())
+
+
+def _yaml_hint(value: Any) -> str:
+    """How to write a number that YAML 1.1 read as text (``2.1e11``: an exponent needs a sign
+    and the mantissa a dot)."""
+    if not isinstance(value, str):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    m = re.fullmatch(r"\s*([+-]?\d+)(\.\d*)?[eE](\d+)\s*", value)
+    if m:
+        mant = m.group(1) + (m.group(2) or ".0")
+        return (f" (YAML 1.1 reads an exponent without a sign as text: write "
+                f"{mant}e+{m.group(3)})")
+    return " (a number in quotes is text: remove the quotes)"
 
 
 # ----------------------------------------------------------------------------- schema
@@ -192,6 +210,8 @@ RECORDER_SPECS: dict[str, Spec] = {
                     "loses at most this much)", "s", 0.01, 3600.0),
     "record_clock": Spec(False, "record /clock too"),
     "record_diagnostics": Spec(True, "record /diagnostics too"),
+    "schedule_json": Spec("", "the run's planned segments (JSON, as vabh bench writes it) for "
+                          "the bag's metadata: the analysis takes each one's settling"),
 }
 
 # Keys of rclpy itself that a params file may hold for any node; not part of a Config.

@@ -59,6 +59,16 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
     return states, ctrls, events
 
 
+def planned_segments(cfg: Config, schedule: list[Segment]) -> list[dict]:
+    """The schedule as a bag records it: each segment with the sample it starts at."""
+    out, start = [], 0
+    for seg in schedule:
+        out.append({"name": seg.name, "from_sample": start, "settle_s": seg.settle_s,
+                    "periods": seg.periods})
+        start += segment_samples(seg, cfg)
+    return out
+
+
 def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
         publish_samples: int = 1000, model_file: Path | None = None) -> dict:
     """Simulate the schedule and write the bag; returns a summary.
@@ -77,6 +87,7 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
         model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched, block_size=B)))
     acc, force = simulate(plant_d, sched, exc, block_size=B)
     with BagWriter(bag) as w:
+        w.set_schedule(planned_segments(cfg, schedule))
         for s in states:
             w.write_state(s, fs)
         for i in range(0, n, publish_samples):

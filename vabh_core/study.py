@@ -22,7 +22,7 @@ from .design import DELAY_LIMIT, delay_samples_of, design
 from .errors import UnstableLoopError, VabhError
 from .indicators import f_cut
 from .loop import closed_loop_response, discretize_plant, max_stable_delay
-from .params import Config
+from .params import CONTROLLER_SPECS, Config, ParamsError
 from .structures import experimental_plant
 
 PAPER_VALUES: dict[str, list[float]] = {
@@ -51,9 +51,16 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     ``delay_s``: the loop delay of the study (default: the params' one block).
     Every case reports ``max_stable_delay_s``, also a case refused at ``delay_s``.
     """
+    spec = CONTROLLER_SPECS.get(param)
+    if spec is None or isinstance(spec.default, bool | str):
+        known = ", ".join(k for k, v in CONTROLLER_SPECS.items()
+                          if not isinstance(v.default, bool | str))
+        raise ParamsError(f"--param {param!r}: not a numeric controller parameter "
+                          f"(one of {known})")
     values = PAPER_VALUES.get(param) if values is None else values
     if values is None:
         raise VabhError(f"no default values for {param!r}; pass --values")
+    values = [spec.check(param, v) for v in values]  # refused as a params file refuses it
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, cfg.sample_rate_hz)
     fs = cfg.sample_rate_hz
@@ -62,7 +69,6 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     f = np.linspace(1.0, 500.0, 4000)
     rows, curves = [], []
     for v in tqdm(values, desc=f"study {param}", disable=not progress, leave=False):
-        v = int(v) if param == "n_cb" else v
         entry: dict = {"value": v}
         try:
             c = base.with_controller(**{param: v})

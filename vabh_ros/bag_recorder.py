@@ -14,6 +14,7 @@ leaves a bag that reads up to its last flushed message.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -39,6 +40,7 @@ from .common import (
     STATE_QOS,
     STEADY,
     QosWatch,
+    StartupError,
     block_subscription,
     check_overrides,
     declare,
@@ -58,6 +60,11 @@ class BagRecorder(Node):
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
         self.writer = BagWriter(own["bag_path"], storage=own["storage"],
                                 compression=own["compression"])
+        if own["schedule_json"]:
+            try:
+                self.writer.set_schedule(json.loads(own["schedule_json"]))
+            except ValueError as exc:
+                raise StartupError(f"bag_recorder: schedule_json: not JSON: {exc}") from exc
         self.counts: dict[str, int] = {}
         self.qos = QosWatch(self)
         for topic in SIGNAL_TOPICS:

@@ -33,6 +33,7 @@ import yaml
 from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.schedule import Segment, load_schedule, segment_samples
+from vabh_core.simulate import planned_segments
 
 from .hosts import TwoHosts, die_with_parent
 
@@ -100,6 +101,7 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
     rec["compression"] = compression
+    rec["schedule_json"] = json.dumps(planned_segments(cfg, schedule))
     # simulated time everywhere but on its owner: bag log times and stamps follow /clock
     for sec in (ctrl, gen, rec):
         sec.setdefault("use_sim_time", True)
@@ -367,7 +369,6 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
 
         whole = run is not None and all(t in run.signals for t in SIGNAL_TOPICS)
         summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
-                                          run=run if whole else None,
-                                          settle_s=min(seg.settle_s for seg in schedule))
+                                          run=run if whole else None)
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary

@@ -11,7 +11,9 @@ lists the node's parameters. A refused set prints the node's reason and exits 1.
 from __future__ import annotations
 
 import contextlib
+import difflib
 import sys
+import time
 from typing import Any
 
 import rclpy
@@ -20,6 +22,8 @@ import yaml
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+
+from vabh_core import params as vp
 
 TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTEGER: "integer",
               ParameterType.PARAMETER_DOUBLE: "double", ParameterType.PARAMETER_STRING: "string",
@@ -75,15 +79,65 @@ def describe(d: ParameterDescriptor) -> str:
     return "\n".join(lines)
 
 
+VABH_SPECS = {**vp.CONTROLLER_SPECS, **vp.SAFETY_SPECS, **vp.PLANT_SPECS}
+DISCOVERY_S = 2.0  # the graph shows the nodes of this machine well within this
+
+
+def find_node(node: Any, ex: Any, name: str) -> tuple[bool, list[str]]:
+    """Whether ``name`` is in the ROS graph, waiting for discovery; and the names seen."""
+    end = time.monotonic() + DISCOVERY_S
+    seen: list[str] = []
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+        seen = sorted({n for n in node.get_node_names() if n != node.get_name()})
+        if name in seen:
+            return True, seen
+    return False, seen
+
+
+def check_value(name: str, v: Any, desc: ParameterDescriptor, *, vabh_node: bool) -> str | None:
+    """Why ``v`` would be refused, in the words of a params file, before asking the node.
+
+    vabh's own parameters are checked by their spec (type, range with unit); any
+    other node's by its descriptor's type and range.
+    """
+    spec = VABH_SPECS.get(name) if vabh_node else None
+    if spec is not None:
+        try:
+            spec.check(name, v)
+        except vp.ParamsError as exc:
+            return str(exc)
+        return None
+    want = TYPE_NAMES.get(desc.type)
+    got = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}.get(type(v))
+    if want and got is not None and got != desc.type and not desc.dynamic_typing:
+        return f"{name}: expected a {want}, got {v!r} (a {TYPE_NAMES[got]})"
+    for r in (*desc.floating_point_range, *desc.integer_range):
+        if isinstance(v, int | float) and not isinstance(v, bool) \
+                and not r.from_value <= v <= r.to_value:
+            return f"{name}: {v!r} is outside its range {r.from_value:g} .. {r.to_value:g}"
+    return None
+
+
 def main(action: str, node_name: str, name: str | None, value: str | None) -> int:
     rclpy.init()
     node = rclpy.create_node("vabh_param")
     ex = rclpy.executors.SingleThreadedExecutor()
     ex.add_node(node)
-    client = AsyncParameterClient(node, node_name.lstrip("/"))
+    target = node_name.lstrip("/")
+    client = AsyncParameterClient(node, target)
     try:
+        found, seen = find_node(node, ex, target)
+        if not found:
+            near = difflib.get_close_matches(target, seen, n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+            print(f"vabh: error: no node {node_name} in ROS domain "
+                  f"{_domain()} of this network namespace{hint} "
+                  f"(nodes seen: {', '.join(seen) or 'none'})", file=sys.stderr)
+            return 2
         if not client.wait_for_services(timeout_sec=10.0):
-            print(f"vabh: error: node {node_name} not found (no parameter services)",
+            print(f"vabh: error: node {node_name} has no parameter services",
                   file=sys.stderr)
             return 2
         names = sorted(_wait(ex, client.list_parameters()).result.names)
@@ -94,8 +148,10 @@ def main(action: str, node_name: str, name: str | None, value: str | None) -> in
             print("vabh: error: a parameter NAME is needed", file=sys.stderr)
             return 2
         if name not in names:
-            print(f"vabh: error: {node_name} has no parameter {name!r}; its parameters:\n  "
-                  + "\n  ".join(names), file=sys.stderr)
+            near = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+            hint = (f"; did you mean {' or '.join(near)}?" if near else
+                    f" ({len(names)} parameters: vabh param list {node_name})")
+            print(f"vabh: error: {node_name} has no parameter {name!r}{hint}", file=sys.stderr)
             return 1
         if action == "get":
             values = _wait(ex, client.get_parameters([name])).values
@@ -115,6 +171,10 @@ def main(action: str, node_name: str, name: str | None, value: str | None) -> in
         v, note = convert(v, desc.type)
         if note:
             print(f"note: {note}")
+        why = check_value(name, v, desc, vabh_node=target in vp.NODE_SPECS)
+        if why is not None:
+            print(f"refused: {why}")
+            return 1
         res = _wait(ex, client.set_parameters([Parameter(name, value=v)])).results[0]
         if not res.successful:
             print(f"refused: {res.reason}")
@@ -127,3 +187,9 @@ def main(action: str, node_name: str, name: str | None, value: str | None) -> in
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _domain() -> str:
+    import os
+
+    return os.environ.get("ROS_DOMAIN_ID", "0")

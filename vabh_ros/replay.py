@@ -10,6 +10,7 @@ it runs, and the answers are returned (and written to a bag with ``out``).
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -21,8 +22,13 @@ from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import SignalBlock
 
 from vabh_core.bags import SIGNAL_TOPICS, BagWriter, read_run
+from vabh_core.errors import VabhError
 
 from .common import BLOCK_QOS, BLOCK_SUB_QOS, CLOCK_QOS, block, block_data, set_time
+
+
+class ReplayError(VabhError):
+    """Nobody listens to the replay, or the lockstep answer does not come."""
 
 
 def _blocks(sig, lo: int, hi: int):
@@ -34,7 +40,8 @@ def _blocks(sig, lo: int, hi: int):
 
 def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
            lockstep: str | None = None, from_sample: int = 0, to_sample: int | None = None,
-           out: Path | None = None, timeout_s: float = 30.0) -> dict:
+           out: Path | None = None, timeout_s: float = 30.0, say=None) -> dict:
+    """Replay; ``say`` (a print-like callable) is told what the replay waits for."""
     run = read_run(bag, require=tuple(topics or ()))
     topics = topics or [t for t in SIGNAL_TOPICS if t in run.signals]
     hi = to_sample if to_sample is not None else 2**62
@@ -61,10 +68,22 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
             ex.spin_once(timeout_sec=0.01)
         return True
 
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    want = f"a subscriber on {', '.join(topics)}" + (f" and a publisher of {lockstep}"
+                                                      if lockstep else "")
+    if say is not None:
+        say(f"replay: waiting up to {timeout_s:g} s for {want} (ROS_DOMAIN_ID={domain}; "
+            "the nodes must run in this network namespace)")
     try:
         if not spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
                           and (not lockstep or node.count_publishers(lockstep) > 0)):
-            raise TimeoutError("no subscriber for the replayed topics")
+            deaf = [t for t, p in pubs.items() if p.get_subscription_count() == 0]
+            silent = [lockstep] if lockstep and node.count_publishers(lockstep) == 0 else []
+            raise ReplayError(
+                f"nobody listened in {timeout_s:g} s: no subscriber on {', '.join(deaf) or '-'}"
+                + (f", no publisher of {', '.join(silent)}" if silent else "")
+                + f" in ROS domain {domain} of this network namespace (start vabh_controller "
+                "there, e.g. inside the same tools/in_netns.sh shell)")
         t0 = time.monotonic()
         sent = 0
         for s, t, d in queue:
@@ -78,7 +97,8 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
             clock.publish(c)
             sent += 1
             if lockstep and t == topics[0] and not spin_until(lambda s=s: s in answers):
-                raise TimeoutError(f"no answer on {lockstep} to the block at sample {s}")
+                raise ReplayError(f"no answer on {lockstep} to the block at sample {s} "
+                                  f"within {timeout_s:g} s")
             ex.spin_once(timeout_sec=0)
     finally:
         node.destroy_node()

@@ -165,10 +165,11 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 events["died"] = dead
                 break
             if d.now != last_now:
-                bar.update(int(d.now / ms) - bar.n)
                 last_progress, last_now = time.monotonic(), d.now
                 if first is None:
                     first = (last_progress, d.now)
+                    bar.reset(total=bar.total)  # the ETA from the loop's pace, not start-up's
+                bar.update(int(d.now / ms) - bar.n)
             elif d.now < end and time.monotonic() - last_progress > (
                     limit := stall_s if first is not None else max(stall_s, START_S)):
                 events["stalled_at_sample"] = d.now

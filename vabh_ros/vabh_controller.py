@@ -38,7 +38,7 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
 from vabh_core.controller import DiscreteVabh, synthesize
-from vabh_core.errors import VabhError
+from vabh_core.errors import UnstableLoopError, VabhError
 from vabh_core.guard import Guard
 from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
 from vabh_core.structures import experimental_plant
@@ -66,6 +66,16 @@ class Config:
     controller: DiscreteVabh | None
     filter: BlockFilter | None
     margins: tuple[float | None, float | None, float | None]
+
+
+def with_settings(flat: dict, changes: dict) -> str:
+    """The configuration a refusal was computed for: the change, then the settings it
+    was combined with (an unstable loop is the product of all of them)."""
+    asked = ", ".join(f"{k}={flat[k]:g}" if isinstance(flat[k], float) else f"{k}={flat[k]}"
+                      for k in changes if k in flat)
+    rest = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in flat.items() if k not in changes and k != "enabled")
+    return f"(asked: {asked}; with {rest})"
 
 
 class VabhController(Node):
@@ -147,6 +157,10 @@ class VabhController(Node):
                     raise vp.ParamsError(f"unknown parameter {name!r}")
                 flat[name] = spec.check(name, value)
             new = self._make(base.config_id + 1, flat)
+        except UnstableLoopError as exc:
+            reason = f"{exc} {with_settings(flat, changes)}"
+            self.get_logger().warn(f"parameter change refused: {reason}")
+            return SetParametersResult(successful=False, reason=reason)
         except VabhError as exc:
             self.get_logger().warn(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
