@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -32,6 +33,26 @@ def _load(path: str | None) -> _params.Config:
         raise VabhError(f"--params {path}: no such file")
     p = Path(path) if path else DEFAULT_PARAMS
     return _params.load(p) if p.exists() else _params.defaults()
+
+
+def _num(lo: float | None = None, hi: float | None = None, *, integer: bool = False,
+         above: bool = False):
+    """An argparse type: a finite number (an integer with ``integer``) in [lo, hi]
+    (``above``: strictly above ``lo``), refused in one line naming the value."""
+    def parse(text: str) -> float:
+        try:
+            v: float = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if integer else 'a number'}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+        if lo is not None and (v <= lo if above else v < lo):
+            raise argparse.ArgumentTypeError(f"{text} is not {'>' if above else '>='} {lo:g}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"{text} is above {hi:g}")
+        return v
+    return parse
 
 
 PARAMS_HELP = "ROS 2 params YAML of the setup (default: params/nominal.yaml)"
@@ -290,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--params", help=PARAMS_HELP)
     d.add_argument("--json", action="store_true", help=JSON_HELP)
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
-    d.add_argument("--delay-s", type=float,
+    d.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the design (default: one block of the params)")
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
@@ -306,7 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", help=PARAMS_HELP)
     s.add_argument("--out", default="out/study",
                    help="folder for the figures and study.json (default out/study)")
-    s.add_argument("--delay-s", type=float,
+    s.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the study (default: one block of the params)")
     s.add_argument("--json", action="store_true", help=JSON_HELP)
     s.set_defaults(func=cmd_study)
@@ -320,17 +341,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="band: RMS acceleration reduction over --band for the bench's "
                    "multisine; mean / worst: attenuation of the resonances in the band")
     o.add_argument("--band", default="5:500", help="F1:F2 in Hz (default 5:500)")
-    o.add_argument("--min-gain-margin-db", type=float, default=6.0,
+    o.add_argument("--min-gain-margin-db", type=_num(0.0), default=6.0,
                    help="smallest gain margin accepted (dB, default 6)")
-    o.add_argument("--min-delay-margin-s", type=float,
+    o.add_argument("--min-delay-margin-s", type=_num(0.0),
                    help="default: twice the loop delay")
-    o.add_argument("--max-force-n", type=float,
+    o.add_argument("--max-force-n", type=_num(0.0, above=True),
                    help="peak control force for the bench's excitation (default: the "
                    "params' force_limit_n)")
-    o.add_argument("--budget", type=int, default=600, help="designs evaluated (about)")
-    o.add_argument("--seed", type=int, default=0,
+    o.add_argument("--budget", type=_num(1, integer=True), default=600,
+                   help="designs evaluated (about)")
+    o.add_argument("--seed", type=_num(0, integer=True), default=0,
                    help="seed of the differential evolution (default 0)")
-    o.add_argument("--workers", type=int, help="processes (default: every core)")
+    o.add_argument("--workers", type=_num(1, integer=True), help="processes (default: every core)")
     o.add_argument("--out", default="out/optimize",
                    help="folder for optimum.yaml, optimize.json/.md and figures")
     o.add_argument("--json", action="store_true", help=JSON_HELP)
@@ -341,22 +363,22 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="out/bench",
                    help="folder of the run: bag/, bench.json, analysis/ (default out/bench)")
     b.add_argument("--composed", action="store_true", help="all nodes in one process")
-    b.add_argument("--monitors", type=int, default=0,
+    b.add_argument("--monitors", type=_num(0, 100, integer=True), default=0,
                    help="start the loop only once this many extra subscribers (your own "
                    "nodes) listen on every loop topic, so that they get every block")
-    b.add_argument("--domain-id", type=int,
+    b.add_argument("--domain-id", type=_num(0, 232, integer=True),
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else random)")
     b.add_argument("--topology", choices=("one-host", "two-hosts"), default="one-host",
                    help="two-hosts: plant + excitation and controller + recorder on two "
                    "network hosts joined by a link (README)")
-    b.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+    b.add_argument("--link-loss", type=_num(0.0, 100.0), default=0.0, metavar="P",
                    help="two-hosts: drop P %% of the packets each way")
     b.add_argument("--link-rate", metavar="R", help="two-hosts: limit the link, e.g. 10M")
-    b.add_argument("--link-down-at", type=float, metavar="T",
+    b.add_argument("--link-down-at", type=_num(0.0), metavar="T",
                    help="two-hosts: take the link down at T s of simulated time ...")
-    b.add_argument("--link-down-s", type=float, default=2.0, metavar="D",
+    b.add_argument("--link-down-s", type=_num(0.0), default=2.0, metavar="D",
                    help="... for D s (wall clock)")
-    b.add_argument("--link-timeout-s", type=float, default=10.0,
+    b.add_argument("--link-timeout-s", type=_num(0.0, above=True), default=10.0,
                    help="two-hosts: stop the run when nothing moves for this long")
     b.add_argument("--monitor-host", action="store_true",
                    help="two-hosts: a third host on the link (192.0.2.3) for monitoring")
@@ -377,13 +399,14 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("bag", help="rosbag2 folder (or .mcap file) of a run")
     an.add_argument("--params", help="params of the run (excitation period, plant)")
     an.add_argument("--out", help="folder for report.md, analysis.json and figures")
-    an.add_argument("--settle-s", type=float, dest="settle_s",
+    an.add_argument("--settle-s", type=_num(0.0), dest="settle_s",
                     help="settling dropped at the start of each configuration (s; default: "
                     "what the run recorded, else 1.0)")
     an.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto",
                     help="multisine: per-line ratio over whole periods; h1: Welch H1 with "
                     "coherence; auto (default): multisine for a multisine excitation")
-    an.add_argument("--nperseg", type=int, default=2**15, help="H1: Welch segment length")
+    an.add_argument("--nperseg", type=_num(16, integer=True), default=2**15,
+                    help="H1: Welch segment length")
     an.add_argument("--window", default="hann", help="H1: scipy window name")
     an.add_argument("--json", action="store_true", help=JSON_HELP)
     an.set_defaults(func=cmd_analyze)
@@ -398,14 +421,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("replay", help="republish a bag's blocks over ROS 2 (with /clock)")
     rp.add_argument("bag", help="rosbag2 folder of a run")
     rp.add_argument("--topics", nargs="+", help="default: every signal topic of the bag")
-    rp.add_argument("--rate", type=float, default=1.0, help="x real time; 0: as fast as possible")
+    rp.add_argument("--rate", type=_num(0.0), default=1.0,
+                    help="x real time; 0: as fast as possible")
     rp.add_argument("--lockstep", help="wait for this topic's answer to each block")
-    rp.add_argument("--from-sample", type=int, default=0, dest="from_sample",
+    rp.add_argument("--from-sample", type=_num(0, integer=True), default=0, dest="from_sample",
                     help="first sample replayed (default 0)")
-    rp.add_argument("--to-sample", type=int, dest="to_sample",
+    rp.add_argument("--to-sample", type=_num(0, integer=True), dest="to_sample",
                     help="replay up to this sample (default: the end)")
     rp.add_argument("--out", help="bag of the lockstep answers")
-    rp.add_argument("--wait-s", type=float, default=30.0, dest="wait_s",
+    rp.add_argument("--wait-s", type=_num(0.0, above=True), default=30.0, dest="wait_s",
                     help="wait this long for the subscribers (and each lockstep answer)")
     rp.set_defaults(func=cmd_replay)
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")

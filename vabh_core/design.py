@@ -115,7 +115,11 @@ def delay_samples_of(cfg: Config, delay_s: float | None) -> int:
         return cfg.block_size
     if not math.isfinite(delay_s) or delay_s < 0:
         raise ParamsError(f"--delay-s: {delay_s!r} must be a finite delay >= 0")
-    return max(1, int(round(delay_s * cfg.sample_rate_hz)))
+    k = max(1, int(round(delay_s * cfg.sample_rate_hz)))
+    if k > DELAY_LIMIT:
+        raise ParamsError(f"--delay-s: {delay_s!r} is beyond the {DELAY_LIMIT} samples "
+                          f"({DELAY_LIMIT / cfg.sample_rate_hz:g} s) vabh evaluates")
+    return k
 
 
 def design(cfg: Config, *, plant: PlantModal | None = None,

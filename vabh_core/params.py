@@ -75,6 +75,16 @@ class Spec:
             raise ParamsError(f"{key}: {v!r} is above the maximum {self.hi!r} {self.unit}".rstrip())
 
 
+def settings_text(flat: dict, changed: dict | list) -> str:
+    """The configuration a refusal was computed for: what was asked, then the settings it
+    was combined with (an unstable loop is the product of all of them)."""
+    def kv(k: str, v: Any) -> str:
+        return f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+    asked = ", ".join(kv(k, flat[k]) for k in changed if k in flat)
+    rest = ", ".join(kv(k, v) for k, v in flat.items() if k not in changed and k != "enabled")
+    return f"(asked: {asked}; with {rest})"
+
+
 def _yaml_hint(value: Any) -> str:
     """How to write a number that YAML 1.1 read as text (``2.1e11``: an exponent needs a sign
     and the mantissa a dot)."""

@@ -17,10 +17,10 @@ from tqdm import tqdm
 
 from .bags import BagWriter, ControllerState
 from .controller import DiscreteVabh, synthesize
-from .errors import VabhError
+from .errors import UnstableLoopError, VabhError
 from .excitation import excitation_force
 from .loop import DiscretePlant, check_stable, discretize_plant, loop_model_doc, margins, simulate
-from .params import CONTROLLER_SPECS, Config
+from .params import CONTROLLER_SPECS, Config, settings_text
 from .schedule import Segment, segment_samples
 from .structures import experimental_plant
 
@@ -43,6 +43,10 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
             check_stable(plant_d, q, cfg.block_size)
             m = margins(plant_d, q, cfg.block_size)
             accepted, reason = True, ""
+        except UnstableLoopError as exc:
+            if i == 0:
+                raise
+            accepted, reason = False, f"{exc} {settings_text(trial, seg.set)}"
         except VabhError as exc:
             if i == 0:
                 raise

@@ -80,18 +80,26 @@ def describe(d: ParameterDescriptor) -> str:
 
 
 VABH_SPECS = {**vp.CONTROLLER_SPECS, **vp.SAFETY_SPECS, **vp.PLANT_SPECS}
-DISCOVERY_S = 2.0  # the graph shows the nodes of this machine well within this
+DISCOVERY_S = 10.0  # the longest wait for the graph to show the node
+SETTLED_S = 1.0     # the graph unchanged this long, with other nodes in it: it is complete
 
 
 def find_node(node: Any, ex: Any, name: str) -> tuple[bool, list[str]]:
-    """Whether ``name`` is in the ROS graph, waiting for discovery; and the names seen."""
-    end = time.monotonic() + DISCOVERY_S
+    """Whether ``name`` is in the ROS graph, and the names seen. Waits for discovery:
+    until the node shows, or the graph (with other nodes in it) has not changed for
+    ``SETTLED_S``, or ``DISCOVERY_S`` have passed."""
+    start = time.monotonic()
     seen: list[str] = []
-    while time.monotonic() < end:
+    changed = start
+    while time.monotonic() - start < DISCOVERY_S:
         ex.spin_once(timeout_sec=0.05)
-        seen = sorted({n for n in node.get_node_names() if n != node.get_name()})
-        if name in seen:
-            return True, seen
+        now = sorted({n for n in node.get_node_names() if n != node.get_name()})
+        if name in now:
+            return True, now
+        if now != seen:
+            seen, changed = now, time.monotonic()
+        elif seen and time.monotonic() - changed > SETTLED_S:
+            break
     return False, seen
 
 
@@ -149,6 +157,8 @@ def main(action: str, node_name: str, name: str | None, value: str | None) -> in
             return 2
         if name not in names:
             near = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+            near = [n for n in near if difflib.SequenceMatcher(None, name, n).ratio()
+                    >= difflib.SequenceMatcher(None, name, near[0]).ratio() - 0.1]
             hint = (f"; did you mean {' or '.join(near)}?" if near else
                     f" ({len(names)} parameters: vabh param list {node_name})")
             print(f"vabh: error: {node_name} has no parameter {name!r}{hint}", file=sys.stderr)

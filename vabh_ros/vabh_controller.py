@@ -68,16 +68,6 @@ class Config:
     margins: tuple[float | None, float | None, float | None]
 
 
-def with_settings(flat: dict, changes: dict) -> str:
-    """The configuration a refusal was computed for: the change, then the settings it
-    was combined with (an unstable loop is the product of all of them)."""
-    asked = ", ".join(f"{k}={flat[k]:g}" if isinstance(flat[k], float) else f"{k}={flat[k]}"
-                      for k in changes if k in flat)
-    rest = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                     for k, v in flat.items() if k not in changes and k != "enabled")
-    return f"(asked: {asked}; with {rest})"
-
-
 class VabhController(Node):
     NAME = "vabh_controller"
 
@@ -158,7 +148,7 @@ class VabhController(Node):
                 flat[name] = spec.check(name, value)
             new = self._make(base.config_id + 1, flat)
         except UnstableLoopError as exc:
-            reason = f"{exc} {with_settings(flat, changes)}"
+            reason = f"{exc} {vp.settings_text(flat, changes)}"
             self.get_logger().warn(f"parameter change refused: {reason}")
             return SetParametersResult(successful=False, reason=reason)
         except VabhError as exc:
