@@ -45,6 +45,9 @@ _HEADER = """\
  * One call of vabh_step per sample at VABH_SAMPLE_RATE_HZ: acceleration in m/s^2,
  * returns the control force on the structure in N (the VABH force -Q(z) a).
  * Realization: direct term + {n} parallel second-order sections, transposed direct form II.
+ * The coefficients are data (vabh_coeffs): vabh_step runs the exported design,
+ * vabh_step_with any other set of at most VABH_MAX_SECTIONS sections (compile with
+ * -DVABH_MAX_SECTIONS=N to make room for larger ones).
  * Parameters:
 {params}
  */
@@ -59,20 +62,43 @@ extern "C" {{
 #define VABH_N_SECTIONS {n}
 #define VABH_GENERATED "{date}"
 {macros}
+#ifndef VABH_MAX_SECTIONS
+#define VABH_MAX_SECTIONS VABH_N_SECTIONS
+#endif
+#ifndef VABH_WINDOW_CAPACITY
+#define VABH_WINDOW_CAPACITY VABH_DIVERGENCE_WINDOW
+#endif
 
 typedef {real} vabh_real;
 
+/* A controller: d + sum of n_sections (b1 z^-1 + b2 z^-2) / (1 + a1 z^-1 + a2 z^-2) */
+typedef struct vabh_coeffs vabh_coeffs;
+struct vabh_coeffs {{
+    int n_sections;
+    vabh_real d;
+    vabh_real b1[VABH_MAX_SECTIONS];
+    vabh_real b2[VABH_MAX_SECTIONS];
+    vabh_real a1[VABH_MAX_SECTIONS];
+    vabh_real a2[VABH_MAX_SECTIONS];
+}};
+
+/* The exported design. */
+extern const vabh_coeffs vabh_design;
+
 typedef struct vabh_state vabh_state;
 struct vabh_state {{
-    vabh_real s1[VABH_N_SECTIONS];
-    vabh_real s2[VABH_N_SECTIONS];
+    vabh_real s1[VABH_MAX_SECTIONS];
+    vabh_real s2[VABH_MAX_SECTIONS];
 }};
 
 /* Zero the filter state (call once before the first vabh_step). */
 void vabh_reset(vabh_state *s);
 
-/* One sample: acceleration (m/s^2) in, control force (N) out. */
+/* One sample of the exported design: acceleration (m/s^2) in, control force (N) out. */
 double vabh_step(vabh_state *s, double acceleration);
+
+/* One sample of the controller c (same algorithm). */
+double vabh_step_with(const vabh_coeffs *c, vabh_state *s, double acceleration);
 
 /* The safety rules (vabh_core.guard), per sample. */
 typedef struct vabh_guard vabh_guard;
@@ -80,6 +106,7 @@ struct vabh_guard {{
     double force_limit_n;            /* |force| is clipped here */
     double acceleration_limit_m_s2;  /* beyond (or non-finite): zero force, filter restarted */
     double divergence_rms_m_s2;      /* RMS over the window beyond this: disabled */
+    long window_len;                 /* samples of the window (<= VABH_WINDOW_CAPACITY) */
     int enabled;                     /* 0: zero force */
     long input_faults;               /* samples refused as input faults */
     long saturated;                  /* samples clipped */
@@ -87,14 +114,21 @@ struct vabh_guard {{
     long n;                          /* samples in the window so far */
     long pos;                        /* next slot of the window */
     double ss;                       /* sum of squares over the window */
-    double window[VABH_DIVERGENCE_WINDOW];
+    double window[VABH_WINDOW_CAPACITY];
 }};
 
 /* The guard with the params' limits and enable flag, empty window. */
 void vabh_guard_init(vabh_guard *g);
 
-/* One sample through the guard and the filter: control force (N), never NaN. */
+/* Empty the divergence window (a new configuration starts with none). */
+void vabh_guard_clear(vabh_guard *g);
+
+/* One sample through the guard and the exported design: control force (N), never NaN. */
 double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration);
+
+/* The same with the controller c. */
+double vabh_step_guarded_with(const vabh_coeffs *c, vabh_guard *g, vabh_state *s,
+                              double acceleration);
 
 #ifdef __cplusplus
 }}
@@ -109,54 +143,69 @@ _SOURCE = """\
 
 #include "vabh_controller.h"
 
-static const vabh_real vabh_d = {d};
-static const vabh_real vabh_b1[VABH_N_SECTIONS] = {{{b1}}};
-static const vabh_real vabh_b2[VABH_N_SECTIONS] = {{{b2}}};
-static const vabh_real vabh_a1[VABH_N_SECTIONS] = {{{a1}}};
-static const vabh_real vabh_a2[VABH_N_SECTIONS] = {{{a2}}};
+const vabh_coeffs vabh_design = {{
+    VABH_N_SECTIONS,
+    {d},
+    {{{b1}}},
+    {{{b2}}},
+    {{{a1}}},
+    {{{a2}}}
+}};
 
 void vabh_reset(vabh_state *s)
 {{
     int k;
-    for (k = 0; k < VABH_N_SECTIONS; ++k) {{
+    for (k = 0; k < VABH_MAX_SECTIONS; ++k) {{
         s->s1[k] = 0;
         s->s2[k] = 0;
     }}
 }}
 
-double vabh_step(vabh_state *s, double acceleration)
+double vabh_step_with(const vabh_coeffs *c, vabh_state *s, double acceleration)
 {{
     const vabh_real x = (vabh_real)acceleration;
-    vabh_real y = vabh_d * x;
+    vabh_real y = c->d * x;
     int k;
-    for (k = 0; k < VABH_N_SECTIONS; ++k) {{
+    for (k = 0; k < c->n_sections; ++k) {{
         const vabh_real yk = s->s1[k];
-        s->s1[k] = vabh_b1[k] * x - vabh_a1[k] * yk + s->s2[k];
-        s->s2[k] = vabh_b2[k] * x - vabh_a2[k] * yk;
+        s->s1[k] = c->b1[k] * x - c->a1[k] * yk + s->s2[k];
+        s->s2[k] = c->b2[k] * x - c->a2[k] * yk;
         y += yk;
     }}
     return -(double)y;
 }}
 
-void vabh_guard_init(vabh_guard *g)
+double vabh_step(vabh_state *s, double acceleration)
+{{
+    return vabh_step_with(&vabh_design, s, acceleration);
+}}
+
+void vabh_guard_clear(vabh_guard *g)
 {{
     long k;
-    g->force_limit_n = VABH_FORCE_LIMIT_N;
-    g->acceleration_limit_m_s2 = VABH_ACCELERATION_LIMIT_M_S2;
-    g->divergence_rms_m_s2 = VABH_DIVERGENCE_RMS_M_S2;
-    g->enabled = VABH_ENABLED;
-    g->input_faults = 0;
-    g->saturated = 0;
-    g->diverged = 0;
     g->n = 0;
     g->pos = 0;
     g->ss = 0.0;
-    for (k = 0; k < VABH_DIVERGENCE_WINDOW; ++k) {{
+    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {{
         g->window[k] = 0.0;
     }}
 }}
 
-double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
+void vabh_guard_init(vabh_guard *g)
+{{
+    g->force_limit_n = VABH_FORCE_LIMIT_N;
+    g->acceleration_limit_m_s2 = VABH_ACCELERATION_LIMIT_M_S2;
+    g->divergence_rms_m_s2 = VABH_DIVERGENCE_RMS_M_S2;
+    g->window_len = VABH_DIVERGENCE_WINDOW;
+    g->enabled = VABH_ENABLED;
+    g->input_faults = 0;
+    g->saturated = 0;
+    g->diverged = 0;
+    vabh_guard_clear(g);
+}}
+
+double vabh_step_guarded_with(const vabh_coeffs *c, vabh_guard *g, vabh_state *s,
+                              double acceleration)
 {{
     double y, sq;
     if (!(fabs(acceleration) <= g->acceleration_limit_m_s2)) {{ /* NaN fails too */
@@ -167,7 +216,7 @@ double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
     if (!g->enabled) {{
         return 0.0;
     }}
-    y = vabh_step(s, acceleration);
+    y = vabh_step_with(c, s, acceleration);
     if (!(fabs(y) <= g->force_limit_n)) {{
         if (y != y) {{
             y = 0.0;
@@ -180,19 +229,26 @@ double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
     sq = acceleration * acceleration;
     g->ss += sq;
     g->n += 1;
-    if (g->n > VABH_DIVERGENCE_WINDOW) {{
+    if (g->n > g->window_len) {{
         g->ss -= g->window[g->pos];
-        g->n = VABH_DIVERGENCE_WINDOW;
+        g->n = g->window_len;
     }}
     g->window[g->pos] = sq;
-    g->pos = (g->pos + 1) % VABH_DIVERGENCE_WINDOW;
-    if (g->n == VABH_DIVERGENCE_WINDOW
+    if (++g->pos == g->window_len) {{
+        g->pos = 0;
+    }}
+    if (g->n == g->window_len
             && sqrt((g->ss > 0.0 ? g->ss : 0.0) / (double)g->n) > g->divergence_rms_m_s2) {{
         g->enabled = 0;
         g->diverged = 1;
         return 0.0;
     }}
     return y;
+}}
+
+double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
+{{
+    return vabh_step_guarded_with(&vabh_design, g, s, acceleration);
 }}
 """
 

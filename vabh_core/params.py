@@ -224,6 +224,32 @@ RECORDER_SPECS: dict[str, Spec] = {
                           "the bag's metadata: the analysis takes each one's settling"),
 }
 
+# The hard loop's supervisor (vabh_rt): the controller's and the excitation's parameters,
+# plus the loop's own.
+RT_SPECS: dict[str, Spec] = {
+    "pace": Spec("free", "free: as fast as it runs (a simulation twin; waits when the ring "
+                 "is full) | realtime: absolute deadlines at the sample period"),
+    "samples_per_message": Spec(1000, "samples of each SignalBlock message", "", 1, 10**6),
+    "ring_size": Spec(1 << 20, "samples the ring between the loop and the node holds", "",
+                      1024, 1 << 26),
+    "backend": Spec("twin", "twin (the plant twin), or the path of a shared library exporting "
+                    "vabh_io_backend (a DAQ)"),
+    "backend_args": Spec("", "text handed to the backend's vabh_io_backend"),
+    "lock_memory": Spec(False, "mlockall the process (warns and runs on where not permitted)"),
+    "fifo_priority": Spec(0, "SCHED_FIFO priority of the loop thread (0: off; warns where not "
+                          "permitted)", "", 0, 99),
+    "cpu": Spec(-1, "CPU the loop thread is pinned to (-1: any)", "", -1, 4095),
+    "duration_s": Spec(0.0, "stop the loop after this much loop time (0: never)", "s", 0.0, 1e7),
+    "hold_at_sample": Spec(0, "free pace: wait before this sample until the value changes "
+                           "(0: no hold)", "samples", 0, 2**62),
+    "wait_for_subscribers": Spec(1, "start the loop only once this many nodes subscribe to "
+                                 "acceleration", "", 0, 100),
+    "autostart": Spec(True, "configure and activate at start-up (false: wait for the "
+                      "lifecycle transitions)"),
+}
+RT_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **EXCITATION_SPECS,
+                                  **RT_SPECS}
+
 # Keys of rclpy itself that a params file may hold for any node; not part of a Config.
 USE_SIM_TIME = Spec(False, "follow /clock (simulated time)")
 QOS_OVERRIDES = "qos_overrides."
@@ -234,6 +260,7 @@ NODE_SPECS: dict[str, dict[str, Spec]] = {
     "excitation_generator": EXCITATION_NODE_SPECS,
     "plant_simulator": PLANT_SPECS,
     "bag_recorder": RECORDER_SPECS,
+    "vabh_rt": RT_NODE_SPECS,
 }
 
 

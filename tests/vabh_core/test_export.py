@@ -96,7 +96,8 @@ def _guarded(tmp_path, cfg, q):
     h = (tmp_path / "vabh_controller.h").read_text()
     window = int(h.split("#define VABH_DIVERGENCE_WINDOW ")[1].split()[0])
     fields = [("force_limit_n", ctypes.c_double), ("acceleration_limit_m_s2", ctypes.c_double),
-              ("divergence_rms_m_s2", ctypes.c_double), ("enabled", ctypes.c_int),
+              ("divergence_rms_m_s2", ctypes.c_double), ("window_len", ctypes.c_long),
+              ("enabled", ctypes.c_int),
               ("input_faults", ctypes.c_long), ("saturated", ctypes.c_long),
               ("diverged", ctypes.c_int), ("n", ctypes.c_long), ("pos", ctypes.c_long),
               ("ss", ctypes.c_double), ("window", ctypes.c_double * window)]

@@ -1,0 +1,427 @@
+/* _rtloop.c -- the one seam between the hard loop (rt_loop.c) and Python.
+ *
+ * vabh_core._rtloop.Loop owns a vabh_rt and its thread. Python configures it,
+ * starts it, publishes controllers, drains the ring and reads statistics; the
+ * loop thread never touches a Python object or the GIL. Arrays cross as
+ * buffers of doubles (numpy arrays, bytes), so no numpy headers are needed.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <dlfcn.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <string.h>
+
+#include "rt_loop.h"
+
+typedef struct {
+    PyObject_HEAD
+    vabh_rt *rt;
+    vabh_io io;
+    int twin;
+    void *dl;
+    pthread_t thread;
+    int started, joined;
+    int fifo, cpu;
+    _Atomic int options_done;
+    char fifo_err[256], cpu_err[256];
+    int fifo_failed, cpu_failed;
+} Loop;
+
+static int coeffs_from(PyObject *t, vabh_rt_coeffs *c, Py_buffer bufs[4])
+{
+    unsigned int id;
+    long long apply_from;
+    if (!PyArg_ParseTuple(t, "IpLdy*y*y*y*dddl;controller: (config_id, enabled, apply_from, d, "
+                          "b1, b2, a1, a2, force_limit, acceleration_limit, divergence_rms, "
+                          "window_len)", &id, &c->enabled, &apply_from, &c->d, &bufs[0],
+                          &bufs[1], &bufs[2], &bufs[3], &c->force_limit_n,
+                          &c->acceleration_limit_m_s2, &c->divergence_rms_m_s2,
+                          &c->window_len)) {
+        return -1;
+    }
+    c->config_id = id;
+    c->apply_from = apply_from;
+    c->n_sections = (int)(bufs[0].len / (Py_ssize_t)sizeof(double));
+    for (int k = 1; k < 4; ++k) {
+        if (bufs[k].len != bufs[0].len) {
+            for (int j = 0; j < 4; ++j) PyBuffer_Release(&bufs[j]);
+            PyErr_SetString(PyExc_ValueError, "controller: b1, b2, a1, a2 differ in length");
+            return -1;
+        }
+    }
+    c->b1 = bufs[0].buf;
+    c->b2 = bufs[1].buf;
+    c->a1 = bufs[2].buf;
+    c->a2 = bufs[3].buf;
+    return 0;
+}
+
+static void release4(Py_buffer b[4])
+{
+    for (int k = 0; k < 4; ++k) PyBuffer_Release(&b[k]);
+}
+
+static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
+{
+    static char *names[] = {"sample_rate_hz", "excitation", "controller", "plant", "backend",
+                            "backend_args", "ring_capacity", "pace", "end_sample",
+                            "fifo_priority", "cpu", NULL};
+    double fs;
+    Py_buffer exc;
+    PyObject *ctrl, *plant = Py_None;
+    const char *backend = NULL, *backend_args = "";
+    long ring = 1 << 20;
+    int pace = VABH_PACE_FREE;
+    long long end = 0;
+    char err[512] = "";
+    vabh_rt_config cfg;
+    vabh_rt_coeffs c;
+    Py_buffer cb[4];
+    self->fifo = 0;
+    self->cpu = -1;
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "dy*O|OzsliLii", names, &fs, &exc, &ctrl, &plant,
+                                     &backend, &backend_args, &ring, &pace, &end, &self->fifo,
+                                     &self->cpu)) {
+        return -1;
+    }
+    memset(&self->io, 0, sizeof self->io);
+    if (backend == NULL) { /* the plant twin: plant = (A, B, C, D) as double buffers */
+        Py_buffer A, B, C;
+        double D;
+        if (!PyArg_ParseTuple(plant, "y*y*y*d;plant: (A, B, C, D)", &A, &B, &C, &D)) {
+            PyBuffer_Release(&exc);
+            return -1;
+        }
+        int n = (int)(A.len / (Py_ssize_t)(4 * sizeof(double)));
+        int bad = B.len != 2 * n * (Py_ssize_t)sizeof(double)
+                  || C.len != 2 * n * (Py_ssize_t)sizeof(double);
+        int rc = bad ? -1 : vabh_twin_io(&self->io, n, A.buf, B.buf, C.buf, D, err, sizeof err);
+        PyBuffer_Release(&A);
+        PyBuffer_Release(&B);
+        PyBuffer_Release(&C);
+        if (rc != 0) {
+            PyBuffer_Release(&exc);
+            PyErr_Format(PyExc_ValueError, "plant twin: %s", bad ? "A, B, C disagree" : err);
+            return -1;
+        }
+        self->twin = 1;
+    } else { /* a backend of the user's: a shared library exporting vabh_io_backend */
+        vabh_io_backend_fn fn;
+        self->dl = dlopen(backend, RTLD_NOW | RTLD_LOCAL);
+        if (self->dl == NULL) {
+            PyBuffer_Release(&exc);
+            PyErr_Format(PyExc_OSError, "backend %s: cannot load it: %s", backend, dlerror());
+            return -1;
+        }
+        *(void **)(&fn) = dlsym(self->dl, VABH_IO_BACKEND_SYMBOL);
+        if (fn == NULL) {
+            PyBuffer_Release(&exc);
+            PyErr_Format(PyExc_OSError, "backend %s: no %s() in it", backend,
+                         VABH_IO_BACKEND_SYMBOL);
+            return -1;
+        }
+        if (fn(&self->io, backend_args, err, sizeof err) != 0) {
+            PyBuffer_Release(&exc);
+            PyErr_Format(PyExc_OSError, "backend %s: %s", backend, err);
+            return -1;
+        }
+    }
+    if (coeffs_from(ctrl, &c, cb) != 0) {
+        PyBuffer_Release(&exc);
+        return -1;
+    }
+    cfg.sample_rate_hz = fs;
+    cfg.excitation = exc.buf;
+    cfg.excitation_len = (long)(exc.len / (Py_ssize_t)sizeof(double));
+    cfg.ring_capacity = ring;
+    cfg.pace = pace;
+    cfg.end_sample = end;
+    self->rt = vabh_rt_create(&cfg, self->io, &c, err, sizeof err);
+    release4(cb);
+    PyBuffer_Release(&exc);
+    if (self->rt == NULL) {
+        self->io.close = NULL; /* never opened, or closed by vabh_rt_destroy */
+        PyErr_Format(PyExc_OSError, "%s: %s", backend ? backend : "plant twin", err);
+        return -1;
+    }
+    return 0;
+}
+
+static void *thread_main(void *arg)
+{
+    Loop *self = arg;
+    if (self->fifo > 0) {
+        self->fifo_failed = vabh_rt_fifo(self->fifo, self->fifo_err, sizeof self->fifo_err);
+    }
+    if (self->cpu >= 0) {
+        self->cpu_failed = vabh_rt_affinity(self->cpu, self->cpu_err, sizeof self->cpu_err);
+    }
+    atomic_store(&self->options_done, 1);
+    vabh_rt_run(self->rt);
+    return NULL;
+}
+
+static PyObject *Loop_start(Loop *self, PyObject *noargs)
+{
+    (void)noargs;
+    PyObject *warnings = PyList_New(0);
+    if (self->started) {
+        return warnings;
+    }
+    if (pthread_create(&self->thread, NULL, thread_main, self) != 0) {
+        Py_DECREF(warnings);
+        PyErr_SetString(PyExc_OSError, "cannot start the loop thread");
+        return NULL;
+    }
+    self->started = 1;
+    Py_BEGIN_ALLOW_THREADS
+    while (!atomic_load(&self->options_done)) {
+        sched_yield();
+    }
+    Py_END_ALLOW_THREADS
+    if (self->fifo_failed) {
+        PyList_Append(warnings, PyUnicode_FromString(self->fifo_err));
+    }
+    if (self->cpu_failed) {
+        PyList_Append(warnings, PyUnicode_FromString(self->cpu_err));
+    }
+    return warnings;
+}
+
+static void join(Loop *self)
+{
+    if (self->rt != NULL && self->started && !self->joined) {
+        vabh_rt_stop(self->rt);
+        Py_BEGIN_ALLOW_THREADS
+        pthread_join(self->thread, NULL);
+        Py_END_ALLOW_THREADS
+        self->joined = 1;
+    }
+}
+
+static PyObject *Loop_stop(Loop *self, PyObject *noargs)
+{
+    (void)noargs;
+    join(self);
+    Py_RETURN_NONE;
+}
+
+static PyObject *Loop_pause(Loop *self, PyObject *arg)
+{
+    vabh_rt_pause(self->rt, PyObject_IsTrue(arg));
+    Py_RETURN_NONE;
+}
+
+static PyObject *Loop_hold(Loop *self, PyObject *arg)
+{
+    long long s = PyLong_AsLongLong(arg);
+    if (s == -1 && PyErr_Occurred()) {
+        return NULL;
+    }
+    vabh_rt_hold(self->rt, s);
+    Py_RETURN_NONE;
+}
+
+static PyObject *Loop_end(Loop *self, PyObject *arg)
+{
+    long long s = PyLong_AsLongLong(arg);
+    if (s == -1 && PyErr_Occurred()) {
+        return NULL;
+    }
+    vabh_rt_end(self->rt, s);
+    Py_RETURN_NONE;
+}
+
+static PyObject *Loop_publish(Loop *self, PyObject *arg)
+{
+    vabh_rt_coeffs c;
+    Py_buffer cb[4];
+    int rc;
+    if (coeffs_from(arg, &c, cb) != 0) {
+        return NULL;
+    }
+    rc = vabh_rt_publish(self->rt, &c);
+    release4(cb);
+    if (rc != 0) {
+        PyErr_SetString(PyExc_ValueError, "controller: too many sections or too long a "
+                        "divergence window for the loop");
+        return NULL;
+    }
+    Py_RETURN_NONE;
+}
+
+static PyObject *Loop_drain(Loop *self, PyObject *arg)
+{
+    long max = PyLong_AsLong(arg), n;
+    PyObject *s, *e, *a, *f, *out;
+    if (max < 0 || PyErr_Occurred()) {
+        return NULL;
+    }
+    s = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)max * 8);
+    e = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)max * 8);
+    a = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)max * 8);
+    f = PyBytes_FromStringAndSize(NULL, (Py_ssize_t)max * 8);
+    if (!s || !e || !a || !f) {
+        Py_XDECREF(s); Py_XDECREF(e); Py_XDECREF(a); Py_XDECREF(f);
+        return NULL;
+    }
+    n = vabh_rt_drain(self->rt, max, (int64_t *)PyBytes_AS_STRING(s),
+                      (double *)PyBytes_AS_STRING(e), (double *)PyBytes_AS_STRING(a),
+                      (double *)PyBytes_AS_STRING(f));
+    _PyBytes_Resize(&s, n * 8);
+    _PyBytes_Resize(&e, n * 8);
+    _PyBytes_Resize(&a, n * 8);
+    _PyBytes_Resize(&f, n * 8);
+    out = Py_BuildValue("(NNNN)", s, e, a, f);
+    return out;
+}
+
+static PyObject *Loop_events(Loop *self, PyObject *noargs)
+{
+    (void)noargs;
+    vabh_rt_event ev[64];
+    PyObject *out = PyList_New(0);
+    int n;
+    while ((n = vabh_rt_events(self->rt, ev, 64)) > 0) {
+        for (int k = 0; k < n; ++k) {
+            PyObject *t = Py_BuildValue("(iIL)", ev[k].kind, ev[k].config_id,
+                                        (long long)ev[k].sample);
+            PyList_Append(out, t);
+            Py_DECREF(t);
+        }
+    }
+    return out;
+}
+
+static PyObject *hist_list(const int64_t *h, int n)
+{
+    PyObject *l = PyList_New(n);
+    for (int k = 0; k < n; ++k) {
+        PyList_SET_ITEM(l, k, PyLong_FromLongLong((long long)h[k]));
+    }
+    return l;
+}
+
+static PyObject *Loop_stats(Loop *self, PyObject *noargs)
+{
+    (void)noargs;
+    vabh_rt_stats st;
+    vabh_rt_get_stats(self->rt, &st);
+    return Py_BuildValue(
+        "{s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:i,s:N,s:L,s:d,s:d,s:d,s:N,s:L,s:d,s:d}",
+        "samples", (long long)st.samples, "late", (long long)st.late,
+        "ring_drops", (long long)st.ring_drops, "ring_waits", (long long)st.ring_waits,
+        "swaps", (long long)st.swaps, "input_faults", (long long)st.input_faults,
+        "saturated", (long long)st.saturated, "diverged", st.diverged,
+        "late_hist", hist_list(st.late_hist, VABH_LATE_BINS),
+        "late_overflow", (long long)st.late_overflow, "late_min_us", st.late_min_us,
+        "late_max_us", st.late_max_us, "late_sum_us", st.late_sum_us,
+        "compute_hist", hist_list(st.compute_hist, VABH_COMPUTE_BINS),
+        "compute_overflow", (long long)st.compute_overflow,
+        "compute_max_ns", st.compute_max_ns, "wall_s", st.wall_s);
+}
+
+static PyObject *Loop_sample(Loop *self, void *closure)
+{
+    (void)closure;
+    return PyLong_FromLongLong((long long)vabh_rt_sample(self->rt));
+}
+
+static PyObject *Loop_finished(Loop *self, void *closure)
+{
+    (void)closure;
+    return PyBool_FromLong(vabh_rt_finished(self->rt));
+}
+
+static void Loop_dealloc(Loop *self)
+{
+    join(self);
+    if (self->rt != NULL) {
+        vabh_rt_destroy(self->rt);
+    } else if (self->io.close != NULL) {
+        self->io.close(self->io.ctx);
+    }
+    if (self->twin) {
+        vabh_twin_free(&self->io);
+    }
+    if (self->dl != NULL) {
+        dlclose(self->dl);
+    }
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static PyMethodDef Loop_methods[] = {
+    {"start", (PyCFunction)Loop_start, METH_NOARGS, "Start the loop thread; returns warnings."},
+    {"stop", (PyCFunction)Loop_stop, METH_NOARGS, "Stop the loop and join its thread."},
+    {"pause", (PyCFunction)Loop_pause, METH_O, "pause(True|False)."},
+    {"hold", (PyCFunction)Loop_hold, METH_O, "hold(sample): free pace waits before it; 0: none."},
+    {"publish", (PyCFunction)Loop_publish, METH_O, "publish(controller tuple)."},
+    {"end", (PyCFunction)Loop_end, METH_O, "end(sample): stop before it; 0: never."},
+    {"drain", (PyCFunction)Loop_drain, METH_O, "drain(max) -> bytes of (sample, e, a, u)."},
+    {"events", (PyCFunction)Loop_events, METH_NOARGS, "[(kind, config_id, sample)]."},
+    {"stats", (PyCFunction)Loop_stats, METH_NOARGS, "The loop's statistics."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef Loop_getset[] = {
+    {"sample", (getter)Loop_sample, NULL, "the next sample the loop computes", NULL},
+    {"finished", (getter)Loop_finished, NULL, "the loop has ended", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject LoopType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "vabh_core._rtloop.Loop",
+    .tp_basicsize = sizeof(Loop),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "The hard loop: one sample per iteration in a C thread (rt_loop.h).",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Loop_init,
+    .tp_dealloc = (destructor)Loop_dealloc,
+    .tp_methods = Loop_methods,
+    .tp_getset = Loop_getset,
+};
+
+static PyObject *lock_memory(PyObject *mod, PyObject *noargs)
+{
+    (void)mod;
+    (void)noargs;
+    char err[256];
+    if (vabh_rt_lock_memory(err, sizeof err) != 0) {
+        return PyUnicode_FromString(err);
+    }
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef module_methods[] = {
+    {"lock_memory", lock_memory, METH_NOARGS, "mlockall; None, or the reason it failed."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_rtloop", NULL, -1, module_methods,
+                                    NULL, NULL, NULL, NULL};
+
+PyMODINIT_FUNC PyInit__rtloop(void)
+{
+    PyObject *m;
+    if (PyType_Ready(&LoopType) < 0) {
+        return NULL;
+    }
+    m = PyModule_Create(&module);
+    if (m == NULL) {
+        return NULL;
+    }
+    Py_INCREF(&LoopType);
+    PyModule_AddObject(m, "Loop", (PyObject *)&LoopType);
+    PyModule_AddIntConstant(m, "PACE_FREE", VABH_PACE_FREE);
+    PyModule_AddIntConstant(m, "PACE_REALTIME", VABH_PACE_REALTIME);
+    PyModule_AddIntConstant(m, "EVENT_SWAP", VABH_EVENT_SWAP);
+    PyModule_AddIntConstant(m, "EVENT_DIVERGED", VABH_EVENT_DIVERGED);
+    PyModule_AddIntConstant(m, "EVENT_IO_ERROR", VABH_EVENT_IO_ERROR);
+    PyModule_AddIntConstant(m, "EVENT_END", VABH_EVENT_END);
+    PyModule_AddIntConstant(m, "LATE_BINS", VABH_LATE_BINS);
+    PyModule_AddIntConstant(m, "COMPUTE_BINS", VABH_COMPUTE_BINS);
+    return m;
+}

@@ -1,0 +1,552 @@
+/* rt_loop.c -- the hard loop (see rt_loop.h). C11: <stdatomic.h>, POSIX clocks and threads. */
+#define _GNU_SOURCE
+#include "rt_loop.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <sched.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <time.h>
+
+#include "vabh_controller.h"
+
+#define N_SLOTS 3
+#define FRESH 4 /* bit of `middle`: the slot there has not been taken */
+#define EVENT_CAPACITY 256
+
+typedef struct slot {
+    vabh_coeffs q;
+    uint32_t config_id;
+    int64_t apply_from;
+    int enabled;
+    double force_limit_n, acceleration_limit_m_s2, divergence_rms_m_s2;
+    long window_len;
+} slot;
+
+struct vabh_rt {
+    vabh_rt_config cfg;
+    vabh_io io;
+    double *excitation;
+    /* ring of samples: written by the loop, read by the consumer */
+    long cap, mask;
+    int64_t *r_sample;
+    double *r_exc, *r_acc, *r_force;
+    _Atomic long head, tail;
+    /* events: the same, small */
+    vabh_rt_event events[EVENT_CAPACITY];
+    _Atomic long ev_head, ev_tail;
+    /* controllers: a triple buffer, then the loop's own staged and active copies */
+    slot slots[N_SLOTS];
+    _Atomic int middle;
+    int back;    /* the writer's slot */
+    int mine;    /* the loop's slot of the triple buffer */
+    slot staged, active;
+    int have_staged;
+    vabh_state state;
+    vabh_guard guard;
+    /* control */
+    _Atomic int stop, paused, finished;
+    _Atomic int64_t hold, sample, end;
+    /* statistics: written by the loop only, read whole by anyone */
+    vabh_rt_stats st;
+};
+
+static void inc(int64_t *x) { atomic_store_explicit((_Atomic int64_t *)x, *x + 1, memory_order_relaxed); }
+
+static double now_s(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static int fill_slot(slot *s, const vabh_rt_coeffs *c)
+{
+    int k;
+    if (c->n_sections < 0 || c->n_sections > VABH_MAX_SECTIONS || c->window_len < 1
+            || c->window_len > VABH_WINDOW_CAPACITY) {
+        return -1;
+    }
+    s->q.n_sections = c->n_sections;
+    s->q.d = c->d;
+    for (k = 0; k < c->n_sections; ++k) {
+        s->q.b1[k] = c->b1[k];
+        s->q.b2[k] = c->b2[k];
+        s->q.a1[k] = c->a1[k];
+        s->q.a2[k] = c->a2[k];
+    }
+    s->config_id = c->config_id;
+    s->apply_from = c->apply_from;
+    s->enabled = c->enabled;
+    s->force_limit_n = c->force_limit_n;
+    s->acceleration_limit_m_s2 = c->acceleration_limit_m_s2;
+    s->divergence_rms_m_s2 = c->divergence_rms_m_s2;
+    s->window_len = c->window_len;
+    return 0;
+}
+
+static void copy_slot(slot *dst, const slot *src)
+{
+    int k, n = src->q.n_sections;
+    dst->q.n_sections = n;
+    dst->q.d = src->q.d;
+    for (k = 0; k < n; ++k) {
+        dst->q.b1[k] = src->q.b1[k];
+        dst->q.b2[k] = src->q.b2[k];
+        dst->q.a1[k] = src->q.a1[k];
+        dst->q.a2[k] = src->q.a2[k];
+    }
+    dst->config_id = src->config_id;
+    dst->apply_from = src->apply_from;
+    dst->enabled = src->enabled;
+    dst->force_limit_n = src->force_limit_n;
+    dst->acceleration_limit_m_s2 = src->acceleration_limit_m_s2;
+    dst->divergence_rms_m_s2 = src->divergence_rms_m_s2;
+    dst->window_len = src->window_len;
+}
+
+static void push_event(vabh_rt *rt, int kind, uint32_t id, int64_t n)
+{
+    long h = atomic_load_explicit(&rt->ev_head, memory_order_relaxed);
+    long t = atomic_load_explicit(&rt->ev_tail, memory_order_acquire);
+    if (h - t >= EVENT_CAPACITY) {
+        return; /* the consumer is far behind: the statistics still count it */
+    }
+    rt->events[h % EVENT_CAPACITY] = (vabh_rt_event){kind, id, n};
+    atomic_store_explicit(&rt->ev_head, h + 1, memory_order_release);
+}
+
+/* The active controller becomes the staged one: zero state, its guard, an empty window.
+ * The same configuration again (same config_id) changes only the guard's limits. */
+static void activate(vabh_rt *rt, int64_t n)
+{
+    slot *a = &rt->active;
+    int limits_only = n > 0 && rt->staged.config_id == a->config_id;
+    copy_slot(a, &rt->staged);
+    rt->have_staged = 0;
+    rt->guard.force_limit_n = a->force_limit_n;
+    rt->guard.acceleration_limit_m_s2 = a->acceleration_limit_m_s2;
+    rt->guard.divergence_rms_m_s2 = a->divergence_rms_m_s2;
+    if (limits_only) {
+        if (a->window_len != rt->guard.window_len) {
+            rt->guard.window_len = a->window_len;
+            vabh_guard_clear(&rt->guard);
+        }
+        return;
+    }
+    vabh_reset(&rt->state);
+    rt->guard.window_len = a->window_len;
+    rt->guard.enabled = a->enabled;
+    rt->guard.diverged = 0;
+    vabh_guard_clear(&rt->guard);
+    inc(&rt->st.swaps);
+    push_event(rt, VABH_EVENT_SWAP, a->config_id, n);
+}
+
+vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coeffs *first,
+                        char *err, size_t err_len)
+{
+    vabh_rt *rt;
+    long cap = 1;
+    if (cfg->sample_rate_hz <= 0 || cfg->excitation_len < 1 || cfg->ring_capacity < 1) {
+        snprintf(err, err_len, "bad loop configuration (sample rate, excitation or ring size)");
+        return NULL;
+    }
+    while (cap < cfg->ring_capacity) {
+        cap <<= 1;
+    }
+    rt = calloc(1, sizeof *rt);
+    if (rt == NULL) {
+        snprintf(err, err_len, "out of memory for the loop");
+        return NULL;
+    }
+    rt->cfg = *cfg;
+    rt->io = io;
+    rt->cap = cap;
+    rt->mask = cap - 1;
+    rt->excitation = malloc(sizeof(double) * (size_t)cfg->excitation_len);
+    rt->r_sample = malloc(sizeof(int64_t) * (size_t)cap);
+    rt->r_exc = malloc(sizeof(double) * (size_t)cap);
+    rt->r_acc = malloc(sizeof(double) * (size_t)cap);
+    rt->r_force = malloc(sizeof(double) * (size_t)cap);
+    if (!rt->excitation || !rt->r_sample || !rt->r_exc || !rt->r_acc || !rt->r_force) {
+        snprintf(err, err_len, "out of memory for a ring of %ld samples", cap);
+        vabh_rt_destroy(rt);
+        return NULL;
+    }
+    memcpy(rt->excitation, cfg->excitation, sizeof(double) * (size_t)cfg->excitation_len);
+    rt->cfg.excitation = rt->excitation;
+    /* touch everything the loop will touch, so that no page is faulted in on its path */
+    memset(rt->r_sample, 0, sizeof(int64_t) * (size_t)cap);
+    memset(rt->r_exc, 0, sizeof(double) * (size_t)cap);
+    memset(rt->r_acc, 0, sizeof(double) * (size_t)cap);
+    memset(rt->r_force, 0, sizeof(double) * (size_t)cap);
+    if (fill_slot(&rt->staged, first) != 0) {
+        snprintf(err, err_len, "the first controller has %d sections (at most %d) or a window of "
+                 "%ld samples (at most %d)", first->n_sections, VABH_MAX_SECTIONS,
+                 first->window_len, VABH_WINDOW_CAPACITY);
+        vabh_rt_destroy(rt);
+        return NULL;
+    }
+    rt->have_staged = 1; /* the first controller applies from sample 0 */
+    vabh_guard_init(&rt->guard);
+    rt->back = 0;
+    rt->mine = 1;
+    atomic_store(&rt->middle, 2);
+    if (io.open != NULL && io.open(io.ctx, err, err_len) != 0) {
+        rt->io.close = NULL; /* never opened */
+        vabh_rt_destroy(rt);
+        return NULL;
+    }
+    rt->st.late_min_us = INFINITY;
+    atomic_store(&rt->end, cfg->end_sample);
+    return rt;
+}
+
+void vabh_rt_destroy(vabh_rt *rt)
+{
+    if (rt == NULL) {
+        return;
+    }
+    if (rt->io.close != NULL) {
+        rt->io.close(rt->io.ctx);
+    }
+    free(rt->excitation);
+    free(rt->r_sample);
+    free(rt->r_exc);
+    free(rt->r_acc);
+    free(rt->r_force);
+    free(rt);
+}
+
+int vabh_rt_publish(vabh_rt *rt, const vabh_rt_coeffs *c)
+{
+    int old;
+    if (fill_slot(&rt->slots[rt->back], c) != 0) {
+        return -1;
+    }
+    old = atomic_exchange_explicit(&rt->middle, rt->back | FRESH, memory_order_acq_rel);
+    rt->back = old & ~FRESH;
+    return 0;
+}
+
+void vabh_rt_stop(vabh_rt *rt) { atomic_store(&rt->stop, 1); }
+void vabh_rt_pause(vabh_rt *rt, int paused) { atomic_store(&rt->paused, paused); }
+void vabh_rt_hold(vabh_rt *rt, int64_t sample) { atomic_store(&rt->hold, sample); }
+void vabh_rt_end(vabh_rt *rt, int64_t sample) { atomic_store(&rt->end, sample); }
+int64_t vabh_rt_sample(const vabh_rt *rt) { return atomic_load(&((vabh_rt *)rt)->sample); }
+int vabh_rt_finished(const vabh_rt *rt) { return atomic_load(&((vabh_rt *)rt)->finished); }
+
+static void pause_briefly(void)
+{
+    struct timespec d = {0, 50000}; /* 50 us: a waiting loop gives its core away */
+    nanosleep(&d, NULL);
+}
+
+/* Take a controller the writer published (wait-free: one exchange, one copy). */
+static void take_published(vabh_rt *rt)
+{
+    int m = atomic_load_explicit(&rt->middle, memory_order_acquire);
+    if (!(m & FRESH)) {
+        return;
+    }
+    m = atomic_exchange_explicit(&rt->middle, rt->mine, memory_order_acq_rel);
+    rt->mine = m & ~FRESH;
+    copy_slot(&rt->staged, &rt->slots[rt->mine]);
+    rt->have_staged = 1;
+}
+
+static void record_lateness(vabh_rt_stats *st, double late_us)
+{
+    long bin = (long)late_us;
+    if (bin < VABH_LATE_BINS) {
+        inc(&st->late_hist[bin]);
+    } else {
+        inc(&st->late_overflow);
+    }
+    if (late_us < st->late_min_us) {
+        st->late_min_us = late_us;
+    }
+    if (late_us > st->late_max_us) {
+        st->late_max_us = late_us;
+    }
+    st->late_sum_us += late_us;
+}
+
+int64_t vabh_rt_run(vabh_rt *rt)
+{
+    const double T = 1.0 / rt->cfg.sample_rate_hz;
+    const long P = rt->cfg.excitation_len;
+    const int realtime = rt->cfg.pace == VABH_PACE_REALTIME;
+    int64_t n = atomic_load(&rt->sample);
+    double f_next, t0 = 0.0, deadline = 0.0, start = now_s();
+    int first = 1;
+    /* the force held from sample n on: e_n plus the force computed at n - 1 (none yet) */
+    if (n == 0 && rt->io.write(rt->io.ctx, 0, rt->excitation[0]) != 0) {
+        push_event(rt, VABH_EVENT_IO_ERROR, 0, 0);
+        atomic_store(&rt->finished, 1);
+        return 0;
+    }
+    while (!atomic_load_explicit(&rt->stop, memory_order_relaxed)) {
+        double a, u, t_c0 = 0.0, dt_ns;
+        long h;
+        int64_t hold;
+        /* the clock costs ~70 ns a read here: free pace times one sample in 64 */
+        const int timed = realtime || (n & 63) == 0;
+        int64_t end = atomic_load_explicit(&rt->end, memory_order_relaxed);
+        if (end > 0 && n >= end) {
+            push_event(rt, VABH_EVENT_END, rt->active.config_id, n);
+            break;
+        }
+        hold = atomic_load_explicit(&rt->hold, memory_order_acquire);
+        if (atomic_load_explicit(&rt->paused, memory_order_relaxed)
+                || (hold > 0 && n >= hold)) {
+            take_published(rt); /* a set made during the hold applies from the hold */
+            pause_briefly();
+            first = 1; /* paced again from here: a pause is not lateness */
+            continue;
+        }
+        if (realtime) {
+            double t = now_s(), late;
+            if (first) {
+                t0 = t;
+                deadline = t;
+                first = 0;
+            }
+            while ((t = now_s()) < deadline) {
+                /* busy: a sleep's wake-up takes longer than a period on these machines */
+            }
+            t_c0 = t;
+            late = (t - deadline) * 1e6;
+            record_lateness(&rt->st, late);
+            if (late > T * 1e6) {
+                inc(&rt->st.late);
+                deadline = t; /* counted, never made up in a burst: the schedule moves on */
+            }
+            deadline += T;
+        } else if (first) {
+            t0 = now_s();
+            first = 0;
+        }
+        if (timed && !realtime) {
+            t_c0 = now_s();
+        }
+        take_published(rt);
+        if (rt->have_staged && (rt->staged.apply_from <= n || n == 0)) {
+            activate(rt, n);
+        }
+        if (rt->io.read(rt->io.ctx, n, &a) != 0) {
+            push_event(rt, VABH_EVENT_IO_ERROR, rt->active.config_id, n);
+            break;
+        }
+        {
+            int was_enabled = rt->guard.enabled;
+            u = vabh_step_guarded_with(&rt->active.q, &rt->guard, &rt->state, a);
+            if (was_enabled && rt->guard.diverged) {
+                push_event(rt, VABH_EVENT_DIVERGED, rt->active.config_id, n);
+            }
+        }
+        f_next = rt->excitation[(n + 1) % P] + u;
+        if (rt->io.write(rt->io.ctx, n + 1, f_next) != 0) {
+            push_event(rt, VABH_EVENT_IO_ERROR, rt->active.config_id, n);
+            break;
+        }
+        if (timed) {
+            dt_ns = (now_s() - t_c0) * 1e9;
+            if ((long)(dt_ns / 10.0) < VABH_COMPUTE_BINS) {
+                inc(&rt->st.compute_hist[(long)(dt_ns / 10.0)]);
+            } else {
+                inc(&rt->st.compute_overflow);
+            }
+            if (dt_ns > rt->st.compute_max_ns) {
+                rt->st.compute_max_ns = dt_ns;
+            }
+        }
+        /* out through the ring: free pace waits for room, realtime drops and counts */
+        h = atomic_load_explicit(&rt->head, memory_order_relaxed);
+        while (h - atomic_load_explicit(&rt->tail, memory_order_acquire) >= rt->cap) {
+            if (realtime || atomic_load_explicit(&rt->stop, memory_order_relaxed)) {
+                break;
+            }
+            inc(&rt->st.ring_waits);
+            pause_briefly();
+        }
+        if (h - atomic_load_explicit(&rt->tail, memory_order_acquire) < rt->cap) {
+            long i = h & rt->mask;
+            rt->r_sample[i] = n;
+            rt->r_exc[i] = rt->excitation[n % P];
+            rt->r_acc[i] = a;
+            rt->r_force[i] = u;
+            atomic_store_explicit(&rt->head, h + 1, memory_order_release);
+        } else {
+            inc(&rt->st.ring_drops);
+        }
+        n += 1;
+        atomic_store_explicit(&rt->sample, n, memory_order_release);
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.samples, n, memory_order_relaxed);
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.input_faults, rt->guard.input_faults,
+                              memory_order_relaxed);
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.saturated, rt->guard.saturated,
+                              memory_order_relaxed);
+        rt->st.diverged = rt->guard.diverged;
+        if ((n & 1023) == 0) {
+            rt->st.wall_s = now_s() - start;
+        }
+    }
+    (void)t0;
+    rt->st.wall_s = now_s() - start;
+    atomic_store(&rt->finished, 1);
+    return n;
+}
+
+long vabh_rt_drain(vabh_rt *rt, long max, int64_t *sample, double *excitation,
+                   double *acceleration, double *force)
+{
+    long t = atomic_load_explicit(&rt->tail, memory_order_relaxed);
+    long h = atomic_load_explicit(&rt->head, memory_order_acquire);
+    long k, n = h - t < max ? h - t : max;
+    for (k = 0; k < n; ++k) {
+        long i = (t + k) & rt->mask;
+        sample[k] = rt->r_sample[i];
+        excitation[k] = rt->r_exc[i];
+        acceleration[k] = rt->r_acc[i];
+        force[k] = rt->r_force[i];
+    }
+    atomic_store_explicit(&rt->tail, t + n, memory_order_release);
+    return n;
+}
+
+int vabh_rt_events(vabh_rt *rt, vabh_rt_event *out, int max)
+{
+    long t = atomic_load_explicit(&rt->ev_tail, memory_order_relaxed);
+    long h = atomic_load_explicit(&rt->ev_head, memory_order_acquire);
+    int k = 0;
+    while (t < h && k < max) {
+        out[k++] = rt->events[t % EVENT_CAPACITY];
+        t += 1;
+    }
+    atomic_store_explicit(&rt->ev_tail, t, memory_order_release);
+    return k;
+}
+
+void vabh_rt_get_stats(const vabh_rt *rt, vabh_rt_stats *out)
+{
+    memcpy(out, &rt->st, sizeof *out);
+}
+
+int vabh_rt_lock_memory(char *err, size_t err_len)
+{
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
+        snprintf(err, err_len, "mlockall: %s", strerror(errno));
+        return -1;
+    }
+    return 0;
+}
+
+int vabh_rt_fifo(int priority, char *err, size_t err_len)
+{
+    struct sched_param p;
+    int e;
+    memset(&p, 0, sizeof p);
+    p.sched_priority = priority;
+    e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p);
+    if (e != 0) {
+        snprintf(err, err_len, "SCHED_FIFO %d: %s", priority, strerror(e));
+        return -1;
+    }
+    return 0;
+}
+
+int vabh_rt_affinity(int cpu, char *err, size_t err_len)
+{
+    cpu_set_t set;
+    int e;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    e = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
+    if (e != 0) {
+        snprintf(err, err_len, "CPU affinity %d: %s", cpu, strerror(e));
+        return -1;
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------- the plant twin */
+typedef struct twin {
+    int n;
+    double *A, *B, *C, *x;
+    double D, f;
+} twin;
+
+static int twin_read(void *ctx, int64_t n, double *acceleration)
+{
+    twin *w = ctx;
+    const double f = w->f;
+    double acc[4] = {0.0, 0.0, 0.0, 0.0}; /* four partial sums: no single chain of adds */
+    int k;
+    (void)n;
+    for (k = 0; k < w->n; ++k) {
+        const double *A = w->A + 4 * k, *B = w->B + 2 * k, *C = w->C + 2 * k;
+        double x0 = w->x[2 * k], x1 = w->x[2 * k + 1];
+        acc[k & 3] += C[0] * x0 + C[1] * x1;
+        w->x[2 * k] = A[0] * x0 + A[1] * x1 + B[0] * f;
+        w->x[2 * k + 1] = A[2] * x0 + A[3] * x1 + B[1] * f;
+    }
+    *acceleration = w->D * f + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+    return 0;
+}
+
+static int twin_write(void *ctx, int64_t n, double force)
+{
+    (void)n;
+    ((twin *)ctx)->f = force;
+    return 0;
+}
+
+static void twin_close(void *ctx) { (void)ctx; }
+
+int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, const double *C,
+                 double D, char *err, size_t err_len)
+{
+    twin *w = calloc(1, sizeof *w);
+    size_t n = (size_t)(n_modes > 0 ? n_modes : 1);
+    if (w == NULL || n_modes < 1) {
+        snprintf(err, err_len, "plant twin: %s", n_modes < 1 ? "no mode" : "out of memory");
+        free(w);
+        return -1;
+    }
+    w->n = n_modes;
+    w->A = malloc(sizeof(double) * 4 * n);
+    w->B = malloc(sizeof(double) * 2 * n);
+    w->C = malloc(sizeof(double) * 2 * n);
+    w->x = calloc(2 * n, sizeof(double));
+    if (!w->A || !w->B || !w->C || !w->x) {
+        snprintf(err, err_len, "plant twin: out of memory");
+        free(w->A); free(w->B); free(w->C); free(w->x); free(w);
+        return -1;
+    }
+    memcpy(w->A, A, sizeof(double) * 4 * n);
+    memcpy(w->B, B, sizeof(double) * 2 * n);
+    memcpy(w->C, C, sizeof(double) * 2 * n);
+    w->D = D;
+    io->ctx = w;
+    io->open = NULL;
+    io->read = twin_read;
+    io->write = twin_write;
+    io->close = twin_close;
+    return 0;
+}
+
+void vabh_twin_free(vabh_io *io)
+{
+    twin *w = io->ctx;
+    if (w != NULL) {
+        free(w->A); free(w->B); free(w->C); free(w->x); free(w);
+        io->ctx = NULL;
+    }
+}

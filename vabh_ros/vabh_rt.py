@@ -1,0 +1,418 @@
+"""vabh_rt: the supervisor of the hard loop, a managed (lifecycle) node.
+
+The loop is C (:mod:`vabh_core.rtloop`): one sample per iteration at one sample
+of delay, in a thread that never waits on Python or DDS. This node owns what
+is not hard: parameters, validation and synthesis, topics and diagnostics, as
+ros2_control's controller manager does around its real-time loop.
+
+Lifecycle (the standard ``change_state`` / ``get_state`` services, or
+``vabh lifecycle set vabh_rt activate``): *configure* builds the controller,
+the plant twin (or opens the DAQ backend) and allocates the loop; *activate*
+starts it (once ``wait_for_subscribers`` nodes listen on ``acceleration``);
+*deactivate* pauses it; *cleanup* stops and frees it. With ``autostart`` (the
+default) it configures and activates itself.
+
+Parameters: those of ``vabh_controller`` (a params file's ``vabh_controller``
+and ``excitation_generator`` sections are read too, so the files work
+unchanged), changed at runtime through the parameter services with the same
+checks (stability at the loop's real delay: one sample) and handed to the loop
+through its wait-free buffer; the loop applies them at a sample boundary with
+a zero state and the node announces the exact sample on ``controller_state``.
+Samples leave in ``SignalBlock`` messages of ``samples_per_message`` on
+``excitation``, ``acceleration`` and ``control_force`` (the same topics and
+QoS as the block loop), with ``/clock`` (the loop owns time). Publishing waits
+for every subscriber to acknowledge, so a slow recorder slows the loop in free
+pace (the ring fills, the loop waits) and costs drops, counted, in realtime
+pace: nothing is lost unseen.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from vabh_msgs.msg import ControllerState
+
+from vabh_core import params as vp
+from vabh_core import rtloop
+from vabh_core.bags import SIGNAL_TOPICS
+from vabh_core.controller import synthesize
+from vabh_core.errors import UnstableLoopError, VabhError
+from vabh_core.loop import check_stable, discretize_plant, margins
+from vabh_core.structures import experimental_plant
+
+from .common import (
+    CLOCK_QOS,
+    STATE_QOS,
+    STEADY,
+    BlockPublisher,
+    QosWatch,
+    StartupError,
+    check_overrides,
+    command_line_overrides,
+    declare,
+    init,
+    set_time,
+    spin,
+)
+
+LOOP_DELAY = 1  # samples: the force of sample n acts from sample n + 1
+STATIC = set(vp.SHARED_SPECS) | set(vp.EXCITATION_SPECS) | (
+    set(vp.RT_SPECS) - {"duration_s", "hold_at_sample"})
+DRAIN_S = 0.005
+ACK_S = 2.0  # longest wait for the subscribers to acknowledge a batch
+
+
+class VabhRt(LifecycleNode):
+    NAME = "vabh_rt"
+
+    def __init__(self, **kw: Any) -> None:
+        super().__init__(self.NAME, **kw)
+        shared = declare(self, vp.SHARED_SPECS)
+        self.values = declare(self, vp.RT_NODE_SPECS)
+        check_overrides(self, set(vp.SHARED_SPECS) | set(vp.RT_NODE_SPECS))
+        ctrl = {k: v for k, v in self.values.items() if k in vp.CONTROLLER_SPECS}
+        exc = {k: v for k, v in self.values.items() if k in vp.EXCITATION_SPECS}
+        self.cfg = vp.config_from_nodes({vp.SHARED: shared, "vabh_controller": ctrl,
+                                         "excitation_generator": exc})
+        self.fs = self.cfg.sample_rate_hz
+        self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
+        self.qos = QosWatch(self)
+        self.pubs = {t: BlockPublisher(self, t, self.qos) for t in SIGNAL_TOPICS}
+        self.clock = self.qos.publisher(self, Clock, "/clock", CLOCK_QOS)
+        self.state_pub = self.qos.publisher(self, ControllerState, "controller_state",
+                                            STATE_QOS)
+        self.loop: rtloop.HardLoop | None = None
+        self.configs: dict[int, dict] = {}
+        self.active_id = -1
+        self.next_id = 0
+        self.status = "unconfigured"
+        self.started = False
+        self._lock = threading.Lock()
+        self._pending: list[rtloop.Drained] = []
+        self._pending_n = 0
+        self._ended = False
+        self._drain: Any = None
+        self._wait: Any = None
+        self.add_on_set_parameters_callback(self.on_set)
+        self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
+        if self.values["autostart"]:
+            self.trigger_configure()
+            if self.loop is None:
+                raise StartupError(f"vabh_rt: configure failed: {self.status}")
+            self.trigger_activate()
+
+    # ------------------------------------------------------------------ configurations
+    def _make(self, flat: dict) -> dict:
+        """Synthesize and check a configuration at the loop's delay (raises VabhError)."""
+        cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
+                                          if k in vp.CONTROLLER_SPECS})
+        q = synthesize(cfg)
+        check_stable(self.plant_d, q, LOOP_DELAY)
+        m = margins(self.plant_d, q, LOOP_DELAY)
+        return {"flat": dict(flat), "q": q, "order": q.order,
+                "margins": (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s)}
+
+    def _tuple(self, config_id: int, c: dict, apply_from: int = -1) -> tuple:
+        flat = c["flat"]
+        return rtloop.controller_tuple(config_id, c["q"], enabled=flat["enabled"],
+                                       safety=rtloop.safety_of(flat), sample_rate_hz=self.fs,
+                                       apply_from=apply_from)
+
+    def _flat(self) -> dict:
+        return {k: v for k, v in self.values.items()
+                if k in vp.CONTROLLER_SPECS or k in vp.SAFETY_SPECS}
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        v = self.values
+        try:
+            c = self._make(self._flat())
+            backend = None if v["backend"] == "twin" else v["backend"]
+            self.loop = rtloop.HardLoop(
+                self.cfg, self._tuple(0, c, 0), plant_d=self.plant_d, backend=backend,
+                backend_args=v["backend_args"], pace=v["pace"], ring_capacity=v["ring_size"],
+                end_sample=int(round(v["duration_s"] * self.fs)),
+                fifo_priority=v["fifo_priority"], cpu=v["cpu"])
+        except VabhError as exc:
+            self.status = f"configure failed: {exc}"
+            self.get_logger().error(self.status)
+            return TransitionCallbackReturn.FAILURE
+        if v["lock_memory"]:
+            why = rtloop._ext().lock_memory()
+            if why:
+                self.get_logger().warn(f"lock_memory: {why}; running without it")
+        self.loop.hold(v["hold_at_sample"])
+        self.configs = {0: c}
+        self.next_id = 1
+        self.status = "ok"
+        self.get_logger().info(f"configured: {v['pace']} pace, {self.fs:g} Hz, one sample of "
+                               f"delay, backend {v['backend']}, order {c['order']}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.loop is None:
+            return TransitionCallbackReturn.FAILURE
+        if self.started:
+            self.loop.pause(False)
+        elif self._wait is None:
+            self._wait = self.create_timer(0.01, self._start_when_heard, clock=STEADY)
+        if self._drain is None:
+            self._drain = self.create_timer(DRAIN_S, self._tick, clock=STEADY)
+        return TransitionCallbackReturn.SUCCESS
+
+    def _start_when_heard(self) -> None:
+        if self.pubs["acceleration"].get_subscription_count() < self.values[
+                "wait_for_subscribers"] or self.loop is None:
+            return
+        assert self._wait is not None
+        self.destroy_timer(self._wait)
+        self._wait = None
+        for w in self.loop.start():
+            self.get_logger().warn(f"{w}; running without it")
+        self.started = True
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self.loop is not None:
+            self.loop.pause(True)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def close(self) -> None:
+        """Stop the loop, publish what it made, free it."""
+        if self.loop is None:
+            return
+        self.loop.stop()
+        self._tick(final=True)
+        self.loop = None
+        self.started = False
+        for t in (self._drain, self._wait):
+            if t is not None:
+                self.destroy_timer(t)
+        self._drain = self._wait = None
+        self.status = "unconfigured"
+
+    # ------------------------------------------------------------------ the message path
+    def _tick(self, final: bool = False) -> None:
+        loop = self.loop
+        if loop is None:
+            return
+        d = loop.drain()
+        if len(d.sample):
+            self._pending.append(d)
+            self._pending_n += len(d.sample)
+        for kind, cid, n in loop.events():
+            self._event(kind, cid, n)
+        done = final or loop.finished
+        if done:
+            d = loop.drain()
+            if len(d.sample):
+                self._pending.append(d)
+                self._pending_n += len(d.sample)
+            for kind, cid, n in loop.events():
+                self._event(kind, cid, n)
+        self._publish(flush=done)
+        if done and not self._ended and loop.finished:
+            self._ended = True
+            self.get_logger().info(f"loop ended: {loop.sample} samples "
+                                   f"({loop.sample / self.fs:g} s)")
+
+    def _publish(self, *, flush: bool) -> None:
+        """Whole messages of consecutive samples; a short one only before a gap or at the end."""
+        spm = self.values["samples_per_message"]
+        n = self._pending_n
+        if not n or (n < spm and not flush):
+            return
+        d = rtloop.Drained(*(np.concatenate([getattr(p, f) for p in self._pending])
+                             for f in ("sample", "excitation", "acceleration", "force")))
+        cuts = [0, *(np.flatnonzero(np.diff(d.sample) != 1) + 1).tolist(), n]  # drops: gaps
+        done = 0
+        for s0, s1 in zip(cuts[:-1], cuts[1:], strict=True):
+            for i in range(s0, s1, spm):
+                j = min(i + spm, s1)
+                if j - i < spm and s1 == n and not flush:
+                    break
+                first = int(d.sample[i])
+                self.pubs["excitation"].publish(first, self.fs, d.excitation[i:j])
+                self.pubs["acceleration"].publish(first, self.fs, d.acceleration[i:j])
+                self.pubs["control_force"].publish(first, self.fs, d.force[i:j])
+                done = j
+        rest = slice(done, n)
+        self._pending = [rtloop.Drained(d.sample[rest], d.excitation[rest],
+                                        d.acceleration[rest], d.force[rest])]
+        self._pending_n = n - done
+        if done:
+            c = Clock()
+            set_time(c.clock, (int(d.sample[done - 1]) + 1) / self.fs)
+            self.clock.publish(c)
+            # flow control: a subscriber that cannot keep up holds the publisher back
+            for p in self.pubs.values():
+                p.pub.wait_for_all_acked(Duration(seconds=ACK_S))
+
+    def _event(self, kind: int, cid: int, n: int) -> None:
+        if kind == rtloop.EVENT_SWAP:
+            self.active_id = cid
+            self.publish_state(cid, n)
+        elif kind == rtloop.EVENT_DIVERGED:
+            self.status = (f"disabled: acceleration RMS beyond "
+                           f"{self.values['divergence_rms_m_s2']:g} m/s^2 (loop diverging) at "
+                           f"sample {n}")
+            self.get_logger().error(self.status)
+            c = self.configs[cid]
+            self.configs[cid] = {**c, "flat": {**c["flat"], "enabled": False}}
+            self.publish_state(cid, n)
+            threading.Thread(target=lambda: self.set_parameters(
+                [Parameter("enabled", value=False)]), daemon=True).start()
+        elif kind == rtloop.EVENT_IO_ERROR:
+            self.status = f"fault: the backend failed at sample {n}; the loop stopped"
+            self.get_logger().error(self.status)
+        elif kind == rtloop.EVENT_END:
+            self.get_logger().info(f"reached duration_s: {n} samples ({n / self.fs:g} s)")
+
+    # ------------------------------------------------------------------ parameters
+    def on_set(self, parameters: list) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters}
+        if self.loop is not None:
+            ro = sorted(set(changes) & STATIC)
+            if ro:
+                return SetParametersResult(successful=False,
+                                           reason=f"read-only while configured: {', '.join(ro)}")
+        try:
+            for k, v in changes.items():
+                if k in vp.RT_NODE_SPECS:
+                    changes[k] = vp.RT_NODE_SPECS[k].check(k, v)
+        except vp.ParamsError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        loop = self.loop
+        if loop is None:  # taken at the next configure
+            self.values.update(changes)
+            return SetParametersResult(successful=True)
+        if "hold_at_sample" in changes:
+            loop.hold(changes["hold_at_sample"])
+        if "duration_s" in changes:
+            loop.end(int(round(changes["duration_s"] * self.fs)))
+        flat = {**self._flat(), **{k: v for k, v in changes.items()
+                                   if k in vp.CONTROLLER_SPECS or k in vp.SAFETY_SPECS}}
+        if any(k in vp.CONTROLLER_SPECS for k in changes):
+            try:
+                c = self._make(flat)
+                cid = self.next_id
+                loop.publish(self._tuple(cid, c))
+            except UnstableLoopError as exc:
+                reason = f"{exc} {vp.settings_text(flat, changes)}"
+                self.get_logger().warn(f"parameter change refused: {reason}")
+                return SetParametersResult(successful=False, reason=reason)
+            except VabhError as exc:
+                self.get_logger().warn(f"parameter change refused: {exc}")
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.configs[cid] = c
+            self.next_id += 1
+        elif any(k in vp.SAFETY_SPECS for k in changes):
+            cid = max(self.active_id, 0)
+            c = {**self.configs[cid], "flat": {**self.configs[cid]["flat"], **changes}}
+            try:
+                loop.publish(self._tuple(cid, c))  # same config: the limits only
+            except VabhError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.configs[cid] = c
+        self.values.update(changes)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ status
+    def publish_state(self, cid: int, sample: int) -> None:
+        c = self.configs[cid]
+        s = ControllerState()
+        set_time(s.header.stamp, sample / self.fs)
+        s.config_id = cid
+        s.enabled = bool(c["flat"]["enabled"])
+        s.parameters = json.dumps({k: v for k, v in c["flat"].items()
+                                   if k in vp.CONTROLLER_SPECS or k in vp.SAFETY_SPECS})
+        s.order = c["order"] if s.enabled else 0
+        s.gain_margin_db, s.phase_margin_deg, s.delay_margin_s = (
+            math.nan if v is None else float(v) for v in c["margins"])
+        s.effective_from_sample = int(sample)
+        s.status = self.status
+        self.state_pub.publish(s)
+
+    def loop_figures(self) -> dict:
+        return self.loop.stats() if self.loop is not None else {}
+
+    def publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name=self.NAME, hardware_id="vabh")
+        st.level = DiagnosticStatus.OK if self.status == "ok" else DiagnosticStatus.ERROR
+        st.message = self.status
+        fig = self.loop_figures()
+        keys = ("samples", "simulated_s", "real_time_factor", "late", "late_share",
+                "late_min_us", "late_mean_us", "late_p99_us", "late_max_us", "late_overflow",
+                "compute_median_ns", "compute_max_ns", "ring_drops", "ring_waits", "swaps",
+                "input_faults", "saturated", "diverged")
+        st.values = [KeyValue(key="config_id", value=str(self.active_id)),
+                     KeyValue(key="pace", value=str(self.values["pace"])),
+                     KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY))]
+        st.values += [KeyValue(key=k, value=str(fig[k])) for k in keys if k in fig]
+        self.qos.publish([st])
+
+
+def _file_overrides(argv: list[str]) -> list[Parameter]:
+    """The ``vabh_controller`` and ``excitation_generator`` sections of the params files
+    on the command line, as overrides of this node's own names (vabh_rt's own section
+    and ``-p`` take precedence)."""
+    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
+    out: dict[str, Any] = {}
+    for section in ("vabh_controller", "excitation_generator", "vabh_rt"):
+        for f in files:
+            try:
+                doc = yaml.safe_load(Path(f).read_text()) or {}
+            except (OSError, yaml.YAMLError):
+                continue  # rcl reports an unreadable file itself
+            body = (doc.get(section) or doc.get("/" + section) or {}).get("ros__parameters")
+            for k, v in vp.flatten(body or {}).items():
+                if k in vp.RT_NODE_SPECS:
+                    out[k] = v
+    return [Parameter(k, value=v) for k, v in out.items()]
+
+
+def main() -> int:
+    stopper = init()
+    overrides = {p.name: p for p in _file_overrides(sys.argv)}
+    overrides.update({p.name: p for p in command_line_overrides(VabhRt.NAME)})
+    try:
+        node = VabhRt(parameter_overrides=list(overrides.values()))
+    except (StartupError, vp.ParamsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        import rclpy
+
+        rclpy.try_shutdown()
+        return 2
+    try:
+        spin([node], stopper)
+    finally:
+        node.close()
+        node.destroy_node()
+        import rclpy
+
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
