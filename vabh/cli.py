@@ -5,10 +5,11 @@
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--delay-s S] [--out DIR] [--json]``
 ``vabh optimize [--params FILE] [--free NAME[=LO:HI[:log]] ...] [--objective ...] --out DIR``
 ``vabh export --params FILE --format c|json --out DIR [--float32]``
-``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed]``
-``vabh simulate [--params FILE] [--schedule FILE] [--out DIR]``
+``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed] [--loop block|rt]``
+``vabh simulate [--params FILE] [--schedule FILE] [--out DIR] [--loop block|rt]``
 ``vabh analyze BAG [--out DIR] [--json]``
 ``vabh param list|get|set|describe NODE [NAME [VALUE]]``
+``vabh lifecycle get|list|set NODE [TRANSITION]``
 ``vabh replay BAG [--topics ...] [--rate R] [--lockstep TOPIC]``
 """
 
@@ -212,6 +213,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                   monitors=args.monitors, compression=args.compression,
                   domain_id=args.domain_id, topology=args.topology,
                   analyze=not args.no_analyze, monitor_host=args.monitor_host,
+                  loop=args.loop, pace=args.pace,
                   link=bench.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
                                         down_at_s=args.link_down_at, down_s=args.link_down_s,
@@ -249,7 +251,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise VabhError(f"{out / 'bag'} exists: choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
     s = simulate.run(cfg, schedule, out / "bag", progress=not args.json,
-                     model_file=out / "loop_model.json")
+                     model_file=out / "loop_model.json", loop=args.loop)
     s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg)
     if args.json:
         print(json.dumps(s, default=str))
@@ -280,6 +282,12 @@ def cmd_param(args: argparse.Namespace) -> int:
     from vabh_ros.param_tool import main as param_main
 
     return param_main(args.action, args.node, args.name, args.value)
+
+
+def cmd_lifecycle(args: argparse.Namespace) -> int:
+    from vabh_ros.lifecycle_tool import main as lifecycle_main
+
+    return lifecycle_main(args.action, args.node, args.transition)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -363,6 +371,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="out/bench",
                    help="folder of the run: bag/, bench.json, analysis/ (default out/bench)")
     b.add_argument("--composed", action="store_true", help="all nodes in one process")
+    b.add_argument("--loop", choices=("block", "rt"), default="block",
+                   help="block: the four nodes exchanging 20-sample blocks in lockstep (one "
+                   "block of delay); rt: the hard loop in C, per sample at one sample of "
+                   "delay, supervised by vabh_rt")
+    b.add_argument("--pace", choices=("free", "realtime"), default="free",
+                   help="--loop rt: free (as fast as it runs) or realtime (deadlines at the "
+                   "sample period; one-segment schedules)")
     b.add_argument("--monitors", type=_num(0, 100, integer=True), default=0,
                    help="start the loop only once this many extra subscribers (your own "
                    "nodes) listen on every loop topic, so that they get every block")
@@ -393,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--out", default="out/simulate",
                     help="folder of the run: bag/, loop_model.json, analysis/ "
                     "(default out/simulate)")
+    sm.add_argument("--loop", choices=("block", "rt"), default="block",
+                    help="block: the block loop's run; rt: the hard loop's (C, one sample of "
+                    "delay)")
     sm.add_argument("--json", action="store_true", help=JSON_HELP)
     sm.set_defaults(func=cmd_simulate)
     an = sub.add_parser("analyze", help="FRFs and attenuation per segment of a bag")
@@ -418,6 +436,14 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("name", nargs="?", help="parameter name, e.g. abh.length_m")
     pa.add_argument("value", nargs="?", help="new value (set), converted to the declared type")
     pa.set_defaults(func=cmd_param)
+    lc = sub.add_parser("lifecycle", help="get/list/set a managed node's lifecycle state "
+                        "(like ros2 lifecycle)")
+    lc.add_argument("action", choices=("get", "list", "set"),
+                    help="get the state, list the transitions, set one")
+    lc.add_argument("node", help="node name, e.g. vabh_rt")
+    lc.add_argument("transition", nargs="?",
+                    help="configure | activate | deactivate | cleanup | shutdown")
+    lc.set_defaults(func=cmd_lifecycle)
     rp = sub.add_parser("replay", help="republish a bag's blocks over ROS 2 (with /clock)")
     rp.add_argument("bag", help="rosbag2 folder of a run")
     rp.add_argument("--topics", nargs="+", help="default: every signal topic of the bag")

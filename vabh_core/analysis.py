@@ -110,6 +110,8 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         "settle_s": settle_s if settle_s is not None else
         sorted({settle(s.state.effective_from_sample) for s in segs}),
         "settle_from": settle_from,
+        # the prediction's delay: the run's own (the bag records it), else one block
+        "loop_delay_samples": run.loop_delay_samples or cfg.block_size,
         "median_coherence": coherence, "gaps": {t: s.gaps for t, s in run.signals.items()},
         "duplicates": {t: s.duplicates for t, s in run.signals.items()}, "resonances": [],
         "segments": [{"config": s.state.config_id, "enabled": s.state.enabled,
@@ -122,7 +124,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     if base is None:
         result["warnings"].append("no baseline segment (controller off) with a whole period")
     else:
-        _attenuation(result, segs, base, cfg, fs, f_max_hz)
+        _attenuation(result, segs, base, cfg, fs, f_max_hz, result["loop_delay_samples"])
     if out is not None:
         _write(Path(out), result, segs)
     return result
@@ -158,7 +160,7 @@ def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, settle_s: float,
 
 
 def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFRF,
-                 cfg: Config, fs: float, f_max_hz: float) -> None:
+                 cfg: Config, fs: float, f_max_hz: float, delay: int) -> None:
     """Baseline resonances, then per segment the attenuation of each next to the prediction."""
     f = base.f_hz
     peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
@@ -173,7 +175,7 @@ def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFR
         T = P_lines
         if s.state.enabled:
             q = synthesize(cfg.with_controller(**s.state.parameters))
-            T = closed_loop_response(plant_d, q, cfg.block_size, f)
+            T = closed_loop_response(plant_d, q, delay, f)
         s.predicted = T
         if not s.periods or s is base:
             continue

@@ -30,6 +30,7 @@ CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
 SCHEDULE_KEY = "vabh.schedule"  # custom_data of the metadata: the run's planned segments
+DELAY_KEY = "vabh.loop_delay_samples"  # ... and its loop delay
 CLOCK, CLOCK_TOPIC = "rosgraph_msgs/msg/Clock", "/clock"
 DIAGNOSTICS, DIAGNOSTICS_TOPIC = "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics"
 
@@ -127,6 +128,10 @@ class BagWriter:
         analysis drops the settling the run planned."""
         self._w.set_custom_data(SCHEDULE_KEY, json.dumps(segments))
 
+    def set_loop_delay(self, samples: int) -> None:
+        """Record the run's loop delay (samples) in the metadata, for its predictions."""
+        self._w.set_custom_data(DELAY_KEY, str(int(samples)))
+
     def flush(self) -> None:
         """Put everything written so far on disk as whole MCAP records.
 
@@ -184,6 +189,7 @@ class Run:
     states: list[ControllerState]
     warnings: list[str]
     schedule: list[dict] | None = None  # the planned segments, when the bag records them
+    loop_delay_samples: int | None = None  # the loop's delay, when the bag records it
 
 
 def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
@@ -207,7 +213,7 @@ def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
 
 
 def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]],
-                                           list[dict] | None]:
+                                           dict[str, str]]:
     reader = Reader(path)
     reader.open()
     try:
@@ -216,18 +222,18 @@ def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, 
         msgs = [(c.topic, c.msgtype, bytes(raw)) for c, _, raw in reader.messages(wanted)]
     finally:
         reader.close()
-    return conns, msgs, _recorded_schedule(path)
+    return conns, msgs, _custom_data(path)
 
 
-def _recorded_schedule(path: Path) -> list[dict] | None:
-    """The planned segments in ``metadata.yaml``'s custom_data, if the bag has them."""
+def _custom_data(path: Path) -> dict[str, str]:
+    """``metadata.yaml``'s custom_data (vabh records its schedule and loop delay there)."""
     import yaml
 
     try:
         info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        return json.loads((info.get("custom_data") or {})[SCHEDULE_KEY])
+        return dict(info.get("custom_data") or {})
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
-        return None
+        return {}
 
 
 def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]], bool]:
@@ -263,9 +269,9 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     warnings: list[str] = []
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    schedule = None
+    custom: dict[str, str] = {}
     try:
-        conns, msgs, schedule = _messages_rosbags(path)
+        conns, msgs, custom = _messages_rosbags(path)
     except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
         conns, msgs, cut = _messages_scan(path)
         if not msgs and require:
@@ -296,7 +302,12 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     for t, sgl in signals.items():
         if sgl.gaps or sgl.duplicates:
             warnings.append(f"{t}: {len(sgl.gaps)} gap(s), {sgl.duplicates} duplicate block(s)")
-    return Run(signals, states, warnings, schedule)
+    try:
+        schedule = json.loads(custom[SCHEDULE_KEY]) if SCHEDULE_KEY in custom else None
+    except ValueError:
+        schedule = None
+    delay = int(custom[DELAY_KEY]) if custom.get(DELAY_KEY, "").isdigit() else None
+    return Run(signals, states, warnings, schedule, delay)
 
 
 def _state(msg: Any) -> ControllerState:

@@ -223,7 +223,7 @@ def summarize(st: dict, sample_rate_hz: float) -> dict:
 # ----------------------------------------------------------------------------- a schedule
 def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
                  end_sample: int, samples_per_message: int = 1000,
-                 plant_d: DiscretePlant, progress: bool = False) -> dict:
+                 plant_d: DiscretePlant, segments: list[dict] | None = None) -> dict:
     """The planned configurations on the hard loop (plant twin, free pace), into a bag.
 
     ``states`` and ``controllers`` as :func:`vabh_core.simulate.plan` gives them; each
@@ -257,13 +257,18 @@ def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
     wall = time.monotonic() - t0
     d = Drained(*(np.concatenate([getattr(p, f) for p in parts])
                   for f in ("sample", "excitation", "acceleration", "force")))
-    write_bag(bag, states, d, fs, samples_per_message)
+    write_bag(bag, states, d, fs, samples_per_message, segments)
     return {"samples": int(len(d.sample)), "wall_s": wall, "stats": loop.stats(),
             "events": loop.events()}
 
 
-def write_bag(bag: Path, states: list, d: Drained, fs: float, per_message: int) -> None:
+def write_bag(bag: Path, states: list, d: Drained, fs: float, per_message: int,
+              segments: list[dict] | None = None) -> None:
+    """The recorder's topics from drained samples (loop delay: one sample)."""
     with BagWriter(bag) as w:
+        w.set_loop_delay(1)
+        if segments:
+            w.set_schedule(segments)
         for s in states:
             w.write_state(s, fs)
         n = len(d.sample)

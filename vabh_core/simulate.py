@@ -25,9 +25,12 @@ from .schedule import Segment, segment_samples
 from .structures import experimental_plant
 
 
-def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = None
+def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = None, *,
+         delay: int | None = None
          ) -> tuple[list[ControllerState], list[DiscreteVabh | None], list[dict]]:
-    """Configurations of the schedule: states, controllers and the result of each set."""
+    """Configurations of the schedule: states, controllers and the result of each set,
+    checked at the loop's ``delay`` (samples; default one block)."""
+    delay = cfg.block_size if delay is None else delay
     if plant_d is None:
         plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     flat = {k: v for k, v in cfg.raw["vabh_controller"].items() if k in CONTROLLER_SPECS}
@@ -40,8 +43,8 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
         try:
             c = cfg.with_controller(**trial)
             q = synthesize(c)
-            check_stable(plant_d, q, cfg.block_size)
-            m = margins(plant_d, q, cfg.block_size)
+            check_stable(plant_d, q, delay)
+            m = margins(plant_d, q, delay)
             accepted, reason = True, ""
         except UnstableLoopError as exc:
             if i == 0:
@@ -74,24 +77,42 @@ def planned_segments(cfg: Config, schedule: list[Segment]) -> list[dict]:
 
 
 def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
-        publish_samples: int = 1000, model_file: Path | None = None) -> dict:
+        publish_samples: int = 1000, model_file: Path | None = None,
+        loop: str = "block") -> dict:
     """Simulate the schedule and write the bag; returns a summary.
 
-    ``model_file``: also write the loop it ran (plant, discretization, every
-    configuration) there, as :func:`~vabh_core.loop.loop_model_doc`.
+    ``loop``: ``block`` (the lockstep block loop, one block of delay) or ``rt`` (the hard
+    loop in C on its plant twin, one sample of delay, free pace). ``model_file``: also
+    write the loop it ran (plant, discretization, every configuration) there, as
+    :func:`~vabh_core.loop.loop_model_doc`.
     """
+    if loop not in ("block", "rt"):
+        raise VabhError(f"--loop {loop!r}: block or rt")
     fs, B = cfg.sample_rate_hz, cfg.block_size
+    delay = B if loop == "block" else 1
     n = sum(segment_samples(s, cfg) for s in schedule)
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, fs)
-    states, ctrls, events = plan(cfg, schedule, plant_d)
-    exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
+    states, ctrls, events = plan(cfg, schedule, plant_d, delay=delay)
     sched = [(s.effective_from_sample, q) for s, q in zip(states, ctrls, strict=True)]
     if model_file is not None:
-        model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched, block_size=B)))
+        model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched,
+                                                        block_size=delay)))
+    summary = {"bag": str(bag), "samples": n, "simulated_s": n / fs, "loop": loop,
+               "loop_delay_samples": delay, "events": {"sets": events[1:]},
+               "states": len(states)}
+    if loop == "rt":
+        from .rtloop import run_schedule
+
+        r = run_schedule(cfg, states, ctrls, bag, end_sample=n, plant_d=plant_d,
+                         samples_per_message=publish_samples,
+                         segments=planned_segments(cfg, schedule))
+        return {**summary, "loop_stats": r["stats"], "wall_s": r["wall_s"]}
+    exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
     acc, force = simulate(plant_d, sched, exc, block_size=B)
     with BagWriter(bag) as w:
         w.set_schedule(planned_segments(cfg, schedule))
+        w.set_loop_delay(delay)
         for s in states:
             w.write_state(s, fs)
         for i in range(0, n, publish_samples):
@@ -100,5 +121,4 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                       disable=not progress, leave=False):
             w.write_block("acceleration", i, fs, acc[i:i + B])
             w.write_block("control_force", i, fs, force[i:i + B])
-    return {"bag": str(bag), "samples": n, "simulated_s": n / fs, "events": {"sets": events[1:]},
-            "states": len(states), "rms_acceleration": float(np.sqrt(np.mean(acc**2)))}
+    return {**summary, "rms_acceleration": float(np.sqrt(np.mean(acc**2)))}

@@ -60,6 +60,8 @@ class BagRecorder(Node):
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
         self.writer = BagWriter(own["bag_path"], storage=own["storage"],
                                 compression=own["compression"])
+        if own["loop_delay_samples"]:
+            self.writer.set_loop_delay(own["loop_delay_samples"])
         if own["schedule_json"]:
             try:
                 self.writer.set_schedule(json.loads(own["schedule_json"]))

@@ -41,6 +41,8 @@ if TYPE_CHECKING:
     from vabh_core.bags import Run
 
 NODES = ("vabh_controller", "plant_simulator", "excitation_generator", "bag_recorder")
+RT_NODES = ("vabh_rt", "bag_recorder")  # --loop rt: the hard loop's supervisor and the recorder
+LOOPS = ("block", "rt")
 NETNS_FLAG = "VABH_NETNS"
 
 
@@ -80,7 +82,8 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
 
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
                     *, record: bool = True, monitors: int = 0,
-                    compression: str = "none") -> Path:
+                    compression: str = "none", loop: str = "block",
+                    pace: str = "free") -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
@@ -102,6 +105,14 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     rec["bag_path"] = str(out / "bag")
     rec["compression"] = compression
     rec["schedule_json"] = json.dumps(planned_segments(cfg, schedule))
+    rec["loop_delay_samples"] = 1 if loop == "rt" else cfg.block_size
+    if loop == "rt":  # the supervisor reads the controller's section; the run's keys here
+        rt = doc.setdefault("vabh_rt", {}).setdefault("ros__parameters", {})
+        rt.update(wait_for_subscribers=(1 if record else 0) + monitors, pace=pace,
+                  duration_s=plant["duration_s"], hold_at_sample=plant["hold_at_sample"])
+        if pace == "realtime" and len(schedule) > 1:
+            raise BenchError("--pace realtime cannot hold the loop at a segment boundary: "
+                             "run a one-segment schedule (or --pace free)")
     # simulated time everywhere but on its owner: bag log times and stamps follow /clock
     for sec in (ctrl, gen, rec):
         sec.setdefault("use_sim_time", True)
@@ -137,9 +148,10 @@ class Proc:
 
 
 def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
-                record: bool = True, hosts: TwoHosts | None = None) -> list[Proc]:
+                record: bool = True, hosts: TwoHosts | None = None,
+                names: tuple[str, ...] = NODES) -> list[Proc]:
     (out / "ros_logs").mkdir(parents=True, exist_ok=True)
-    names = [n for n in NODES if record or n != "bag_recorder"]
+    names = tuple(n for n in names if record or n != "bag_recorder")
     mods = ["vabh_ros.composed"] if composed else [f"vabh_ros.{n}" for n in names]
     procs = []
     for mod in mods:
@@ -256,6 +268,8 @@ def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> st
 def summary_line(s: dict) -> str:
     """One line: what ran (and what was planned when it differs), how fast, where."""
     mode = "composed" if s["composed"] else "separate processes"
+    if s.get("loop") == "rt":
+        mode = f"hard loop, {s.get('pace', 'free')} pace, one sample of delay"
     line = (f"bench: {s['simulated_s']:.2f} s simulated in {s['wall_s']:.1f} s wall "
             f"({s['real_time_factor']:.2f}x real time, {mode}); bag {s['bag']}")
     if s["status"] != "completed":
@@ -270,8 +284,13 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         composed: bool = False, progress: bool = True, analyze: bool = True,
         record: bool = True, monitors: int = 0, compression: str = "none",
         domain_id: int | None = None, topology: str = "one-host",
-        link: LinkFaults | None = None, monitor_host: bool = False) -> dict:
+        link: LinkFaults | None = None, monitor_host: bool = False, loop: str = "block",
+        pace: str = "free") -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary.
+
+    ``loop="rt"``: the hard loop (``vabh_rt``: the VABH per sample at one sample of delay,
+    in C, on its plant twin) with the recorder, instead of the four block-loop nodes;
+    ``pace`` free (as fast as it runs) or realtime.
 
     ``monitors`` more subscribers (a user's own nodes, on the same ROS domain:
     ``domain_id``, else ``ROS_DOMAIN_ID``, else a random one) must listen on every
@@ -283,6 +302,11 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     """
     if topology not in ("one-host", "two-hosts"):
         raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
+    if loop not in LOOPS:
+        raise BenchError(f"--loop {loop!r}: block or rt")
+    if loop == "rt" and (composed or topology != "one-host"):
+        raise BenchError("--loop rt runs the loop in one process of its own: not with "
+                         "--composed or two hosts")
     if topology == "two-hosts" and composed:
         raise BenchError("--composed runs every node in one process: not on two hosts")
     if topology == "two-hosts" and os.environ.get(FRESH_PROCESS) != "1":
@@ -303,7 +327,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         n += segment_samples(seg, cfg)
         bounds.append(n)
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
-                                 monitors=monitors, compression=compression)
+                                 monitors=monitors, compression=compression, loop=loop,
+                                 pace=pace)
     env = ros_env(out, domain_id)
     lf = link or LinkFaults()
     hosts = _two_hosts(out, lf, monitor_host) if topology == "two-hosts" else None
@@ -322,11 +347,12 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
                               down_at_sample=int(round(lf.down_at_s * cfg.sample_rate_hz)),
                               down_s=lf.down_s)
     try:
-        procs = start_nodes(run_params, env, out, composed=composed, record=record, hosts=hosts)
+        procs = start_nodes(run_params, env, out, composed=composed, record=record, hosts=hosts,
+                            names=RT_NODES if loop == "rt" else NODES)
         try:
             events = drive(cfg, schedule, bounds, procs, progress=progress, stop=stop,
                            stall_s=lf.timeout_s if hosts is not None else STALL_S,
-                           link=control)
+                           link=control, loop=loop)
         finally:
             codes = stop_nodes(procs)
             signal.signal(signal.SIGINT, prev)
@@ -351,7 +377,11 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
                "real_time_factor": reached / fs / wall, "reached_from": source,
                "planned": {"samples": n, "simulated_s": n / fs},
                "events": events, "exit_codes": codes, "composed": composed,
-               "recorded": record}
+               "recorded": record, "loop": loop,
+               "loop_delay_samples": 1 if loop == "rt" else cfg.block_size}
+    if loop == "rt":
+        summary["pace"] = pace
+        summary["loop_stats"] = events.get("loop_stats", {})
     if events.get("loop_wall_s"):
         summary["blocks_per_s"] = events["loop_samples"] / cfg.block_size / events["loop_wall_s"]
         summary["loop_real_time_factor"] = (events["loop_samples"] / fs / events["loop_wall_s"])

@@ -32,7 +32,8 @@ def _typed(name: str, value):
 
 
 class _Driver:
-    def __init__(self, cfg: vp.Config) -> None:
+    def __init__(self, cfg: vp.Config, ctrl_node: str = "vabh_controller",
+                 loop_node: str = "plant_simulator") -> None:
         self.fs = cfg.sample_rate_hz
         self.node = rclpy.create_node("vabh_bench")
         self.now = 0
@@ -42,9 +43,11 @@ class _Driver:
                                       STATE_QOS)
         # who is still heard: the plant by its /clock, the controller by its diagnostics
         self.heard = {"plant": time.monotonic(), "controller": time.monotonic()}
+        self.ctrl_node = ctrl_node
+        self.loop_figures: dict[str, str] = {}  # the last diagnostics of the loop's owner
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diagnostics, 10)
-        self.ctrl = AsyncParameterClient(self.node, "vabh_controller")
-        self.plant = AsyncParameterClient(self.node, "plant_simulator")
+        self.ctrl = AsyncParameterClient(self.node, ctrl_node)
+        self.plant = AsyncParameterClient(self.node, loop_node)
         self.ex = rclpy.executors.SingleThreadedExecutor()
         self.ex.add_node(self.node)
 
@@ -53,8 +56,11 @@ class _Driver:
         self.heard["plant"] = time.monotonic()
 
     def _diagnostics(self, m: DiagnosticArray) -> None:
-        if any(s.name == "vabh_controller" for s in m.status):
-            self.heard["controller"] = time.monotonic()
+        for s in m.status:
+            if s.name == self.ctrl_node:
+                self.heard["controller"] = time.monotonic()
+                if s.name == "vabh_rt":
+                    self.loop_figures = {kv.key: kv.value for kv in s.values}
 
     def spin_until(self, cond, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s
@@ -131,7 +137,8 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
 
 
 def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
-          stop: dict, stall_s: float = STALL_S, link: LinkControl | None = None) -> dict:
+          stop: dict, stall_s: float = STALL_S, link: LinkControl | None = None,
+          loop: str = "block") -> dict:
     """Run the schedule until its end or ``stop["flag"]``; return the events.
 
     ``stall_s`` without progress of simulated time stops the run (the hosts not
@@ -140,7 +147,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
     schedule.
     """
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    d = _Driver(cfg)
+    d = _Driver(cfg, *(("vabh_rt", "vabh_rt") if loop == "rt" else ()))
     events: dict = {"sets": []}
     ms = d.fs / 1000  # the bar counts whole simulated milliseconds (no float residue)
     bar = tqdm(total=int(bounds[-1] / ms), unit="sim ms", disable=not progress,
@@ -194,6 +201,9 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         if stop["flag"]:
             events["interrupted"] = True
         events["end_sample"] = d.now
+        if loop == "rt":  # the supervisor's last word on its loop (diagnostics at 1 Hz)
+            d.spin_until(lambda: d.loop_figures.get("samples") == str(d.now), 3.0)
+            events["loop_stats"] = dict(d.loop_figures)
         if first is not None:  # loop speed from the first to the last clock seen
             events["loop_wall_s"] = last_progress - first[0]
             events["loop_samples"] = d.now - first[1]

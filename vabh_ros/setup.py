@@ -7,17 +7,34 @@ launch file and params files in ``share/vabh_ros`` and the ament index marker.
 Development installs use the repository's ``pyproject.toml`` instead.
 """
 
+import tomllib
 from glob import glob
+from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 
 PACKAGE = "vabh_ros"
-NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_recorder")
+NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_recorder", "vabh_rt")
+
+
+def _extensions() -> list[Extension]:
+    """The hard loop's C extension, as the repository's pyproject.toml defines it."""
+    doc = tomllib.loads(Path("../pyproject.toml").read_text())
+    out = []
+    for e in doc["tool"]["setuptools"]["ext-modules"]:
+        out.append(Extension(e["name"], sources=[f"../{s}" for s in e["sources"]],
+                             include_dirs=[f"../{d}" for d in e.get("include-dirs", [])],
+                             define_macros=[tuple(m) for m in e.get("define-macros", [])],
+                             extra_compile_args=e.get("extra-compile-args", []),
+                             libraries=e.get("libraries", [])))
+    return out
+
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=[PACKAGE, "vabh_core", "vabh"],
+    ext_modules=_extensions(),
     package_dir={PACKAGE: ".", "vabh_core": "../vabh_core", "vabh": "../vabh"},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

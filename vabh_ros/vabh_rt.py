@@ -345,7 +345,7 @@ class VabhRt(LifecycleNode):
         s.config_id = cid
         s.enabled = bool(c["flat"]["enabled"])
         s.parameters = json.dumps({k: v for k, v in c["flat"].items()
-                                   if k in vp.CONTROLLER_SPECS or k in vp.SAFETY_SPECS})
+                                   if k in vp.CONTROLLER_SPECS})
         s.order = c["order"] if s.enabled else 0
         s.gain_margin_db, s.phase_margin_deg, s.delay_margin_s = (
             math.nan if v is None else float(v) for v in c["margins"])

@@ -376,6 +376,9 @@ int64_t vabh_rt_run(vabh_rt *rt)
             inc(&rt->st.ring_waits);
             pause_briefly();
         }
+        if (!realtime && h - atomic_load_explicit(&rt->tail, memory_order_acquire) >= rt->cap) {
+            break; /* stopped while waiting for room: this sample is not delivered, nor counted */
+        }
         if (h - atomic_load_explicit(&rt->tail, memory_order_acquire) < rt->cap) {
             long i = h & rt->mask;
             rt->r_sample[i] = n;

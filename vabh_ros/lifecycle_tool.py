@@ -1,0 +1,85 @@
+"""``vabh lifecycle get|set|list NODE [TRANSITION]``: a managed node's state and
+transitions through its standard services, shaped like ``ros2 lifecycle`` (which
+PyPI lacks): ``get`` prints the state, ``list`` the transitions available from
+it, ``set`` makes one (``configure``, ``activate``, ``deactivate``, ``cleanup``,
+``shutdown``) and prints the new state, or why it failed (exit 1).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+import rclpy.executors
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
+
+TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
+               "cleanup": Transition.TRANSITION_CLEANUP,
+               "activate": Transition.TRANSITION_ACTIVATE,
+               "deactivate": Transition.TRANSITION_DEACTIVATE}
+TIMEOUT_S = 10.0
+
+
+def _call(node, ex, srv_type, name: str, request):
+    client = node.create_client(srv_type, name)
+    if not client.wait_for_service(timeout_sec=TIMEOUT_S):
+        raise TimeoutError(f"no service {name} (is the node running, and a lifecycle node, in "
+                           "this network namespace and ROS domain?)")
+    fut = client.call_async(request)
+    ex.spin_until_future_complete(fut, timeout_sec=30.0)
+    if not fut.done():
+        raise TimeoutError(f"{name}: no answer in 30 s")
+    return fut.result()
+
+
+def main(action: str, node_name: str, transition: str | None) -> int:
+    target = "/" + node_name.lstrip("/")
+    rclpy.init()
+    node = rclpy.create_node("vabh_lifecycle")
+    ex = rclpy.executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        if action == "get":
+            st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+            print(f"{st.current_state.label} [{st.current_state.id}]")
+            return 0
+        if action == "list":
+            r = _call(node, ex, GetAvailableTransitions, f"{target}/get_available_transitions",
+                      GetAvailableTransitions.Request())
+            for t in r.available_transitions:
+                print(f"- {t.transition.label} [{t.transition.id}]: {t.start_state.label} -> "
+                      f"{t.goal_state.label}")
+            return 0
+        if transition is None:
+            print(f"vabh: error: set needs a TRANSITION ({', '.join(TRANSITIONS)}, shutdown)",
+                  file=sys.stderr)
+            return 2
+        req = ChangeState.Request()
+        if transition == "shutdown":
+            st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+            label = st.current_state.label
+            req.transition.label = "shutdown"
+            req.transition.id = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
+                                 "inactive": Transition.TRANSITION_INACTIVE_SHUTDOWN,
+                                 "active": Transition.TRANSITION_ACTIVE_SHUTDOWN}.get(label, 0)
+        elif transition in TRANSITIONS:
+            req.transition.id = TRANSITIONS[transition]
+        else:
+            print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
+                  "shutdown)", file=sys.stderr)
+            return 2
+        ok = _call(node, ex, ChangeState, f"{target}/change_state", req).success
+        st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+        if not ok:
+            print(f"refused: {transition} from {st.current_state.label} (the node's log says "
+                  "why)")
+            return 1
+        print(f"{transition}: now {st.current_state.label}")
+        return 0
+    except TimeoutError as exc:
+        print(f"vabh: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
