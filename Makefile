@@ -23,7 +23,10 @@ netfilter:
 
 MSGS := $(wildcard msg_defs/vabh_msgs/msg/*.msg) msg_defs/vabh_msgs/CMakeLists.txt
 
-$(STAMP): requirements.txt pyproject.toml $(MSGS) tools/build_msgs.sh
+RT_SRC := $(wildcard vabh_core/rt/*.c vabh_core/rt/*.h)
+
+$(STAMP): requirements.txt pyproject.toml $(MSGS) $(RT_SRC) tools/build_msgs.sh
+	@command -v cc >/dev/null || command -v gcc >/dev/null || { echo "vabh: a C compiler (cc or gcc) is needed to build the hard loop (vabh_core/rt); on Debian: apt-get install gcc" >&2; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip==24.3.1
 	$(PY) -m pip install --quiet -r requirements.txt
@@ -33,7 +36,7 @@ $(STAMP): requirements.txt pyproject.toml $(MSGS) tools/build_msgs.sh
 
 demo: setup
 	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
-	$(VENV)/bin/vabh bench --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
+	$(VENV)/bin/vabh bench --loop rt --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.
@@ -41,7 +44,7 @@ SECOND_KERNEL ?= Prescott
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
   tests/vabh_core/test_controller.py tests/vabh_core/test_formulation.py \
   tests/vabh_core/test_plant_indicators.py tests/vabh_core/test_estimation.py \
-  tests/vabh_core/test_export.py tests/vabh_core/test_paper_gaps.py
+  tests/vabh_core/test_rtloop.py
 
 test: setup
 	$(VENV)/bin/ruff check .

@@ -169,8 +169,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def _in_netns_or_reexec() -> int | None:
-    """Re-run this command inside a loopback-only network namespace unless already in one."""
+def _in_netns_or_reexec(argv: list[str]) -> int | None:
+    """Re-run this command (``argv``) inside a loopback-only network namespace unless
+    already in one."""
     from vabh_ros import bench
 
     if bench.in_loopback_netns():
@@ -180,7 +181,7 @@ def _in_netns_or_reexec() -> int | None:
     import subprocess
 
     env = dict(os.environ, **{bench.NETNS_FLAG: "1"})
-    cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *sys.argv[1:]])
+    cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *argv])
     child = subprocess.Popen(cmd, env=env)
     forward = lambda sig, _frame: child.send_signal(sig)  # noqa: E731 - stop it cleanly
     signal.signal(signal.SIGINT, forward)
@@ -200,7 +201,8 @@ def _bits(text: str | None) -> float | None:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    code = _in_netns_or_reexec()
+    _load(args.params)  # a bad params file is refused here, before any namespace
+    code = _in_netns_or_reexec(args.argv)
     if code is not None:
         return code
     from vabh_core.analysis import table
@@ -480,8 +482,9 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(_join_negative_values(sys.argv[1:] if argv is None
-                                                           else argv))
+    argv = _join_negative_values(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    args.argv = argv
     try:
         return args.func(args)
     except VabhError as exc:

@@ -137,7 +137,8 @@ def main(action: str, node_name: str, name: str | None, value: str | None) -> in
     client = AsyncParameterClient(node, target)
     try:
         found, seen = find_node(node, ex, target)
-        if not found:
+        # the graph can lag behind a busy node's services: ask them before giving up
+        if not found and not client.wait_for_services(timeout_sec=2.0):
             near = difflib.get_close_matches(target, seen, n=1)
             hint = f"; did you mean {near[0]}?" if near else ""
             print(f"vabh: error: no node {node_name} in ROS domain "

@@ -109,7 +109,9 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     """With the plant held at sample ``at``: set the segment's parameters, release the
     hold (at the segment's end, or the run's end for the last one), and check that an
     accepted set took effect at ``at``. False when the run cannot go on."""
-    n_states = len(d.states)
+    # the new configuration is the one with a higher id: a state published again (a fault,
+    # the watchdog during a long hold) is not it
+    last_id = max((st.config_id for st in d.states), default=-1)
     t_set = time.monotonic()
     res = d.set(d.ctrl, seg.set)
     t_answer = time.monotonic() - t_set
@@ -120,10 +122,12 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     if not all(ok for ok, _ in d.set(d.plant, release)):
         events["died"] = f"the plant refused to leave its hold at sample {at}"
         return False
-    if accepted and not d.spin_until(lambda: len(d.states) > n_states, 30.0):
+    def new() -> list:
+        return [st for st in d.states if st.config_id > last_id]
+    if accepted and not d.spin_until(lambda: bool(new()), 30.0):
         events["died"] = f"accepted set of {seg.name!r} never took effect"
         return False
-    start = d.states[-1].effective_from_sample if accepted else at
+    start = new()[0].effective_from_sample if accepted else at
     events["sets"].append({"segment": seg.name, "set": seg.set, "accepted": accepted,
                            "reasons": [r for _, r in res if r],
                            "effective_from_sample": start, "planned_sample": at,

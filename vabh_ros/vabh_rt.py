@@ -111,7 +111,7 @@ class VabhRt(LifecycleNode):
         if self.values["autostart"]:
             self.trigger_configure()
             if self.loop is None:
-                raise StartupError(f"vabh_rt: configure failed: {self.status}")
+                raise StartupError(f"vabh_rt: {self.status}")
             self.trigger_activate()
 
     # ------------------------------------------------------------------ configurations

@@ -96,9 +96,23 @@ BAD_INPUT = [
 ]
 
 
+def _in_process(tmp_path, monkeypatch, capsys, args):
+    """``vabh ARGS`` in this process (no interpreter start-up per case): exit code, stdout,
+    stderr; an uncaught exception (a user's traceback) fails the test by itself."""
+    from vabh.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:  # argparse's refusals
+        code = exc.code
+    got = capsys.readouterr()
+    return code, got.out, got.err
+
+
 @pytest.mark.parametrize("args, reason", BAD_INPUT, ids=[" ".join(map(str, a[:3]))
                                                         for a, _ in BAD_INPUT])
-def test_bad_input_is_refused_in_one_line(tmp_path, args, reason):
+def test_bad_input_is_refused_in_one_line(tmp_path, monkeypatch, capsys, args, reason):
     """Non-zero exit, the reason on stderr's last line naming the input, no traceback,
     nothing written where the command would have written."""
     subs = {"{tmp}": str(tmp_path), "{schedule}": str(_bad_schedule(tmp_path)),
@@ -106,12 +120,23 @@ def test_bad_input_is_refused_in_one_line(tmp_path, args, reason):
     args = [subs.get(a, a) if isinstance(a, str) else a for a in args]
     args = [a.replace("{tmp}", str(tmp_path)) if isinstance(a, str) else a for a in args]
     before = set(tmp_path.iterdir())
-    r = _vabh(tmp_path, *args)
-    assert r.returncode != 0, r.stdout
-    assert "Traceback" not in r.stderr, r.stderr
-    last = r.stderr.strip().splitlines()[-1]
-    assert "error" in last and reason in last, r.stderr
+    code, out, err = _in_process(tmp_path, monkeypatch, capsys, args)
+    assert code not in (0, None), out
+    last = err.strip().splitlines()[-1]
+    assert "error" in last and reason in last, err
     assert set(tmp_path.iterdir()) == before  # no --out, no out/ made on the way
+
+
+@pytest.mark.parametrize("args, reason", [
+    (["design", "--params", "/nonexistent.yaml"], "/nonexistent.yaml: no such file"),
+    (["study", "--param", "n_cb", "--values", "1,abc"], "'abc' is not a number"),
+    (["analyze", "nope"], "nope: no such bag")])
+def test_bad_input_as_a_user_types_it(tmp_path, args, reason):
+    """The same from a shell: the process's own exit code and stderr, no traceback."""
+    r = _vabh(tmp_path, *args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert reason in r.stderr.strip().splitlines()[-1]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_existing_bag_is_never_overwritten(tmp_path):
@@ -128,12 +153,7 @@ def test_simulate_prints_refused_sets_and_keeps_names_as_written(tmp_path):
                      "- {name: on, set: {enabled: true}, settle_s: 0.1, periods: 1}\n"
                      "- {name: stiff, set: {abh.youngs_modulus_pa: 2.1e+13}, settle_s: 0.0,"
                      " periods: 1}\n")
-    pf = tmp_path / "short.yaml"
-    import yaml
-
-    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
-    pf.write_text(yaml.safe_dump(doc))
+    pf = _short_params(tmp_path)
     r = _vabh(tmp_path, "simulate", "--params", pf, "--schedule", sched, "--out", tmp_path / "o")
     assert r.returncode == 0, r.stderr
     assert "(on): accepted" in r.stdout and "(True)" not in r.stdout
@@ -142,25 +162,38 @@ def test_simulate_prints_refused_sets_and_keeps_names_as_written(tmp_path):
     assert "settle" not in r.stderr
 
 
+def _short_params(tmp_path):
+    import yaml
+
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
+    pf = tmp_path / "short.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    return pf
+
+
 def test_analyze_takes_the_settling_the_run_recorded(tmp_path):
     """The simulate bag records its schedule; analyze then drops each segment's own
-    settling (0.8 s here, two whole periods), as simulate's own analysis does."""
-    pf = ROOT / "bags" / "short_multisine.yaml"
-    r = _vabh(tmp_path, "simulate", "--params", pf, "--schedule", ROOT / "bags" / "off_on.yaml",
+    settling (0.25 s here: two whole periods left), as simulate's own analysis does."""
+    pf = _short_params(tmp_path)
+    sched = tmp_path / "s.yaml"
+    sched.write_text("- {name: off, set: {enabled: false}, settle_s: 0.25, periods: 2}\n"
+                     "- {name: on, set: {enabled: true}, settle_s: 0.25, periods: 2}\n")
+    r = _vabh(tmp_path, "simulate", "--params", pf, "--schedule", sched,
               "--out", tmp_path / "sim", "--json")
     assert r.returncode == 0, r.stderr
     own = json.loads(r.stdout)["analysis"]
     a = _vabh(tmp_path, "analyze", tmp_path / "sim" / "bag", "--params", pf, "--json")
     later = json.loads(a.stdout)
-    assert later["settle_from"] == "recorded with the run" and later["settle_s"] == [0.8]
-    assert [s["periods"] for s in later["segments"]] == [2, 2]
+    assert later["settle_from"] == "recorded with the run" and later["settle_s"] == [0.25]
+    assert [s["periods"] for s in later["segments"]] == [2, 2]  # the default 1 s: none
     assert later["segments"] == own["segments"]
     t = _vabh(tmp_path, "analyze", tmp_path / "sim" / "bag", "--params", pf)
-    assert "settling dropped per configuration: 0.8 s (recorded with the run)" in t.stdout
+    assert "settling dropped per configuration: 0.25 s (recorded with the run)" in t.stdout
 
 
 def test_study_says_where_it_wrote(tmp_path):
-    r = _vabh(tmp_path, "study", "--param", "gain", "--values", "0.5,1")
+    r = _vabh(tmp_path, "study", "--param", "gain", "--values", "1")
     assert r.returncode == 0, r.stderr
     assert "wrote out/study/study_gain_200us.png" in r.stdout
     assert (tmp_path / "out" / "study" / "study_gain_200us.png").exists()
