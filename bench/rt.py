@@ -1,0 +1,115 @@
+"""The hard loop's speed and timing, measured in one run, ratios against baselines.
+
+1. The C loop alone (plant twin, free pace, nominal VABH): samples per second and
+   the multiple of real time at the sample rate.
+2. ``vabh bench --loop rt`` (vabh_rt and the recorder in separate processes, free
+   pace) against ``vabh bench`` (the block loop) on the same one-segment run: the
+   loop's real-time factor of each, and their ratio.
+3. The realtime pace for ``--realtime-s`` seconds: the share of samples more than
+   one period late, the lateness figures (cyclictest's: min, mean, p99, max,
+   overflow), compute time per sample, ring drops.
+
+These machines are shared VMs, not real-time systems: the figures are what they
+give. Run inside a loopback-only namespace (part 2 speaks DDS):
+
+    tools/in_netns.sh .venv/bin/python bench/rt.py [--realtime-s 60] [--bench-s 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from vabh_core import params, rtloop
+from vabh_core.controller import synthesize
+from vabh_core.loop import discretize_plant
+from vabh_core.structures import experimental_plant
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def c_loop_alone(cfg: params.Config, n: int) -> dict:
+    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    q = synthesize(cfg)
+    first = rtloop.controller_tuple(0, q, enabled=True, safety=rtloop.safety_of(
+        cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
+    loop = rtloop.HardLoop(cfg, first, plant_d=plant_d, ring_capacity=n, end_sample=n)
+    loop.start()
+    while not loop.finished:
+        time.sleep(0.01)
+    loop.stop()
+    return loop.stats()
+
+
+def realtime(cfg: params.Config, seconds: float) -> dict:
+    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    q = synthesize(cfg)
+    first = rtloop.controller_tuple(0, q, enabled=True, safety=rtloop.safety_of(
+        cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
+    n = int(seconds * cfg.sample_rate_hz)
+    loop = rtloop.HardLoop(cfg, first, plant_d=plant_d, pace="realtime", end_sample=n)
+    warnings = loop.start()
+    drained = 0
+    while not loop.finished:
+        drained += len(loop.drain().sample)  # a consumer, as the supervisor is
+        time.sleep(0.01)
+    loop.stop()
+    drained += len(loop.drain().sample)
+    return {**loop.stats(), "drained": drained, "warnings": warnings}
+
+
+def benches(seconds: float, out: Path) -> dict:
+    from vabh_ros import bench
+
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
+    pf = out / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    sched = out / "s.yaml"
+    sched.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True},
+                                      "settle_s": 0.0, "periods": int(seconds / 0.1)}]))
+    res = {}
+    for loop in ("block", "rt"):
+        s = bench.run(pf, schedule_file=sched, out=out / loop, progress=False, analyze=False,
+                      loop=loop)
+        res[loop] = s
+    return res
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=2_000_000, help="part 1: samples")
+    ap.add_argument("--bench-s", type=float, default=2.0, help="part 2: simulated seconds")
+    ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
+    args = ap.parse_args()
+    cfg = params.load(ROOT / "params" / "nominal.yaml")
+    fs = cfg.sample_rate_hz
+    a = c_loop_alone(cfg, args.samples)
+    print(f"1. C loop alone, free pace: {a['samples'] / a['wall_s']:.3g} samples/s = "
+          f"{a['real_time_factor']:.1f}x real time at {fs:g} Hz; compute per sample median "
+          f"{a['compute_median_ns']:.0f} ns, max {a['compute_max_ns'] / 1e3:.1f} us "
+          "(timed one sample in 64)")
+    with tempfile.TemporaryDirectory() as d:
+        b = benches(args.bench_s, Path(d))
+    rtf = {k: v.get("loop_real_time_factor") or v["real_time_factor"] for k, v in b.items()}
+    for k, v in b.items():
+        print(f"2. vabh bench --loop {k}: {v['status']}, {v['simulated_s']:.2f} s simulated, "
+              f"loop at {rtf[k]:.2f}x real time ({v['wall_s']:.1f} s wall with start-up)")
+    print(f"   ratio rt / block: {rtf['rt'] / rtf['block']:.1f}")
+    r = realtime(cfg, args.realtime_s)
+    late = r.get("late_share", 0.0)
+    print(f"3. realtime pace, {args.realtime_s:g} s: {r['samples']} samples, "
+          f"{100 * late:.3f} % more than one period late ({r['late']}); lateness min "
+          f"{r['late_min_us']:.2f} / mean {r['late_mean_us']:.2f} / p99 {r['late_p99_us']} / "
+          f"max {r['late_max_us']:.0f} us, overflow (>= 1 ms) {r['late_overflow']}; compute "
+          f"median {r['compute_median_ns']:.0f} ns; ring drops {r['ring_drops']}; "
+          f"drained {r['drained']}; warnings {r['warnings'] or 'none'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
