@@ -84,6 +84,13 @@ def design_figures(d: Design, out: Path, *, delay_sweep: list[dict] | None = Non
     return paths
 
 
+def delay_title(sweep: list[dict]) -> str:
+    """What the delay figure shows: shaded unstable delays, or that there are none."""
+    if any(not s["stable"] for s in sweep):
+        return "unstable delays shaded grey"
+    return f"stable at every delay shown (up to {max(s['delay_s'] for s in sweep) * 1e6:.0f} µs)"
+
+
 def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
     """Attenuation of each plant resonance against the loop delay; unstable delays shaded."""
     t_us = np.array([s["delay_s"] for s in sweep]) * 1e6
@@ -101,7 +108,6 @@ def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
                    label=f"largest stable {d.max_stable_delay_s * 1e6:.0f} µs")
     ax.set_xlabel("loop delay (µs)")
     ax.set_ylabel("predicted attenuation (dB)")
-    ax.set_title("unstable delays shaded grey" if unstable else
-                 f"stable at every delay shown (up to {t_us.max():.0f} µs)", fontsize=9)
+    ax.set_title(delay_title(sweep), fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)

@@ -131,3 +131,12 @@ def test_runtime_length_change_keeps_the_fraction(cfg):
     c2 = c.with_controller(**{"abh.length_m": 2.0})
     assert c2.controller.abh.x0_m == pytest.approx(0.02)
     assert replace(c2.controller.abh, truncation_fraction=0.0).x0_m == 0.01
+
+
+def test_delay_figure_says_what_it_shows():
+    from vabh_core.figures import delay_title
+
+    stable = [{"delay_s": t, "stable": True} for t in (1e-5, 5e-4, 1e-3)]
+    assert delay_title(stable) == "stable at every delay shown (up to 1000 µs)"
+    assert delay_title([*stable, {"delay_s": 2e-3, "stable": False}]) == \
+        "unstable delays shaded grey"
