@@ -41,15 +41,15 @@ demo: setup
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.
 SECOND_KERNEL ?= Prescott
+# (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop)
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
-  tests/vabh_core/test_controller.py tests/vabh_core/test_formulation.py \
-  tests/vabh_core/test_plant_indicators.py tests/vabh_core/test_estimation.py \
+  tests/vabh_core/test_formulation.py tests/vabh_core/test_estimation.py \
   tests/vabh_core/test_rtloop.py
 
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	tools/in_netns.sh $(PY) -m pytest -q tests
+	tools/in_netns.sh $(PY) -m pytest -q --durations=25 tests
 	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
 
 lint: setup

@@ -3,12 +3,13 @@ specs, block messages, executor loop and clean shutdown on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -381,6 +382,34 @@ def _spin_bg(ex, stopper: Stopper) -> None:
             ex.spin_once(timeout_sec=0.05)
         except Exception:  # shutdown raced with the wait: nothing left to serve
             return
+
+
+def refused(node: Node, exc: Exception, flat: dict, changes: dict) -> Any:
+    """A refused parameter change: logged, and its reason for the caller; an unstable
+    loop names the settings it was computed with."""
+    from rcl_interfaces.msg import SetParametersResult
+
+    from vabh_core.errors import UnstableLoopError
+
+    reason = str(exc)
+    if isinstance(exc, UnstableLoopError):
+        reason = f"{exc} {vp.settings_text(flat, changes)}"
+    node.get_logger().warn(f"parameter change refused: {reason}")
+    return SetParametersResult(successful=False, reason=reason)
+
+
+@contextlib.contextmanager
+def cli_node(name: str) -> Iterator[tuple[Node, Any]]:
+    """A command-line tool's own node and executor, shut down on the way out."""
+    rclpy.init()
+    node = rclpy.create_node(name)
+    ex = rclpy.executors.SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        yield node, ex
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
 
 
 def command_line_overrides(node_name: str, argv: Sequence[str] | None = None

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-import rclpy.executors
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
+
+from .common import cli_node
 
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "cleanup": Transition.TRANSITION_CLEANUP,
@@ -34,52 +34,49 @@ def _call(node, ex, srv_type, name: str, request):
 
 
 def main(action: str, node_name: str, transition: str | None) -> int:
-    target = "/" + node_name.lstrip("/")
-    rclpy.init()
-    node = rclpy.create_node("vabh_lifecycle")
-    ex = rclpy.executors.SingleThreadedExecutor()
-    ex.add_node(node)
     try:
-        if action == "get":
-            st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-            print(f"{st.current_state.label} [{st.current_state.id}]")
-            return 0
-        if action == "list":
-            r = _call(node, ex, GetAvailableTransitions, f"{target}/get_available_transitions",
-                      GetAvailableTransitions.Request())
-            for t in r.available_transitions:
-                print(f"- {t.transition.label} [{t.transition.id}]: {t.start_state.label} -> "
-                      f"{t.goal_state.label}")
-            return 0
-        if transition is None:
-            print(f"vabh: error: set needs a TRANSITION ({', '.join(TRANSITIONS)}, shutdown)",
-                  file=sys.stderr)
-            return 2
-        req = ChangeState.Request()
-        if transition == "shutdown":
-            st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-            label = st.current_state.label
-            req.transition.label = "shutdown"
-            req.transition.id = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
-                                 "inactive": Transition.TRANSITION_INACTIVE_SHUTDOWN,
-                                 "active": Transition.TRANSITION_ACTIVE_SHUTDOWN}.get(label, 0)
-        elif transition in TRANSITIONS:
-            req.transition.id = TRANSITIONS[transition]
-        else:
-            print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
-                  "shutdown)", file=sys.stderr)
-            return 2
-        ok = _call(node, ex, ChangeState, f"{target}/change_state", req).success
-        st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-        if not ok:
-            print(f"refused: {transition} from {st.current_state.label} (the node's log says "
-                  "why)")
-            return 1
-        print(f"{transition}: now {st.current_state.label}")
-        return 0
+        with cli_node("vabh_lifecycle") as (node, ex):
+            return _run(node, ex, action, "/" + node_name.lstrip("/"), transition)
     except TimeoutError as exc:
         print(f"vabh: error: {exc}", file=sys.stderr)
         return 2
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+
+def _run(node, ex, action: str, target: str, transition: str | None) -> int:
+    if action == "get":
+        st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+        print(f"{st.current_state.label} [{st.current_state.id}]")
+        return 0
+    if action == "list":
+        r = _call(node, ex, GetAvailableTransitions, f"{target}/get_available_transitions",
+                  GetAvailableTransitions.Request())
+        for t in r.available_transitions:
+            print(f"- {t.transition.label} [{t.transition.id}]: {t.start_state.label} -> "
+                  f"{t.goal_state.label}")
+        return 0
+    if transition is None:
+        print(f"vabh: error: set needs a TRANSITION ({', '.join(TRANSITIONS)}, shutdown)",
+              file=sys.stderr)
+        return 2
+    req = ChangeState.Request()
+    if transition == "shutdown":
+        st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+        label = st.current_state.label
+        req.transition.label = "shutdown"
+        req.transition.id = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
+                             "inactive": Transition.TRANSITION_INACTIVE_SHUTDOWN,
+                             "active": Transition.TRANSITION_ACTIVE_SHUTDOWN}.get(label, 0)
+    elif transition in TRANSITIONS:
+        req.transition.id = TRANSITIONS[transition]
+    else:
+        print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
+              "shutdown)", file=sys.stderr)
+        return 2
+    ok = _call(node, ex, ChangeState, f"{target}/change_state", req).success
+    st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
+    if not ok:
+        print(f"refused: {transition} from {st.current_state.label} (the node's log says "
+              "why)")
+        return 1
+    print(f"{transition}: now {st.current_state.label}")
+    return 0

@@ -16,14 +16,14 @@ import sys
 import time
 from typing import Any
 
-import rclpy
-import rclpy.executors
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from vabh_core import params as vp
+
+from .common import cli_node
 
 TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTEGER: "integer",
               ParameterType.PARAMETER_DOUBLE: "double", ParameterType.PARAMETER_STRING: "string",
@@ -34,7 +34,7 @@ TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTE
               ParameterType.PARAMETER_STRING_ARRAY: "string array"}
 
 
-def _wait(ex: rclpy.executors.Executor, fut: Any, timeout_s: float = 10.0) -> Any:
+def _wait(ex: Any, fut: Any, timeout_s: float = 10.0) -> Any:
     ex.spin_until_future_complete(fut, timeout_sec=timeout_s)
     if not fut.done():
         raise TimeoutError("no answer from the parameter service")
@@ -129,75 +129,74 @@ def check_value(name: str, v: Any, desc: ParameterDescriptor, *, vabh_node: bool
 
 
 def main(action: str, node_name: str, name: str | None, value: str | None) -> int:
-    rclpy.init()
-    node = rclpy.create_node("vabh_param")
-    ex = rclpy.executors.SingleThreadedExecutor()
-    ex.add_node(node)
-    target = node_name.lstrip("/")
-    client = AsyncParameterClient(node, target)
     try:
-        found, seen = find_node(node, ex, target)
-        # the graph can lag behind a busy node's services: ask them before giving up
-        if not found and not client.wait_for_services(timeout_sec=2.0):
-            near = difflib.get_close_matches(target, seen, n=1)
-            hint = f"; did you mean {near[0]}?" if near else ""
-            print(f"vabh: error: no node {node_name} in ROS domain "
-                  f"{_domain()} of this network namespace{hint} "
-                  f"(nodes seen: {', '.join(seen) or 'none'})", file=sys.stderr)
-            return 2
-        if not client.wait_for_services(timeout_sec=10.0):
-            print(f"vabh: error: node {node_name} has no parameter services",
-                  file=sys.stderr)
-            return 2
-        names = sorted(_wait(ex, client.list_parameters()).result.names)
-        if action == "list":
-            print("\n".join(names))
-            return 0
-        if not name:
-            print("vabh: error: a parameter NAME is needed", file=sys.stderr)
-            return 2
-        if name not in names:
-            near = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
-            near = [n for n in near if difflib.SequenceMatcher(None, name, n).ratio()
-                    >= difflib.SequenceMatcher(None, name, near[0]).ratio() - 0.1]
-            hint = (f"; did you mean {' or '.join(near)}?" if near else
-                    f" ({len(names)} parameters: vabh param list {node_name})")
-            print(f"vabh: error: {node_name} has no parameter {name!r}{hint}", file=sys.stderr)
-            return 1
-        if action == "get":
-            values = _wait(ex, client.get_parameters([name])).values
-            print(parameter_value_to_python(values[0]))
-            return 0
-        desc = _wait(ex, client.describe_parameters([name])).descriptors[0]
-        if action == "describe":
-            print(describe(desc))
-            return 0
-        if value is None:
-            print("vabh: error: set needs a VALUE", file=sys.stderr)
-            return 2
-        v = yaml.safe_load(value)
-        if isinstance(v, str):
-            with contextlib.suppress(ValueError):  # "nan", "inf": YAML leaves them strings
-                v = float(v)
-        v, note = convert(v, desc.type)
-        if note:
-            print(f"note: {note}")
-        why = check_value(name, v, desc, vabh_node=target in vp.NODE_SPECS)
-        if why is not None:
-            print(f"refused: {why}")
-            return 1
-        res = _wait(ex, client.set_parameters([Parameter(name, value=v)])).results[0]
-        if not res.successful:
-            print(f"refused: {res.reason}")
-            return 1
-        print("set")
-        return 0
+        with cli_node("vabh_param") as (node, ex):
+            return _run(node, ex, action, node_name, name, value)
     except TimeoutError as exc:
         print(f"vabh: error: {exc}", file=sys.stderr)
         return 2
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+
+
+def _run(node: Any, ex: Any, action: str, node_name: str, name: str | None,
+         value: str | None) -> int:
+    target = node_name.lstrip("/")
+    client = AsyncParameterClient(node, target)
+    found, seen = find_node(node, ex, target)
+    # the graph can lag behind a busy node's services: ask them before giving up
+    if not found and not client.wait_for_services(timeout_sec=2.0):
+        near = difflib.get_close_matches(target, seen, n=1)
+        hint = f"; did you mean {near[0]}?" if near else ""
+        print(f"vabh: error: no node {node_name} in ROS domain "
+              f"{_domain()} of this network namespace{hint} "
+              f"(nodes seen: {', '.join(seen) or 'none'})", file=sys.stderr)
+        return 2
+    if not client.wait_for_services(timeout_sec=10.0):
+        print(f"vabh: error: node {node_name} has no parameter services",
+              file=sys.stderr)
+        return 2
+    names = sorted(_wait(ex, client.list_parameters()).result.names)
+    if action == "list":
+        print("\n".join(names))
+        return 0
+    if not name:
+        print("vabh: error: a parameter NAME is needed", file=sys.stderr)
+        return 2
+    if name not in names:
+        near = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+        near = [n for n in near if difflib.SequenceMatcher(None, name, n).ratio()
+                >= difflib.SequenceMatcher(None, name, near[0]).ratio() - 0.1]
+        hint = (f"; did you mean {' or '.join(near)}?" if near else
+                f" ({len(names)} parameters: vabh param list {node_name})")
+        print(f"vabh: error: {node_name} has no parameter {name!r}{hint}", file=sys.stderr)
+        return 1
+    if action == "get":
+        values = _wait(ex, client.get_parameters([name])).values
+        print(parameter_value_to_python(values[0]))
+        return 0
+    desc = _wait(ex, client.describe_parameters([name])).descriptors[0]
+    if action == "describe":
+        print(describe(desc))
+        return 0
+    if value is None:
+        print("vabh: error: set needs a VALUE", file=sys.stderr)
+        return 2
+    v = yaml.safe_load(value)
+    if isinstance(v, str):
+        with contextlib.suppress(ValueError):  # "nan", "inf": YAML leaves them strings
+            v = float(v)
+    v, note = convert(v, desc.type)
+    if note:
+        print(f"note: {note}")
+    why = check_value(name, v, desc, vabh_node=target in vp.NODE_SPECS)
+    if why is not None:
+        print(f"refused: {why}")
+        return 1
+    res = _wait(ex, client.set_parameters([Parameter(name, value=v)])).results[0]
+    if not res.successful:
+        print(f"refused: {res.reason}")
+        return 1
+    print("set")
+    return 0
 
 
 def _domain() -> str:

@@ -19,11 +19,12 @@ NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_reco
 
 def _extensions() -> list[Extension]:
     """The hard loop's C extension, as the repository's pyproject.toml defines it."""
-    doc = tomllib.loads(Path("../pyproject.toml").read_text())
+    root = Path(__file__).resolve().parent.parent  # absolute: "../" breaks the object paths
+    doc = tomllib.loads((root / "pyproject.toml").read_text())
     out = []
     for e in doc["tool"]["setuptools"]["ext-modules"]:
-        out.append(Extension(e["name"], sources=[f"../{s}" for s in e["sources"]],
-                             include_dirs=[f"../{d}" for d in e.get("include-dirs", [])],
+        out.append(Extension(e["name"], sources=[str(root / s) for s in e["sources"]],
+                             include_dirs=[str(root / d) for d in e.get("include-dirs", [])],
                              define_macros=[tuple(m) for m in e.get("define-macros", [])],
                              extra_compile_args=e.get("extra-compile-args", []),
                              libraries=e.get("libraries", [])))

@@ -38,7 +38,7 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
 from vabh_core.controller import DiscreteVabh, synthesize
-from vabh_core.errors import UnstableLoopError, VabhError
+from vabh_core.errors import VabhError
 from vabh_core.guard import Guard
 from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
 from vabh_core.structures import experimental_plant
@@ -54,6 +54,7 @@ from .common import (
     check_overrides,
     declare,
     io_overrides,
+    refused,
     run_node,
     set_time,
 )
@@ -147,13 +148,8 @@ class VabhController(Node):
                     raise vp.ParamsError(f"unknown parameter {name!r}")
                 flat[name] = spec.check(name, value)
             new = self._make(base.config_id + 1, flat)
-        except UnstableLoopError as exc:
-            reason = f"{exc} {vp.settings_text(flat, changes)}"
-            self.get_logger().warn(f"parameter change refused: {reason}")
-            return SetParametersResult(successful=False, reason=reason)
         except VabhError as exc:
-            self.get_logger().warn(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+            return refused(self, exc, flat, changes)
         with self._lock:
             self._pending = new
         self._apply_safety(safety)

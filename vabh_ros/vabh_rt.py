@@ -41,6 +41,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import ControllerState
@@ -49,7 +50,7 @@ from vabh_core import params as vp
 from vabh_core import rtloop
 from vabh_core.bags import SIGNAL_TOPICS
 from vabh_core.controller import synthesize
-from vabh_core.errors import UnstableLoopError, VabhError
+from vabh_core.errors import VabhError
 from vabh_core.loop import check_stable, discretize_plant, margins
 from vabh_core.structures import experimental_plant
 
@@ -64,6 +65,8 @@ from .common import (
     command_line_overrides,
     declare,
     init,
+    io_overrides,
+    refused,
     set_time,
     spin,
 )
@@ -90,8 +93,13 @@ class VabhRt(LifecycleNode):
         self.fs = self.cfg.sample_rate_hz
         self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
         self.qos = QosWatch(self)
-        self.pubs = {t: BlockPublisher(self, t, self.qos) for t in SIGNAL_TOPICS}
-        self.clock = self.qos.publisher(self, Clock, "/clock", CLOCK_QOS)
+        # the message path on a node (and thread) of its own: a synthesis on a parameter
+        # change never holds the publishing back (a burst would overrun depth-10 readers)
+        self.io = Node(f"{self.NAME}_io", start_parameter_services=False,
+                       parameter_overrides=io_overrides(self))
+        self.pubs = {t: BlockPublisher(self.io, t, self.qos) for t in SIGNAL_TOPICS}
+        self.clock = self.qos.publisher(self.io, Clock, "/clock", CLOCK_QOS)
+        self.io.create_timer(DRAIN_S, self._tick, clock=STEADY)
         self.state_pub = self.qos.publisher(self, ControllerState, "controller_state",
                                             STATE_QOS)
         self.loop: rtloop.HardLoop | None = None
@@ -104,7 +112,6 @@ class VabhRt(LifecycleNode):
         self._pending: list[rtloop.Drained] = []
         self._pending_n = 0
         self._ended = False
-        self._drain: Any = None
         self._wait: Any = None
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
@@ -169,8 +176,6 @@ class VabhRt(LifecycleNode):
             self.loop.pause(False)
         elif self._wait is None:
             self._wait = self.create_timer(0.01, self._start_when_heard, clock=STEADY)
-        if self._drain is None:
-            self._drain = self.create_timer(DRAIN_S, self._tick, clock=STEADY)
         return TransitionCallbackReturn.SUCCESS
 
     def _start_when_heard(self) -> None:
@@ -199,37 +204,32 @@ class VabhRt(LifecycleNode):
 
     def close(self) -> None:
         """Stop the loop, publish what it made, free it."""
-        if self.loop is None:
-            return
-        self.loop.stop()
-        self._tick(final=True)
-        self.loop = None
-        self.started = False
-        for t in (self._drain, self._wait):
-            if t is not None:
-                self.destroy_timer(t)
-        self._drain = self._wait = None
+        with self._lock:
+            if self.loop is None:
+                return
+            self.loop.stop()
+            self._drain_once(self.loop, final=True)
+            self.loop = None
+            self.started = False
+        if self._wait is not None:
+            self.destroy_timer(self._wait)
+            self._wait = None
         self.status = "unconfigured"
 
     # ------------------------------------------------------------------ the message path
-    def _tick(self, final: bool = False) -> None:
-        loop = self.loop
-        if loop is None:
-            return
+    def _tick(self) -> None:
+        with self._lock:
+            if self.loop is not None and self.started:
+                self._drain_once(self.loop, final=False)
+
+    def _drain_once(self, loop: rtloop.HardLoop, *, final: bool) -> None:
+        done = final or loop.finished  # read first: what is drained after it is everything
         d = loop.drain()
         if len(d.sample):
             self._pending.append(d)
             self._pending_n += len(d.sample)
         for kind, cid, n in loop.events():
             self._event(kind, cid, n)
-        done = final or loop.finished
-        if done:
-            d = loop.drain()
-            if len(d.sample):
-                self._pending.append(d)
-                self._pending_n += len(d.sample)
-            for kind, cid, n in loop.events():
-                self._event(kind, cid, n)
         self._publish(flush=done)
         if done and not self._ended and loop.finished:
             self._ended = True
@@ -317,13 +317,8 @@ class VabhRt(LifecycleNode):
                 c = self._make(flat)
                 cid = self.next_id
                 loop.publish(self._tuple(cid, c))
-            except UnstableLoopError as exc:
-                reason = f"{exc} {vp.settings_text(flat, changes)}"
-                self.get_logger().warn(f"parameter change refused: {reason}")
-                return SetParametersResult(successful=False, reason=reason)
             except VabhError as exc:
-                self.get_logger().warn(f"parameter change refused: {exc}")
-                return SetParametersResult(successful=False, reason=str(exc))
+                return refused(self, exc, flat, changes)
             self.configs[cid] = c
             self.next_id += 1
         elif any(k in vp.SAFETY_SPECS for k in changes):
@@ -354,7 +349,8 @@ class VabhRt(LifecycleNode):
         self.state_pub.publish(s)
 
     def loop_figures(self) -> dict:
-        return self.loop.stats() if self.loop is not None else {}
+        loop = self.loop  # read once: cleanup may set it to None meanwhile
+        return loop.stats() if loop is not None else {}
 
     def publish_diagnostics(self) -> None:
         st = DiagnosticStatus(name=self.NAME, hardware_id="vabh")
@@ -404,9 +400,10 @@ def main() -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        spin([node], stopper)
+        spin([node.io], stopper, background=[node])  # messages here, parameters beside
     finally:
         node.close()
+        node.io.destroy_node()
         node.destroy_node()
         import rclpy
 

@@ -42,16 +42,9 @@ def test_param_list_get_set(small_params, tmp_path):
         r = run_cli("param", "set", "vabh_controller", "n_cb", "10")
         assert r.returncode == 0, r.stdout + r.stderr
         assert run_cli("param", "get", "vabh_controller", "n_cb").stdout.strip() == "10"
-
-
-def test_param_messages_say_it_as_the_params_file_does(small_params, tmp_path):
-    """Range and type in the loader's words, a near miss named, an unknown node at once
-    with the nodes seen, an unstable refusal with the settings it was computed for."""
-    with started([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
-                  "--params-file", str(small_params)], tmp_path / "ctrl.log"):
-        deadline = time.monotonic() + 60
-        while run_cli("param", "list", "vabh_controller").returncode != 0:
-            assert time.monotonic() < deadline
+        # said as the params file says it: range and type in the loader's words, a near
+        # miss named, an unknown node at once with the nodes seen, an unstable refusal
+        # with the settings it was computed for
         r = run_cli("param", "set", "vabh_controller", "abh.length_m", "-1")
         assert r.returncode == 1
         assert "refused: abh.length_m: -1.0 is below the minimum 0.001 m" in r.stdout
@@ -65,6 +58,7 @@ def test_param_messages_say_it_as_the_params_file_does(small_params, tmp_path):
         print(f"unknown node reported in {time.monotonic() - t:.1f} s")
         assert r.returncode == 2 and "no node vabh_controler" in r.stderr
         assert "did you mean vabh_controller?" in r.stderr and "Traceback" not in r.stderr
+        assert run_cli("param", "set", "vabh_controller", "n_cb", "20").returncode == 0
         r = run_cli("param", "set", "vabh_controller", "abh.youngs_modulus_pa", "2.1e+13")
         assert r.returncode == 1 and "closed loop unstable" in r.stdout
         assert "asked: abh.youngs_modulus_pa=2.1e+13; with abh.length_m=1" in r.stdout

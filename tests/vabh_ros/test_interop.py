@@ -186,44 +186,6 @@ def test_every_message_decodes_with_foxglove_reader(monitored_run):
 
 
 # ----------------------------------------------------------------------------- by hand, colcon
-def _recorded(bag: Path, n: int) -> bool:
-    try:
-        run = bags.read_run(bag)
-    except bags.BagError:
-        return False
-    return all(len(run.signals[t].data) >= n for t in ("acceleration", "control_force"))
-
-
-def test_four_nodes_started_by_hand(small_params, tmp_path):
-    """The console scripts one by one with the same params files, no bench: the loop
-    runs and the recorder's bag is vabh_core's discrete loop."""
-    run_file = tmp_path / "run.yaml"
-    doc = yaml.safe_load((ROOT / "params" / "by_hand.yaml").read_text())
-    doc["bag_recorder"]["ros__parameters"]["bag_path"] = str(tmp_path / "bag")
-    doc["plant_simulator"]["ros__parameters"]["duration_s"] = 0.3
-    run_file.write_text(yaml.safe_dump(doc))
-    files = [a for f in (small_params, run_file) for a in ("--params-file", str(f))]
-    names = ("bag_recorder", "vabh_controller", "plant_simulator", "excitation_generator")
-    with started([str(BIN / names[0]), "--ros-args", *files], tmp_path / "r.log"), \
-         started([str(BIN / names[1]), "--ros-args", *files], tmp_path / "c.log"), \
-         started([str(BIN / names[2]), "--ros-args", *files], tmp_path / "p.log"), \
-         started([str(BIN / names[3]), "--ros-args", *files], tmp_path / "e.log"):
-        # until the open bag (flushed every 0.5 s, read up to its last whole message)
-        # holds the 0.3 s of acceleration and the answers to them
-        end = time.monotonic() + 90
-        while time.monotonic() < end and not _recorded(tmp_path / "bag", 30000):
-            time.sleep(0.3)
-    cfg = params.load(small_params)
-    run = bags.read_run(tmp_path / "bag")
-    acc = run.signals["acceleration"]
-    assert acc.first_sample == 0 and not acc.gaps and len(acc.data) == 30000
-    a_ref, f_ref = offline(cfg, run)
-    assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
-    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
-    for log in tmp_path.glob("?.log"):
-        assert "incompatible QoS" not in log.read_text(), log.name
-
-
 def _colcon_env(ws: Path) -> dict:
     out = subprocess.run(["sh", "-c", ". install/local_setup.sh && env -0"], cwd=ws,
                          capture_output=True, check=True).stdout
@@ -272,9 +234,10 @@ def _readme_block(heading: str) -> str:
 
 def test_readme_by_hand_recipe_as_written(tmp_path):
     """The README's recipe, line for line, in a folder of its own (params and .venv
-    linked in): the recorder's -p bag_path wins over by_hand.yaml's, the plant's
-    -p duration_s too (the one line the test adds, for time), the plant exits by
-    itself, the bag closes and `vabh analyze` reads it."""
+    linked in): the four console scripts with the same params files, no bench; the
+    recorder's -p bag_path wins over by_hand.yaml's, the plant's -p duration_s too (the
+    one line the test adds, for time), the plant exits by itself, the bag closes, is
+    vabh_core's discrete loop, and `vabh analyze` reads it."""
     for name in ("params", ".venv"):
         (tmp_path / name).symlink_to(ROOT / name)
     script = _readme_block("### The four nodes by hand")
@@ -285,5 +248,11 @@ def test_readme_by_hand_recipe_as_written(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert not (tmp_path / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
     run = bags.read_run(tmp_path / "out" / "hand1" / "bag")
-    assert len(run.signals["acceleration"].data) == 30000  # 0.3 s: the -p won
+    acc = run.signals["acceleration"]
+    assert acc.first_sample == 0 and not acc.gaps and len(acc.data) == 30000  # the -p won
+    cfg = params.load(ROOT / "params" / "nominal.yaml")
+    a_ref, f_ref = offline(cfg, run)  # the recorder's bag is vabh_core's discrete loop
+    assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
     assert (tmp_path / "out" / "hand1" / "analysis" / "report.md").exists()
+    assert "incompatible QoS" not in r.stdout + r.stderr

@@ -156,10 +156,9 @@ def test_supervisor_killed_stops_the_loop_and_the_bench_says_what_ran(small_para
     while rtpid is None and time.monotonic() < end:
         r = subprocess.run(["pgrep", "-f", f"vabh_ros.vabh_rt .*{tmp_path}"],
                            capture_output=True, text=True)
-        log = tmp_path / "run" / "ros_logs" / "bag_recorder.log"
-        if r.stdout.strip() and (tmp_path / "run" / "bag").exists() and log.exists():
-            time.sleep(3.0)  # the loop has run a while
-            rtpid = int(r.stdout.split()[0])
+        files = list((tmp_path / "run" / "bag").glob("*.mcap"))
+        if r.stdout.strip() and files and files[0].stat().st_size > 500_000:
+            rtpid = int(r.stdout.split()[0])  # the loop has run a while, recorded
         time.sleep(0.2)
     assert rtpid is not None
     subprocess.run(["kill", "-9", str(rtpid)], check=True)

@@ -65,49 +65,49 @@ static double now_s(void)
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-static int fill_slot(slot *s, const vabh_rt_coeffs *c)
+/* Sections and guard of a configuration into a slot (b1..a2 are n-long arrays). */
+static void set_slot(slot *s, int n, double d, const double *b1, const double *b2,
+                     const double *a1, const double *a2, const slot *meta)
 {
     int k;
+    s->q.n_sections = n;
+    s->q.d = d;
+    for (k = 0; k < n; ++k) {
+        s->q.b1[k] = b1[k];
+        s->q.b2[k] = b2[k];
+        s->q.a1[k] = a1[k];
+        s->q.a2[k] = a2[k];
+    }
+    s->config_id = meta->config_id;
+    s->apply_from = meta->apply_from;
+    s->enabled = meta->enabled;
+    s->force_limit_n = meta->force_limit_n;
+    s->acceleration_limit_m_s2 = meta->acceleration_limit_m_s2;
+    s->divergence_rms_m_s2 = meta->divergence_rms_m_s2;
+    s->window_len = meta->window_len;
+}
+
+static int fill_slot(slot *s, const vabh_rt_coeffs *c)
+{
+    slot meta;
     if (c->n_sections < 0 || c->n_sections > VABH_MAX_SECTIONS || c->window_len < 1
             || c->window_len > VABH_WINDOW_CAPACITY) {
         return -1;
     }
-    s->q.n_sections = c->n_sections;
-    s->q.d = c->d;
-    for (k = 0; k < c->n_sections; ++k) {
-        s->q.b1[k] = c->b1[k];
-        s->q.b2[k] = c->b2[k];
-        s->q.a1[k] = c->a1[k];
-        s->q.a2[k] = c->a2[k];
-    }
-    s->config_id = c->config_id;
-    s->apply_from = c->apply_from;
-    s->enabled = c->enabled;
-    s->force_limit_n = c->force_limit_n;
-    s->acceleration_limit_m_s2 = c->acceleration_limit_m_s2;
-    s->divergence_rms_m_s2 = c->divergence_rms_m_s2;
-    s->window_len = c->window_len;
+    meta.config_id = c->config_id;
+    meta.apply_from = c->apply_from;
+    meta.enabled = c->enabled;
+    meta.force_limit_n = c->force_limit_n;
+    meta.acceleration_limit_m_s2 = c->acceleration_limit_m_s2;
+    meta.divergence_rms_m_s2 = c->divergence_rms_m_s2;
+    meta.window_len = c->window_len;
+    set_slot(s, c->n_sections, c->d, c->b1, c->b2, c->a1, c->a2, &meta);
     return 0;
 }
 
 static void copy_slot(slot *dst, const slot *src)
 {
-    int k, n = src->q.n_sections;
-    dst->q.n_sections = n;
-    dst->q.d = src->q.d;
-    for (k = 0; k < n; ++k) {
-        dst->q.b1[k] = src->q.b1[k];
-        dst->q.b2[k] = src->q.b2[k];
-        dst->q.a1[k] = src->q.a1[k];
-        dst->q.a2[k] = src->q.a2[k];
-    }
-    dst->config_id = src->config_id;
-    dst->apply_from = src->apply_from;
-    dst->enabled = src->enabled;
-    dst->force_limit_n = src->force_limit_n;
-    dst->acceleration_limit_m_s2 = src->acceleration_limit_m_s2;
-    dst->divergence_rms_m_s2 = src->divergence_rms_m_s2;
-    dst->window_len = src->window_len;
+    set_slot(dst, src->q.n_sections, src->q.d, src->q.b1, src->q.b2, src->q.a1, src->q.a2, src);
 }
 
 static void push_event(vabh_rt *rt, int kind, uint32_t id, int64_t n)
