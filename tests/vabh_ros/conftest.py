@@ -106,6 +106,16 @@ def offline(cfg, run: bags.Run):
     return simulate(plant_d, sched, exc, block_size=cfg.block_size)
 
 
+def configurations(run: bags.Run) -> list[tuple[int, int, dict]]:
+    """(config_id, first sample, parameters) of each configuration once: a node may
+    publish a configuration's state again (a status change, e.g. the watchdog during a
+    long hold on a loaded machine)."""
+    seen: dict[int, tuple[int, int, dict]] = {}
+    for s in run.states:
+        seen.setdefault(s.config_id, (s.config_id, s.effective_from_sample, s.parameters))
+    return list(seen.values())
+
+
 def rel_err(x, ref):
     """Largest difference relative to the reference's RMS.
 

@@ -7,7 +7,7 @@ import numpy as np
 
 from vabh_core import bags
 
-from .conftest import ROOT, run_cli, started
+from .conftest import ROOT, configurations, run_cli, started
 
 
 def test_param_list_get_set(small_params, tmp_path):
@@ -89,6 +89,4 @@ def test_simulate_bag_equals_bench_bag(separate_run, small_params, schedule_file
         assert np.array_equal(sim.signals[topic].data, ros.signals[topic].data)
     n = len(sim.signals["excitation"].data)
     assert np.array_equal(sim.signals["excitation"].data, ros.signals["excitation"].data[:n])
-    assert [s.parameters for s in sim.states] == [s.parameters for s in ros.states]
-    assert [s.effective_from_sample for s in sim.states] == \
-           [s.effective_from_sample for s in ros.states]
+    assert configurations(sim) == configurations(ros)

@@ -5,7 +5,7 @@ import numpy as np
 from vabh_core import bags, params, simulate
 from vabh_core.schedule import load_schedule, segment_samples
 
-from .conftest import SCHEDULE, offline, rel_err
+from .conftest import SCHEDULE, configurations, offline, rel_err
 
 
 def _check_exact(run, cfg):
@@ -15,8 +15,8 @@ def _check_exact(run, cfg):
     on = f_ref != 0
     assert on.any() and rel_err(force, f_ref) < 1e-9
     # controller off really is off
-    off = run.states[0]
-    assert not off.enabled and np.all(force[: run.states[1].effective_from_sample] == 0)
+    confs = configurations(run)
+    assert not confs[0][2]["enabled"] and np.all(force[: confs[1][1]] == 0)
 
 
 def test_bag_equals_offline_simulation(separate_run, small_params):
@@ -24,11 +24,12 @@ def test_bag_equals_offline_simulation(separate_run, small_params):
     cfg = params.load(small_params)
     run = bags.read_run(separate_run["bag"])
     _check_exact(run, cfg)
-    starts = [s.effective_from_sample for s in run.states]
+    confs = configurations(run)
+    starts = [c[1] for c in confs]
     assert starts[0] == 0 and all(s % cfg.block_size == 0 for s in starts)
-    assert [s.enabled for s in run.states] == [False, True, True, True]
-    assert run.states[2].parameters["abh.length_m"] == 2.0
-    assert run.states[3].parameters["n_cb"] == 30
+    assert [c[2]["enabled"] for c in confs] == [False, True, True, True]
+    assert confs[2][2]["abh.length_m"] == 2.0
+    assert confs[3][2]["n_cb"] == 30
 
 
 def test_rejected_set_returns_reason_and_changes_nothing(separate_run, small_params):
@@ -73,7 +74,7 @@ def test_bench_equals_simulate_of_the_planned_schedule(separate_run, composed_ru
     for r in (separate_run, composed_run):
         assert [e["effective_from_sample"] for e in r["events"]["sets"]] == list(planned[1:-1])
         run = bags.read_run(r["bag"])
-        assert [s.effective_from_sample for s in run.states] == accepted
+        assert [c[1] for c in configurations(run)] == accepted
         assert len(run.signals["acceleration"].data) == planned[-1]
         for topic in ("acceleration", "control_force"):
             assert np.array_equal(run.signals[topic].data, sim.signals[topic].data), topic
