@@ -8,6 +8,7 @@
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed] [--loop block|rt]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR] [--loop block|rt]``
 ``vabh analyze BAG [--out DIR] [--json]``
+``vabh identify BAG [--band LO:HI] [--max-order N] [--modes N] [--out DIR] [--json]``
 ``vabh param list|get|set|describe NODE [NAME [VALUE]]``
 ``vabh lifecycle get|list|set NODE [TRANSITION]``
 ``vabh replay BAG [--topics ...] [--rate R] [--lockstep TOPIC]``
@@ -280,6 +281,56 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from vabh_core.identify_bag import identify_bag
+
+    cfg = _load(args.params)
+    text = Path(args.params or DEFAULT_PARAMS).read_text() \
+        if Path(args.params or DEFAULT_PARAMS).exists() else None
+    out = Path(args.out)
+    r = identify_bag(Path(args.bag), cfg, params_text=text, out=out, band_hz=args.band,
+                     max_order=args.max_order, n_modes=args.modes, method=args.method,
+                     hold=args.hold, force_topic=args.force_topic,
+                     acc_topic=args.acceleration_topic, sample_rate_hz=args.sample_rate,
+                     settle_s=args.settle_s)
+    for w in r["warnings"]:
+        print(f"vabh: warning: {w}", file=sys.stderr)
+    if args.json:
+        slim = {k: v for k, v in r.items() if k not in ("fit_error_per_line", "f_hz",
+                                                         "stabilization")}
+        print(json.dumps({**slim, "out": str(out)}))
+        return 0
+    print(f"identify: {r['method']} FRF, {r['lines']} lines in {r['band_hz'][0]:g}-"
+          f"{r['band_hz'][1]:g} Hz ({r['periods_or_averages']} periods/averages), hold "
+          f"{r['hold']}")
+    for n in r["notes"]:
+        print(f"  {n}")
+    for b in r["bands"]:
+        print(f"  band {b['own_hz'][0]:.4g}-{b['own_hz'][1]:.4g} Hz: {b['why']}")
+    print("  mode   f (Hz)        xi (%)        A (1/kg)         stable orders")
+    for i, m in enumerate(r["modes"]):
+        print(f"  {i + 1:>4}  {m['frequency_hz']:9.3f} ±{m['frequency_std_hz']:<7.2g} "
+              f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
+              f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
+              f"{m['stable_orders']:>4}")
+    print(f"  fit error per line: median {r['fit_error_median']:.2g}, max "
+          f"{r['fit_error_max']:.2g}")
+    print(f"wrote {out / 'plant.yaml'} (vabh design --params {out / 'plant.yaml'}), "
+          "identify.json, identify.md, stabilization.png, frf_fit.png")
+    return 0
+
+
+def _band(text: str) -> tuple[float, float]:
+    """``LO:HI`` in Hz, 0 <= LO < HI."""
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not LO:HI (Hz)") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
+        raise argparse.ArgumentTypeError(f"{text!r}: need 0 <= LO < HI")
+    return lo, hi
+
+
 def cmd_param(args: argparse.Namespace) -> int:
     from vabh_ros.param_tool import main as param_main
 
@@ -430,6 +481,42 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--window", default="hann", help="H1: scipy window name")
     an.add_argument("--json", action="store_true", help=JSON_HELP)
     an.set_defaults(func=cmd_analyze)
+    idf = sub.add_parser("identify", help="the rig's modal plant from a recorded run: FRF, "
+                         "LSCF poles, LSFD constants, a params file")
+    idf.add_argument("bag", help="rosbag2 folder (or .mcap file) of an identification run")
+    idf.add_argument("--params", help="params of the run (its multisine, sample rate); "
+                     "plant.yaml is this file with the identified plant (default: "
+                     "params/nominal.yaml)")
+    idf.add_argument("--out", default="out/identify",
+                     help="folder for plant.yaml, identify.json, identify.md and figures "
+                     "(default out/identify)")
+    idf.add_argument("--band", type=_band, help="LO:HI (Hz) of the lines fitted (default: the "
+                     "excitation's f_min_hz:f_max_hz)")
+    idf.add_argument("--max-order", type=_num(4, 200, integer=True), default=60,
+                     dest="max_order", help="highest LSCF order of each band's "
+                     "stabilization diagram (default 60)")
+    idf.add_argument("--modes", type=_num(1, 500, integer=True),
+                     help="keep this many modes, those of the highest peaks (default: every "
+                     "stable one)")
+    idf.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto",
+                     help="multisine: lines over whole periods; h1: Welch H1 with coherence; "
+                     "auto (default): multisine for a multisine excitation")
+    idf.add_argument("--hold", choices=("auto", "zoh", "none"), default="auto",
+                     help="zoh: the force is held over each sample (the plant twin, a DAC); "
+                     "none: sampled from a continuous force; auto: zoh for SignalBlock bags")
+    idf.add_argument("--force-topic", dest="force_topic",
+                     help="topic of the force on the structure (default: force if recorded, "
+                     "else excitation + control_force)")
+    idf.add_argument("--acceleration-topic", dest="acceleration_topic",
+                     default="acceleration", help="topic of the acceleration (default "
+                     "acceleration)")
+    idf.add_argument("--sample-rate", type=_num(0.0, above=True), dest="sample_rate",
+                     help="Hz, for std_msgs/Float64MultiArray topics (a DAQ's)")
+    idf.add_argument("--settle-s", type=_num(0.0), dest="settle_s",
+                     help="settling dropped (s; default: what the run recorded, else one "
+                     "period)")
+    idf.add_argument("--json", action="store_true", help=JSON_HELP)
+    idf.set_defaults(func=cmd_identify)
     pa = sub.add_parser("param", help="list/get/set/describe node parameters (standard "
                         "services)")
     pa.add_argument("action", choices=("list", "get", "set", "describe"),

@@ -1,9 +1,9 @@
 """rosbag2 bags of a run, written and read with ``rosbags`` (no rclpy needed).
 
-Topics: ``excitation``, ``acceleration``, ``control_force`` (vabh_msgs/SignalBlock)
-and ``controller_state`` (vabh_msgs/ControllerState). MCAP storage by default,
-readable by ``ros2 bag``, Foxglove and PlotJuggler. The message definitions
-are embedded here (and checked against ``msg_defs/`` by the tests) so that
+Topics: ``excitation``, ``acceleration``, ``control_force`` (vabh_msgs/SignalBlock),
+``force`` when the plant measures it, and ``controller_state``
+(vabh_msgs/ControllerState). MCAP storage by default, readable by ``ros2 bag``,
+Foxglove and PlotJuggler. The message definitions are embedded here (and checked against ``msg_defs/`` by the tests) so that
 the core reads and writes bags on machines without the built interfaces.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +30,7 @@ SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
 CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
+FORCE_TOPIC = "force"  # the force on the structure as measured (plant measure_force)
 SCHEDULE_KEY = "vabh.schedule"  # custom_data of the metadata: the run's planned segments
 DELAY_KEY = "vabh.loop_delay_samples"  # ... and its loop delay
 CLOCK, CLOCK_TOPIC = "rosgraph_msgs/msg/Clock", "/clock"
@@ -74,6 +76,24 @@ def _stamp(ts: Typestore, t_s: float) -> Any:
     return Time(sec=int(sec), nanosec=int(round((t_s - sec) * 1e9)) % 1_000_000_000)
 
 
+def signal_block_cdr(first_sample: int, sample_rate: float, data: Array) -> bytes:
+    """A SignalBlock (stamp at ``first_sample / sample_rate``, empty frame_id) as
+    little-endian CDR, byte for byte what ``rosbags``' ``serialize_cdr`` gives (tested):
+    packed here because a bag of a run holds 15 000 of them a second, 10x faster."""
+    t = first_sample / sample_rate
+    sec = math.floor(t)
+    nsec = int(round((t - sec) * 1e9)) % 1_000_000_000
+    d = np.ascontiguousarray(data, "<f8")
+    return b"".join((_CDR_HEAD.pack(b"\0\1\0\0", int(sec), nsec, 1), b"\0\0\0\0",
+                     _CDR_BLOCK.pack(int(first_sample), float(sample_rate), len(d)),
+                     b"\0\0\0\0" if len(d) else b"", d.tobytes()))
+
+
+# encapsulation (CDR_LE), stamp, frame_id's length; then first_sample, sample_rate, len(data)
+_CDR_HEAD = struct.Struct("<4siII")
+_CDR_BLOCK = struct.Struct("<QdI")
+
+
 class BagWriter:
     """Write SignalBlock and ControllerState messages (or raw CDR) to a new bag."""
 
@@ -98,14 +118,9 @@ class BagWriter:
         self._w.write(self.connection(topic, msgtype), t_ns, data)
 
     def write_block(self, topic: str, first_sample: int, sample_rate: float, data: Array) -> None:
-        T = self.ts.types
         t = first_sample / sample_rate
-        msg = T[SIGNAL_BLOCK](header=T["std_msgs/msg/Header"](stamp=_stamp(self.ts, t),
-                                                                 frame_id=""),
-                              first_sample=int(first_sample), sample_rate=float(sample_rate),
-                              data=np.asarray(data, np.float64))
         self.write_raw(topic, SIGNAL_BLOCK, int(round(t * 1e9)),
-                       self.ts.serialize_cdr(msg, SIGNAL_BLOCK))
+                       signal_block_cdr(first_sample, sample_rate, data))
 
     def write_state(self, state: ControllerState, sample_rate: float) -> None:
         T = self.ts.types
@@ -212,6 +227,76 @@ def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
     return Signal(first, data, rate, len(blocks), gaps, dups, starts)
 
 
+def _from_blocks(b: Any) -> Signal:
+    """A signal from a topic's blocks read at once (:mod:`~vabh_core.mcap_fast`): taken as
+    it is when the blocks follow each other, else rebuilt block by block."""
+    order = np.argsort(b.first, kind="stable")
+    first, count = b.first[order], b.count[order]
+    if len(first) and np.array_equal(first[1:], first[:-1] + count[:-1]):
+        pieces = np.split(b.data, np.cumsum(b.count)[:-1])
+        data = b.data if np.array_equal(order, np.arange(len(order))) else \
+            np.concatenate([pieces[i] for i in order])
+        return Signal(int(first[0]), data, b.sample_rate, len(first), block_starts=first)
+    pieces = np.split(b.data, np.cumsum(b.count)[:-1]) if len(b.count) else []
+    return _rebuild([(int(f), d) for f, d in zip(b.first, pieces, strict=True)], b.sample_rate)
+
+
+def _metadata(path: Path) -> dict:
+    """``metadata.yaml``'s bag information ({} when there is none or it does not parse)."""
+    import yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: 20x faster
+    try:
+        info = yaml.load((path / "metadata.yaml").read_text(), Loader=loader)
+        return dict(info["rosbag2_bagfile_information"])
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return {}
+
+
+def _mcap_files(path: Path, info: dict) -> list[Path]:
+    """The MCAP files of a bag in the order its metadata lists them."""
+    if path.is_file():
+        return [path]
+    try:
+        files = [path / f for f in info["relative_file_paths"]]
+    except (KeyError, TypeError):
+        return []
+    if info.get("storage_identifier") == "mcap" and all(f.suffix == ".mcap" for f in files):
+        return files
+    return []
+
+
+def _messages_fast(path: Path, topics: tuple[str, ...] | None
+                   ) -> tuple[dict[str, str], dict[str, Signal],
+                                        list[tuple[str, str, bytes]], dict[str, str]]:
+    """A whole MCAP bag's SignalBlock topics at once (raises NotIndexedError otherwise)."""
+    from .mcap_fast import NotIndexedError, read
+
+    info = _metadata(path) if path.is_dir() else {}
+    files = _mcap_files(path, info)
+    if not files:
+        raise NotIndexedError(f"{path}: not an MCAP bag")
+    conns: dict[str, str] = {}
+    per_topic: dict[str, list[Any]] = {}
+    msgs: list[tuple[str, str, bytes]] = []
+    for f in files:
+        c, b, m = read(f, block_type=SIGNAL_BLOCK, other_types=(CONTROLLER_STATE,),
+                       topics=topics)
+        conns.update(c)
+        msgs += m
+        for t, blk in b.items():
+            per_topic.setdefault(t, []).append(blk)
+    signals = {}
+    for t, bs in per_topic.items():
+        if len(bs) > 1:
+            from .mcap_fast import Blocks
+            bs = [Blocks(np.concatenate([x.first for x in bs]),
+                         np.concatenate([x.count for x in bs]), bs[0].sample_rate,
+                         np.concatenate([x.data for x in bs]))]
+        signals[t] = _from_blocks(bs[0])
+    return conns, signals, msgs, dict(info.get("custom_data") or {})
+
+
 def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]],
                                            dict[str, str]]:
     reader = Reader(path)
@@ -227,13 +312,7 @@ def _messages_rosbags(path: Path) -> tuple[dict[str, str], list[tuple[str, str, 
 
 def _custom_data(path: Path) -> dict[str, str]:
     """``metadata.yaml``'s custom_data (vabh records its schedule and loop delay there)."""
-    import yaml
-
-    try:
-        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        return dict(info.get("custom_data") or {})
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
-        return {}
+    return dict(_metadata(path).get("custom_data") or {})
 
 
 def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, bytes]], bool]:
@@ -256,8 +335,11 @@ def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, byt
     return conns, msgs, cut
 
 
-def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> Run:
+def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS,
+             only: tuple[str, ...] | None = None) -> Run:
     """Read a run's bag: signals rebuilt from ``first_sample``, controller states.
+
+    ``only``: read just these signal topics (default: every SignalBlock topic).
 
     Gaps are filled with NaN and reported; duplicated blocks are dropped and
     counted. A bag that rosbags cannot open or read to its end (a recorder
@@ -270,16 +352,44 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     custom: dict[str, str] = {}
+    signals: dict[str, Signal] = {}
+    from .mcap_fast import NotIndexedError
+
     try:
-        conns, msgs, custom = _messages_rosbags(path)
-    except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
-        conns, msgs, cut = _messages_scan(path)
-        if not msgs and require:
-            raise BagError(f"{path}: cut short before its first whole message "
-                           f"({'cut' if cut else 'no index or metadata'}): nothing to read"
-                           ) from None
-        warnings.append(f"bag cut short or not closed: read {len(msgs)} whole messages "
-                        + ("up to the cut" if cut else "(no index or metadata)"))
+        conns, signals, msgs, custom = _messages_fast(path, only)
+    except (NotIndexedError, OSError, ValueError, struct.error, IndexError):
+        try:
+            conns, msgs, custom = _messages_rosbags(path)
+        except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
+            conns, msgs, cut = _scan_or_fail(path, require)
+            warnings.append(f"bag cut short or not closed: read {len(msgs)} whole messages "
+                            + ("up to the cut" if cut else "(no index or metadata)"))
+    _check_topics(path, conns, require)
+    blocks: dict[str, list[tuple[int, Array]]] = {}
+    rates: dict[str, float] = {}
+    states: list[ControllerState] = []
+    for topic, msgtype, raw in msgs:
+        if msgtype == SIGNAL_BLOCK and (only is None or topic in only):
+            msg: Any = ts.deserialize_cdr(raw, msgtype)
+            blocks.setdefault(topic, []).append((int(msg.first_sample), np.asarray(msg.data)))
+            rates[topic] = float(msg.sample_rate)
+        elif msgtype == CONTROLLER_STATE:
+            states.append(_state(ts.deserialize_cdr(raw, msgtype)))
+    signals.update({t: _rebuild(b, rates[t]) for t, b in blocks.items()})
+    return _finish_run(signals, states, warnings, custom)
+
+
+def _scan_or_fail(path: Path, require: tuple[str, ...]
+                  ) -> tuple[dict[str, str], list[tuple[str, str, bytes]], bool]:
+    """The sequential reader's messages; refuses a bag with no whole message."""
+    conns, msgs, cut = _messages_scan(path)
+    if not msgs and require:
+        raise BagError(f"{path}: cut short before its first whole message "
+                       f"({'cut' if cut else 'no index or metadata'}): nothing to read")
+    return conns, msgs, cut
+
+
+def _check_topics(path: Path, conns: dict[str, str], require: tuple[str, ...]) -> None:
     missing = [t for t in require if t not in conns]
     if missing:
         raise BagError(f"{path}: missing topic(s) {', '.join(missing)} "
@@ -287,17 +397,10 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS) -> R
     for t in require:
         if conns[t] != SIGNAL_BLOCK:
             raise BagError(f"{path}: topic {t} has type {conns[t]}, expected {SIGNAL_BLOCK}")
-    blocks: dict[str, list[tuple[int, Array]]] = {}
-    rates: dict[str, float] = {}
-    states: list[ControllerState] = []
-    for topic, msgtype, raw in msgs:
-        if msgtype == SIGNAL_BLOCK:
-            msg: Any = ts.deserialize_cdr(raw, msgtype)
-            blocks.setdefault(topic, []).append((int(msg.first_sample), np.asarray(msg.data)))
-            rates[topic] = float(msg.sample_rate)
-        elif msgtype == CONTROLLER_STATE:
-            states.append(_state(ts.deserialize_cdr(raw, msgtype)))
-    signals = {t: _rebuild(b, rates[t]) for t, b in blocks.items()}
+
+
+def _finish_run(signals: dict[str, Signal], states: list[ControllerState], warnings: list[str],
+                custom: dict[str, str]) -> Run:
     states.sort(key=lambda s: s.effective_from_sample)
     for t, sgl in signals.items():
         if sgl.gaps or sgl.duplicates:

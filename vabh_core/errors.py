@@ -22,3 +22,7 @@ class UnstableLoopError(VabhError):
 
 class DesignError(VabhError):
     """A controller cannot be synthesized from the given parameters."""
+
+
+class IdentificationError(VabhError):
+    """A recorded run cannot support a modal model (topics, periods, gaps, coherence, fit)."""

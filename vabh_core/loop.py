@@ -52,13 +52,17 @@ class DiscretePlant:
 
     def freqresp(self, f_hz: Array) -> Array:
         """Discrete accelerance on the unit circle (closed-form 2x2 inverses)."""
+        return self.D + np.sum(self.mode_responses(f_hz), axis=1)
+
+    def mode_responses(self, f_hz: Array) -> Array:
+        """Each mode's term of the accelerance, ``D`` left out (lines x modes)."""
         z = np.exp(2j * np.pi * np.asarray(f_hz, float)[:, None] / self.sample_rate_hz)
         a, b = self.A[:, 0, 0], self.A[:, 0, 1]
         c, d = self.A[:, 1, 0], self.A[:, 1, 1]
         det = (z - a) * (z - d) - b * c
         x0 = ((z - d) * self.B[:, 0] + b * self.B[:, 1]) / det
         x1 = (c * self.B[:, 0] + (z - a) * self.B[:, 1]) / det
-        return self.D + np.sum(self.C[:, 0] * x0 + self.C[:, 1] * x1, axis=1)
+        return self.C[:, 0] * x0 + self.C[:, 1] * x1
 
 
 def discretize_plant(plant: PlantModal, sample_rate_hz: float) -> DiscretePlant:
@@ -318,7 +322,8 @@ Schedule = list[tuple[int, "DiscreteVabh | None"]]
 
 
 def simulate(plant: DiscretePlant, controller: DiscreteVabh | None | Schedule,
-             excitation: Array, *, block_size: int) -> tuple[Array, Array]:
+             excitation: Array, *, block_size: int,
+             sensor_noise: Array | None = None) -> tuple[Array, Array]:
     """Lockstep loop, block by block: the control force of block k is computed from
     the acceleration of block k and applied in block k + 1 (delay = one block).
 
@@ -328,6 +333,8 @@ def simulate(plant: DiscretePlant, controller: DiscreteVabh | None | Schedule,
     starts from zero state at its first sample (as the controller node does).
     ``excitation`` and the returned control force are forces on the structure
     (N); the plant is driven by their sum, and the control force is ``-Q a``.
+    ``sensor_noise`` (m/s², one per sample) is added to the acceleration as measured:
+    the controller and the returned acceleration see it, as on the plant node.
 
     Returns
     -------
@@ -351,6 +358,8 @@ def simulate(plant: DiscretePlant, controller: DiscreteVabh | None | Schedule,
         sl = slice(start, min(n, start + block_size))
         m = sl.stop - sl.start
         acc[sl] = P.step(excitation[sl] + pending[:m])
+        if sensor_noise is not None:
+            acc[sl] += sensor_noise[sl]
         pending = np.zeros(block_size)
         if Q is not None:
             force[sl] = -Q.step(acc[sl])

@@ -136,6 +136,17 @@ SHARED_SPECS: dict[str, Spec] = {
     "plant.modal_damping_rest": Spec(0.02, "damping ratio of the plant modes no identified "
                                      "mode matches", "", 0.0, 1.0),
     "plant.f_max_hz": Spec(20000.0, "highest plant mode kept in the simulator", "Hz", 10.0, 1e6),
+    # The plant as a modal model instead (what `vabh identify` writes): a = sum_k A_k s^2 /
+    # (s^2 + 2 xi_k w_k s + w_k^2) f, the accelerance at the shaker.
+    "plant.model": Spec("fe", "fe: the FE model of the beam, head and shaker above | modal: "
+                        "the modal model of plant.modal_* (an identified rig)"),
+    "plant.modal_frequencies_hz": Spec([], "modal plant: natural frequencies, ascending, "
+                                       "below Nyquist", "Hz", 0.0, 1e7),
+    "plant.modal_damping_ratios": Spec([], "modal plant: damping ratio of each mode (> 0)", "",
+                                       0.0, 1.0),
+    "plant.modal_constants_per_kg": Spec([], "modal plant: modal constant A_k = phi_k^2 of "
+                                         "each mode at the shaker (mass-normalized; > 0)",
+                                         "1/kg", 0.0, 1e9),
     "plant.force_gain_n_per_v": Spec(160.0, "shaker force per command volt", "N/V", 0.0, 1e6),
     "loop.sample_rate_hz": Spec(100000.0, "sample rate of plant, controller and bags", "Hz",
                                 100.0, 1e7),
@@ -208,6 +219,11 @@ PLANT_SPECS: dict[str, Spec] = {
     "sensor_noise_m_s2": Spec(0.0, "RMS of white noise added to the measured acceleration",
                               "m/s^2", 0.0, 1e6),
     "noise_seed": Spec(1, "seed of the sensor noise", "", 0, 2**31 - 1),
+    "measure_force": Spec(False, "publish the force on the structure as the impedance head "
+                          "measures it (excitation + control force + force_noise_n), on "
+                          "topic force"),
+    "force_noise_n": Spec(0.0, "RMS of white noise added to the measured force (needs "
+                          "measure_force)", "N", 0.0, 1e6),
     "extra_delay_blocks": Spec(0, "extra blocks of delay of the control force inside the plant "
                                "(a plant that differs from the model)", "", 0, 10**4),
 }
@@ -318,6 +334,10 @@ class PlantParams:
     modal_damping_rest: float
     f_max_hz: float
     force_gain_n_per_v: float
+    model: str = "fe"
+    modal_frequencies_hz: tuple[float, ...] = ()
+    modal_damping_ratios: tuple[float, ...] = ()
+    modal_constants_per_kg: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -462,12 +482,13 @@ def _config(sections: dict[str, dict[str, Any]]) -> Config:
     s, e = sections[SHARED], sections["excitation_generator"]
     c = {k: v for k, v in sections["vabh_controller"].items() if k in CONTROLLER_SPECS}
     ident = {k: tuple(s[k]) for k in ("plant.identified_frequencies_hz",
-                                      "plant.identified_damping")}
+                                      "plant.identified_damping", *MODAL_KEYS)}
     plant = _group(PlantParams, {**s, **ident}, "plant")
     if len(plant.identified_frequencies_hz) != len(plant.identified_damping):
         raise ParamsError(
             f"plant.identified_damping: {len(plant.identified_damping)} ratios for "
             f"{len(plant.identified_frequencies_hz)} plant.identified_frequencies_hz")
+    _check_modal(plant, s["loop.sample_rate_hz"])
     ctrl = _controller_from_flat(c)
     _check_controller(ctrl)
     beam = _group(BeamParams, s, "beam")
@@ -481,6 +502,38 @@ def _config(sections: dict[str, dict[str, Any]]) -> Config:
         beam=beam, layer=_group(LayerParams, s, "layer"), damping_f_max_hz=s["damping.f_max_hz"],
         plant=plant, sample_rate_hz=s["loop.sample_rate_hz"], block_size=s["loop.block_size"],
         controller=ctrl, excitation=ex, raw=sections)
+
+
+MODAL_KEYS = ("plant.modal_frequencies_hz", "plant.modal_damping_ratios",
+              "plant.modal_constants_per_kg")
+
+
+def _check_modal(p: PlantParams, sample_rate_hz: float) -> None:
+    """A modal plant's lists: one entry per mode, ascending below Nyquist, xi and A_k > 0."""
+    if p.model not in ("fe", "modal"):
+        raise ParamsError(f"plant.model: {p.model!r} is not one of fe, modal")
+    f, xi, a = p.modal_frequencies_hz, p.modal_damping_ratios, p.modal_constants_per_kg
+    if p.model == "modal" and not f:
+        raise ParamsError("plant.modal_frequencies_hz: plant.model is modal but no mode is "
+                          "given")
+    for key, v in (("plant.modal_damping_ratios", xi), ("plant.modal_constants_per_kg", a)):
+        if len(v) != len(f):
+            raise ParamsError(f"{key}: {len(v)} values for {len(f)} "
+                              "plant.modal_frequencies_hz")
+    nyq = sample_rate_hz / 2
+    for k in range(len(f)):
+        if f[k] <= 0 or f[k] >= nyq:
+            raise ParamsError(f"plant.modal_frequencies_hz: mode {k + 1} at {f[k]:g} Hz is not "
+                              f"inside (0, Nyquist {nyq:g} Hz)")
+        if k and f[k] <= f[k - 1]:
+            raise ParamsError(f"plant.modal_frequencies_hz: mode {k + 1} at {f[k]:g} Hz is not "
+                              f"above mode {k} at {f[k - 1]:g} Hz (ascending)")
+        if not 0 < xi[k] < 1:
+            raise ParamsError(f"plant.modal_damping_ratios: mode {k + 1}: {xi[k]:g} is not "
+                              "inside (0, 1)")
+        if a[k] <= 0:
+            raise ParamsError(f"plant.modal_constants_per_kg: mode {k + 1}: {a[k]:g} is not "
+                              "> 0 (a driving-point constant is phi_k^2)")
 
 
 def load(path: str | Path) -> Config:

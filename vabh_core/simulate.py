@@ -15,13 +15,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .bags import BagWriter, ControllerState
+from .bags import FORCE_TOPIC, BagWriter, ControllerState
 from .controller import DiscreteVabh, synthesize
 from .errors import UnstableLoopError, VabhError
 from .excitation import excitation_force
 from .loop import DiscretePlant, check_stable, discretize_plant, loop_model_doc, margins, simulate
 from .params import CONTROLLER_SPECS, Config, settings_text
 from .schedule import Segment, segment_samples
+from .sensors import acceleration_noise, measured_force
 from .structures import experimental_plant
 
 
@@ -101,6 +102,11 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     summary = {"bag": str(bag), "samples": n, "simulated_s": n / fs, "loop": loop,
                "loop_delay_samples": delay, "events": {"sets": events[1:]},
                "states": len(states)}
+    sensors_p = cfg.raw["plant_simulator"]
+    if loop == "rt" and (sensors_p["sensor_noise_m_s2"] > 0 or sensors_p["measure_force"]):
+        raise VabhError("--loop rt: the hard loop's twin has no sensor noise nor force "
+                        "measurement (plant_simulator.sensor_noise_m_s2, measure_force): "
+                        "use --loop block")
     if loop == "rt":
         from .rtloop import run_schedule
 
@@ -109,7 +115,10 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                          segments=planned_segments(cfg, schedule))
         return {**summary, "loop_stats": r["stats"], "wall_s": r["wall_s"]}
     exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
-    acc, force = simulate(plant_d, sched, exc, block_size=B)
+    acc, force = simulate(plant_d, sched, exc, block_size=B,
+                          sensor_noise=acceleration_noise(sensors_p, n))
+    # the force applied in a block is the excitation plus the previous block's control force
+    f_meas = measured_force(sensors_p, exc + np.concatenate([np.zeros(B), force[:-B]])[:n])
     with BagWriter(bag) as w:
         w.set_schedule(planned_segments(cfg, schedule))
         w.set_loop_delay(delay)
@@ -121,4 +130,6 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                       disable=not progress, leave=False):
             w.write_block("acceleration", i, fs, acc[i:i + B])
             w.write_block("control_force", i, fs, force[i:i + B])
+            if f_meas is not None:
+                w.write_block(FORCE_TOPIC, i, fs, f_meas[i:i + B])
     return {**summary, "rms_acceleration": float(np.sqrt(np.mean(acc**2)))}

@@ -324,7 +324,10 @@ def experimental_model(cfg: Config) -> Model:
 
 
 def experimental_plant(cfg: Config) -> PlantModal:
-    """Modal SISO plant with the identified damping (Section 4.2, Table 2).
+    """The plant of ``cfg``: its modal model as given (``plant.model: modal``, an identified
+    rig: ``b_k = sqrt(A_k)``), or the FE model's (below).
+
+    Modal SISO plant with the identified damping (Section 4.2, Table 2).
 
     Each FE mode takes the ratio of the identified mode nearest in frequency,
     within ``plant.damping_match_tolerance`` (:func:`~vabh_core.damping.match_identified`);
@@ -332,6 +335,11 @@ def experimental_plant(cfg: Config) -> PlantModal:
     and 10 (stinger coupling, torsion) have no counterpart in this bending
     model and no identified ratio. Modes above ``plant.f_max_hz`` are dropped.
     """
+    p = cfg.plant
+    if p.model == "modal":
+        return PlantModal(2 * np.pi * np.array(p.modal_frequencies_hz),
+                          np.array(p.modal_damping_ratios),
+                          np.sqrt(np.array(p.modal_constants_per_kg)))
     m = experimental_model(cfg)
     omega, Phi = normal_modes(m.M, m.K, f_max_hz=cfg.plant.f_max_hz)
     match = plant_damping(cfg, omega / (2 * np.pi))

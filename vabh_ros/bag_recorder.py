@@ -29,6 +29,7 @@ from vabh_core.bags import (
     CONTROLLER_STATE,
     DIAGNOSTICS,
     DIAGNOSTICS_TOPIC,
+    FORCE_TOPIC,
     SIGNAL_BLOCK,
     SIGNAL_TOPICS,
     STATE_TOPIC,
@@ -69,7 +70,7 @@ class BagRecorder(Node):
                 raise StartupError(f"bag_recorder: schedule_json: not JSON: {exc}") from exc
         self.counts: dict[str, int] = {}
         self.qos = QosWatch(self)
-        for topic in SIGNAL_TOPICS:
+        for topic in (*SIGNAL_TOPICS, FORCE_TOPIC):  # force: when the plant measures it
             block_subscription(self, topic, self._cb(topic, SIGNAL_BLOCK), self.qos, raw=True)
         self._subscribe(ControllerState, STATE_TOPIC, CONTROLLER_STATE, STATE_QOS)
         if own["record_clock"]:

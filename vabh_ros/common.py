@@ -257,14 +257,19 @@ def declare(node: Node, specs: dict[str, vp.Spec]) -> dict[str, Any]:
         ov = overrides.get(name)
         if ov is not None and isinstance(spec.default, float) and type(ov.value) is int:
             overrides[name] = Parameter(name, value=float(ov.value))  # -p x:=2 for a double
+        # an empty list has no ROS type of its own: declare it a double array, unset
+        default = Parameter.Type.DOUBLE_ARRAY if spec.default == [] else spec.default
         try:
-            node.declare_parameter(name, spec.default, descriptor(name, spec))
+            node.declare_parameter(name, default, descriptor(name, spec))
         except (rclpy.exceptions.InvalidParameterValueException,
                 rclpy.exceptions.InvalidParameterTypeException) as exc:
             raise StartupError(f"{node.get_name()}: {name}: {exc}") from exc
     values = {}
     for name, spec in specs.items():
-        v = node.get_parameter(name).value
+        try:
+            v = node.get_parameter(name).value
+        except rclpy.exceptions.ParameterUninitializedException:
+            v = spec.default
         try:
             values[name] = spec.check(name, list(v) if isinstance(v, tuple | list | np.ndarray)
                                       else v)

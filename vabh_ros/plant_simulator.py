@@ -24,7 +24,9 @@ from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import SignalBlock
 
 from vabh_core import params as vp
+from vabh_core.bags import FORCE_TOPIC
 from vabh_core.loop import discretize_plant, plant_filter
+from vabh_core.sensors import acceleration_rng, force_rng
 from vabh_core.structures import experimental_plant
 
 from .common import (
@@ -59,7 +61,9 @@ class PlantSimulator(Node):
         self.clock_every = own["clock_every_blocks"]
         self.extra = own["extra_delay_blocks"] * self.B
         self.noise = own["sensor_noise_m_s2"]
-        self.rng = np.random.default_rng(own["noise_seed"])
+        self.rng = acceleration_rng(own["noise_seed"])
+        self.force_noise = own["force_noise_n"]
+        self.force_rng = force_rng(own["noise_seed"])
         self.started = False
         self._done_reported = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
@@ -70,6 +74,8 @@ class PlantSimulator(Node):
         self._t0 = None
         self.qos = QosWatch(self)
         self.pub = BlockPublisher(self, "acceleration", self.qos)
+        self.force_pub = BlockPublisher(self, FORCE_TOPIC, self.qos) \
+            if own["measure_force"] else None
         self.clock = self.qos.publisher(self, Clock, "/clock", CLOCK_QOS)
         block_subscription(self, "excitation", self.on_excitation, self.qos)
         block_subscription(self, "control_force", self.on_control, self.qos)
@@ -167,6 +173,10 @@ class PlantSimulator(Node):
             if self.noise > 0:  # the sensor's noise: what the controller and the bag see
                 a = a + self.noise * self.rng.standard_normal(self.B)
             self.pub.publish(start, self.fs, a)
+            if self.force_pub is not None:  # what the impedance head measures
+                fm = f + self.force_noise * self.force_rng.standard_normal(self.B) \
+                    if self.force_noise > 0 else f
+                self.force_pub.publish(start, self.fs, fm)
             self.k += 1
             if self.k % self.clock_every and not self.done() and not self.held():
                 continue
