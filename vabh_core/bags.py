@@ -3,8 +3,9 @@
 Topics: ``excitation``, ``acceleration``, ``control_force`` (vabh_msgs/SignalBlock),
 ``force`` when the plant measures it, and ``controller_state``
 (vabh_msgs/ControllerState). MCAP storage by default, readable by ``ros2 bag``,
-Foxglove and PlotJuggler. The message definitions are embedded here (and checked against ``msg_defs/`` by the tests) so that
-the core reads and writes bags on machines without the built interfaces.
+Foxglove and PlotJuggler. The message definitions are embedded here (and checked
+against ``msg_defs/`` by the tests) so that the core reads and writes bags on
+machines without the built interfaces.
 """
 
 from __future__ import annotations
