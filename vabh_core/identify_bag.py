@@ -133,6 +133,13 @@ def multisine_frf_periods(force: Array, acc: Array, *, n_period: int, lines: Arr
             f"only {100 * share:.0f} % of the force's power is at the multisine's lines: "
             "the excitation is not the periodic multisine of --params (period_s, f_min_hz, "
             "f_max_hz), or the force is mostly noise; give the run's params, or use --method h1")
+    spread = float(np.median(np.std(X, axis=0, ddof=1) / np.abs(X.mean(axis=0))))
+    if spread > MAX_REL_ERR:
+        raise IdentificationError(
+            f"the force is not periodic with the multisine's period ({n_period} samples): "
+            f"its lines change by {100 * spread:.0f} % from period to period (at most "
+            f"{100 * MAX_REL_ERR:g} %); it is not the periodic multisine of --params, or the "
+            "force is mostly noise: give the run's params, or use --method h1")
     H = Y.mean(axis=0) / X.mean(axis=0)
     Hp = Y / X
     std = np.std(Hp, axis=0, ddof=1) / np.sqrt(len(Hp))

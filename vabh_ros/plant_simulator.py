@@ -148,6 +148,10 @@ class PlantSimulator(Node):
         if not self.started:
             if self.pub.get_subscription_count() < self.n_subs:
                 return
+            # the measured force: everyone but the controller listens (the recorder)
+            if self.force_pub is not None and \
+                    self.force_pub.get_subscription_count() < self.n_subs - 1:
+                return
             self.started = True
             self._wait_timer.cancel()
         while True:

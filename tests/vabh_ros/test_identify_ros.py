@@ -1,0 +1,92 @@
+"""vabh identify on a run recorded over ROS, and the nodes on the plant it identified.
+
+The identification run (the plant with both sensors' noise, the VABH off) goes
+through the real nodes and recorder at 5 kHz (short, whole periods); its bag is
+the same, bit for bit, as ``vabh simulate``'s (the noise included), and the
+plant identified from it matches the truth. The nodes then run the VABH on the
+identified modal plant: their bag equals ``vabh simulate`` of that params file.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vabh_core import bags, params, simulate
+from vabh_core.identify_bag import identify_bag
+from vabh_core.schedule import load_schedule
+from vabh_core.structures import experimental_plant
+from vabh_ros import bench
+
+ROOT = Path(__file__).resolve().parents[2]
+TOL_F, TOL_XI, TOL_A = 1e-3, 0.10, 0.05
+
+
+def _params(tmp_path: Path) -> Path:
+    doc = yaml.safe_load((ROOT / "params" / "identify.yaml").read_text())
+    sp = doc["/**"]["ros__parameters"]
+    sp["loop"].update(sample_rate_hz=5000.0, block_size=40)  # few messages: a short test
+    sp["plant"]["f_max_hz"] = 2000.0
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=5.0, f_max_hz=400.0,
+                                                          period_s=4.0)
+    p = tmp_path / "identify_5k.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+def _schedule(tmp_path: Path, segments: list[dict], name: str) -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(segments, sort_keys=False))
+    return p
+
+
+def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_path):
+    pf = _params(tmp_path)
+    cfg = params.load(pf)
+    # gain 0: the VABH off and stable at this delay (a configuration is checked even off)
+    sched = _schedule(tmp_path, [{"name": "open loop", "set": {"enabled": False, "gain": 0.0},
+                                  "settle_s": 4.0, "periods": 3}], "identify.yaml")
+    s = bench.run(pf, schedule_file=sched, out=tmp_path / "bench", progress=False,
+                  analyze=False)
+    assert "error" not in s, s
+    simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)
+    ros, sim = bags.read_run(s["bag"]), bags.read_run(tmp_path / "sim")
+    for topic in ("acceleration", bags.FORCE_TOPIC):  # the sensors' noise included
+        assert np.array_equal(ros.signals[topic].data, sim.signals[topic].data), topic
+
+    out = tmp_path / "identify"
+    r = identify_bag(s["bag"], cfg, params_text=pf.read_text(), out=out)
+    truth = experimental_plant(cfg)
+    f_id = np.array([m["frequency_hz"] for m in r["modes"]])
+    for f, xi, b in zip(truth.frequency_hz, truth.xi, truth.b, strict=True):
+        if f > 0.85 * 400.0:  # the band ends at 400 Hz: a mode at its edge is half in it
+            continue
+        m = r["modes"][int(np.argmin(np.abs(f_id - f)))]
+        assert abs(m["frequency_hz"] / f - 1) < TOL_F, (f, m)
+        assert abs(m["damping_ratio"] / xi - 1) < TOL_XI, (f, m)
+        assert abs(m["modal_constant_per_kg"] / b**2 - 1) < TOL_A, (f, m)
+
+    # the nodes on the identified plant: a one-sample block (200 µs) and a short multisine
+    doc = yaml.safe_load((out / "plant.yaml").read_text())
+    doc["/**"]["ros__parameters"]["loop"]["block_size"] = 1
+    doc["excitation_generator"]["ros__parameters"].update(period_s=0.1, f_min_hz=10.0)
+    doc["plant_simulator"]["ros__parameters"].update(sensor_noise_m_s2=0.0,
+                                                     measure_force=False)
+    modal = tmp_path / "modal.yaml"
+    modal.write_text(yaml.safe_dump(copy.deepcopy(doc), sort_keys=False))
+    cfg_m = params.load(modal)
+    assert cfg_m.plant.model == "modal"
+    sched2 = _schedule(tmp_path, [
+        {"name": "off", "set": {"enabled": False}, "settle_s": 0.05, "periods": 1},
+        {"name": "on", "set": {"enabled": True}, "settle_s": 0.05, "periods": 1}], "on.yaml")
+    s2 = bench.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", progress=False,
+                   analyze=False)
+    assert "error" not in s2 and all(e["accepted"] for e in s2["events"]["sets"]), s2
+    simulate.run(cfg_m, load_schedule(sched2, cfg_m), tmp_path / "sim_modal", progress=False)
+    a, b_ = bags.read_run(s2["bag"]), bags.read_run(tmp_path / "sim_modal")
+    for topic in ("acceleration", "control_force"):
+        assert np.array_equal(a.signals[topic].data, b_.signals[topic].data), topic
+    assert np.any(a.signals["control_force"].data != 0)
