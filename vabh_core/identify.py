@@ -317,9 +317,9 @@ def identify(f_hz: Array, H: Array, *, band_hz: tuple[float, float] | None = Non
         raise IdentificationError(f"{len(f)} lines in {lo:g}-{hi:g} Hz: too few to identify")
     bands, chosen = [], []
     for fit, own in sub_bands(lo, hi):
-        b, modes = _band(f, h, w, fit, own, max_order, zoh_hz)
+        b, found = _band(f, h, w, fit, own, max_order, zoh_hz)
         bands.append(b)
-        chosen += modes
+        chosen += found
     chosen.sort(key=lambda q: q.frequency_hz)
     if not chosen:
         raise IdentificationError(f"no mode is stable over {PERSIST} orders up to order "

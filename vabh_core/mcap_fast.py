@@ -211,5 +211,5 @@ def read(path: str | Path, *, block_type: str, other_types: tuple[str, ...],
             float(rates[0]) if len(rates) else 0.0, np.concatenate([p[3] for p in ps]))
         ps.clear()
     others.sort()
-    topics = {t: k for t, k in channels.values()}
-    return topics, blocks, [(t, k, d) for _, _, t, k, d in others]
+    types = {t: k for t, k in channels.values()}
+    return types, blocks, [(t, k, d) for _, _, t, k, d in others]
