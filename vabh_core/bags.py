@@ -234,9 +234,11 @@ def _from_blocks(b: Any) -> Signal:
     order = np.argsort(b.first, kind="stable")
     first, count = b.first[order], b.count[order]
     if len(first) and np.array_equal(first[1:], first[:-1] + count[:-1]):
-        pieces = np.split(b.data, np.cumsum(b.count)[:-1])
-        data = b.data if np.array_equal(order, np.arange(len(order))) else \
-            np.concatenate([pieces[i] for i in order])
+        if np.array_equal(order, np.arange(len(order))):
+            data = b.data
+        else:  # rare: blocks logged out of order
+            pieces = np.split(b.data, np.cumsum(b.count)[:-1])
+            data = np.concatenate([pieces[i] for i in order])
         return Signal(int(first[0]), data, b.sample_rate, len(first), block_starts=first)
     pieces = np.split(b.data, np.cumsum(b.count)[:-1]) if len(b.count) else []
     return _rebuild([(int(f), d) for f, d in zip(b.first, pieces, strict=True)], b.sample_rate)
