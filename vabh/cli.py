@@ -4,6 +4,7 @@
 ``vabh paper --out DIR [--json]``
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--delay-s S] [--out DIR] [--json]``
 ``vabh optimize [--params FILE] [--free NAME[=LO:HI[:log]] ...] [--objective ...] --out DIR``
+``vabh robust --params FILE [--samples N] [--seed S] [--scheduler ADDRESS] [--out DIR]``
 ``vabh export --params FILE --format c|json --out DIR [--float32]``
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed] [--loop block|rt]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR] [--loop block|rt]``
@@ -149,6 +150,56 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         print("vabh: error: no candidate met every constraint", file=sys.stderr)
         return 1
     return 130 if result.interrupted else 0
+
+
+def cmd_robust(args: argparse.Namespace) -> int:
+    from vabh_core import robust as rb
+    from vabh_core.executor import executor
+
+    params_file = Path(args.params) if args.params else DEFAULT_PARAMS
+    cfg = _load(str(params_file))
+    spread = rb.Spread(args.frequency_spread, args.damping_spread, args.constant_spread,
+                       args.delay_samples or (0, 0))
+    ex = executor(args.scheduler, args.workers)
+    try:
+        res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
+                     progress=not args.json)
+    finally:
+        if hasattr(ex, "close"):
+            ex.close()
+    s = rb.summary(res)
+    out = Path(args.out)
+    text = params_file.read_text() if params_file.exists() else ""
+    rb.write(out, s, res, rb.worst_params(text, res, s["worst"], cfg))
+    if args.json:
+        print(json.dumps({k: v for k, v in s.items()}, default=str))
+        return 0
+    lo, hi = s["probability_unstable_ci95"]
+    print(f"robust: {s['samples']} plant samples (seed {s['seed']}) on {ex.describe()}; "
+          f"delay {s['delay_range_samples'][0]}-{s['delay_range_samples'][1]} samples")
+    print(f"  unstable: {s['unstable']} of {s['samples']}, probability "
+          f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})")
+    for m, q in s["margins"].items():
+        if q:
+            print(f"  {m:18s} 5 % {q['q05']:10.4g}  median {q['q50']:10.4g}  95 % "
+                  f"{q['q95']:10.4g}")
+    for a in s["attenuation_db"]:
+        print(f"  resonance {a['mode']}: attenuation 5 % {a['q05']:6.2f}  median "
+              f"{a['q50']:6.2f}  95 % {a['q95']:6.2f} dB")
+    print(f"  worst sample {s['worst']['sample']} ({s['why_worst']}): {out / 'worst.yaml'}")
+    print(f"wrote {out}/robust.json, robust.md, margins.png, attenuation.png, worst.yaml")
+    return 0
+
+
+def _delay_range(text: str) -> tuple[int, int]:
+    """``LO:HI`` in samples, 1 <= LO <= HI."""
+    try:
+        lo, hi = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not LO:HI (samples)") from None
+    if not 1 <= lo <= hi:
+        raise argparse.ArgumentTypeError(f"{text!r}: need 1 <= LO <= HI")
+    return lo, hi
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -481,6 +532,32 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--window", default="hann", help="H1: scipy window name")
     an.add_argument("--json", action="store_true", help=JSON_HELP)
     an.set_defaults(func=cmd_analyze)
+    rob = sub.add_parser("robust", help="the VABH over the plant's uncertainty: probability "
+                         "of instability, margins and attenuation quantiles, the worst plant")
+    rob.add_argument("--params", help=PARAMS_HELP)
+    rob.add_argument("--samples", type=_num(1, 10**7, integer=True), default=1000,
+                     help="plant samples (default 1000)")
+    rob.add_argument("--seed", type=_num(0, integer=True), default=0,
+                     help="seed of the draws (the same numbers on any machine and any "
+                     "number of workers)")
+    rob.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
+                     dest="frequency_spread", help="each mode's frequency scaled by 1 + u, u "
+                     "uniform in ±this (default 0.02)")
+    rob.add_argument("--damping-spread", type=_num(0.0), default=0.30, dest="damping_spread",
+                     help="the same for the damping ratios (default 0.30)")
+    rob.add_argument("--constant-spread", type=_num(0.0), default=0.05,
+                     dest="constant_spread", help="the same for the modal constants "
+                     "(default 0.05)")
+    rob.add_argument("--delay-samples", type=_delay_range, dest="delay_samples",
+                     help="LO:HI loop delay, uniform (default: one block ± 25 %%)")
+    rob.add_argument("--scheduler", help="a Dask scheduler's address (tcp://host:port): "
+                     "evaluate there (default: in-process over the cores)")
+    rob.add_argument("--workers", type=_num(1, integer=True),
+                     help="in-process worker processes (default: every core)")
+    rob.add_argument("--out", default="out/robust", help="folder for robust.json, robust.md, "
+                     "figures and worst.yaml (default out/robust)")
+    rob.add_argument("--json", action="store_true", help=JSON_HELP)
+    rob.set_defaults(func=cmd_robust)
     idf = sub.add_parser("identify", help="the rig's modal plant from a recorded run: FRF, "
                          "LSCF poles, LSFD constants, a params file")
     idf.add_argument("bag", help="rosbag2 folder (or .mcap file) of an identification run")
