@@ -26,7 +26,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
-import scipy.signal as sig
 
 from .controller import DiscreteVabh
 from .errors import UnstableLoopError

@@ -129,7 +129,8 @@ class Evaluator:
         r = max_pole_magnitude(pd, self.ctrl, d)
         P = pole_residue_response(pd, plant, self.z_grid)
         m = margins(pd, self.ctrl, d, P_on_grid=P, Q_on_grid=self.Q_grid)
-        out = {"sample": i, "delay_samples": d, "max_pole_magnitude": r, "stable": r < 1.0,
+        out: dict[str, Any] = {"sample": i, "delay_samples": d, "max_pole_magnitude": r,
+               "stable": r < 1.0,
                "gain_margin_db": m.gain_margin_db, "phase_margin_deg": m.phase_margin_deg,
                "delay_margin_s": m.delay_margin_s, "attenuation_db": None}
         if r < 1.0:
