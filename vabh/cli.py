@@ -96,10 +96,17 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 def cmd_study(args: argparse.Namespace) -> int:
     from vabh_core import study
+    from vabh_core.executor import executor
 
     values = _numbers("--values", args.values) if args.values else None
-    result = study.run(_load(args.params), args.param, values, Path(args.out),
-                       progress=not args.json, delay_s=args.delay_s)
+    cfg = _load(args.params)
+    ex = executor(args.scheduler, args.workers)
+    try:
+        result = study.run(cfg, args.param, values, Path(args.out),
+                           progress=not args.json, delay_s=args.delay_s, executor=ex)
+    finally:
+        if hasattr(ex, "close"):
+            ex.close()
     if args.json:
         print(json.dumps(result))
     else:
@@ -134,10 +141,21 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     cons = op.default_constraints(cfg, min_gain_margin_db=args.min_gain_margin_db,
                                   min_delay_margin_s=args.min_delay_margin_s,
                                   max_force_n=args.max_force_n)
+    from vabh_core.executor import executor
+    from vabh_core.robust import Spread
+
     problem = op.Problem(cfg, free, objective=args.objective, band_hz=(f1, f2),
-                         constraints=cons)
-    result = op.optimize(problem, budget=args.budget, seed=args.seed, workers=args.workers,
-                         progress=not args.json)
+                         constraints=cons, robust_samples=args.robust_samples,
+                         robust_quantile=args.robust_quantile, robust_seed=args.robust_seed,
+                         spread=Spread(args.frequency_spread, args.damping_spread,
+                                       args.constant_spread, args.delay_samples or (0, 0)))
+    ex = executor(args.scheduler, args.workers)
+    try:
+        result = op.optimize(problem, budget=args.budget, seed=args.seed, executor=ex,
+                             progress=not args.json)
+    finally:
+        if hasattr(ex, "close"):
+            ex.close()
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     j = op.write(result, Path(args.out), doc or {})
     if args.json:
@@ -415,6 +433,23 @@ def _version() -> str:
         return "unknown"
 
 
+SCHEDULER_HELP = ("a Dask scheduler's address (tcp://host:port): evaluate there (default: "
+                  "in-process over the cores)")
+
+
+def _spread_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
+                   dest="frequency_spread", help="plant samples: each mode's frequency scaled "
+                   "by 1 + u, u uniform in ±this (default 0.02)")
+    p.add_argument("--damping-spread", type=_num(0.0), default=0.30, dest="damping_spread",
+                   help="the same for the damping ratios (default 0.30)")
+    p.add_argument("--constant-spread", type=_num(0.0), default=0.05, dest="constant_spread",
+                   help="the same for the modal constants (default 0.05)")
+    p.add_argument("--delay-samples", type=_delay_range, dest="delay_samples",
+                   help="LO:HI loop delay of the samples, uniform (default: one block "
+                   "± 25 %%)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0].replace("``", "'"))
     p.add_argument("--version", action="version", version=f"vabh {_version()}")
@@ -441,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the study (default: one block of the params)")
+    s.add_argument("--scheduler", help=SCHEDULER_HELP)
+    s.add_argument("--workers", type=_num(1, integer=True),
+                   help="in-process worker processes (default: every core)")
     s.add_argument("--json", action="store_true", help=JSON_HELP)
     s.set_defaults(func=cmd_study)
     o = sub.add_parser("optimize", help="the best VABH for the rig under stability, "
@@ -465,6 +503,17 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--seed", type=_num(0, integer=True), default=0,
                    help="seed of the differential evolution (default 0)")
     o.add_argument("--workers", type=_num(1, integer=True), help="processes (default: every core)")
+    o.add_argument("--scheduler", help=SCHEDULER_HELP)
+    o.add_argument("--robust-samples", type=_num(0, 100000, integer=True), default=0,
+                   dest="robust_samples", help="hold the constraints over this many plant "
+                   "samples, the same for every candidate (vabh robust's draws; default 0: "
+                   "the nominal plant only)")
+    o.add_argument("--robust-quantile", type=_num(0.0, 1.0, above=True), default=1.0,
+                   dest="robust_quantile", help="the constraints hold at this quantile of "
+                   "the samples (default 1: at every sample)")
+    o.add_argument("--robust-seed", type=_num(0, integer=True), default=1, dest="robust_seed",
+                   help="seed of the plant samples (default 1)")
+    _spread_options(o)
     o.add_argument("--out", default="out/optimize",
                    help="folder for optimum.yaml, optimize.json/.md and figures")
     o.add_argument("--json", action="store_true", help=JSON_HELP)
@@ -540,18 +589,8 @@ def build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--seed", type=_num(0, integer=True), default=0,
                      help="seed of the draws (the same numbers on any machine and any "
                      "number of workers)")
-    rob.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
-                     dest="frequency_spread", help="each mode's frequency scaled by 1 + u, u "
-                     "uniform in ±this (default 0.02)")
-    rob.add_argument("--damping-spread", type=_num(0.0), default=0.30, dest="damping_spread",
-                     help="the same for the damping ratios (default 0.30)")
-    rob.add_argument("--constant-spread", type=_num(0.0), default=0.05,
-                     dest="constant_spread", help="the same for the modal constants "
-                     "(default 0.05)")
-    rob.add_argument("--delay-samples", type=_delay_range, dest="delay_samples",
-                     help="LO:HI loop delay, uniform (default: one block ± 25 %%)")
-    rob.add_argument("--scheduler", help="a Dask scheduler's address (tcp://host:port): "
-                     "evaluate there (default: in-process over the cores)")
+    _spread_options(rob)
+    rob.add_argument("--scheduler", help=SCHEDULER_HELP)
     rob.add_argument("--workers", type=_num(1, integer=True),
                      help="in-process worker processes (default: every core)")
     rob.add_argument("--out", default="out/robust", help="folder for robust.json, robust.md, "

@@ -2,11 +2,14 @@
 Dask cluster (``dask.distributed``), behind one ``map``.
 
 Every caller (``vabh robust``, ``optimize``, ``study``) hands a module-level function
-and a list of picklable jobs; results come back in the jobs' order, so a run's numbers
-do not depend on where or in what order the jobs ran. On Dask, a worker lost mid-run
-costs nothing but time: the scheduler reruns its tasks elsewhere (``retries`` covers a
-task that itself fails with the worker). A worker needs vabh installed, the same
-version as the client (``pip install -e .`` of the repository, or its wheel).
+and a list of picklable jobs, and optionally one ``shared`` object every job needs
+(a problem's precomputed plant responses): it is handed over once, not per job (forked
+into the local workers; scattered to every Dask worker). Results come back in the jobs'
+order, so a run's numbers do not depend on where or in what order the jobs ran. On
+Dask, a worker lost mid-run costs nothing but time: the scheduler reruns its tasks
+elsewhere (``retries`` covers a task that itself fails with the worker). A worker
+needs vabh installed, the same version as the client (``pip install -e .`` of the
+repository, or its wheel).
 """
 
 from __future__ import annotations
@@ -27,25 +30,50 @@ class SchedulerError(VabhError):
     """A Dask scheduler cannot be reached, or a run on it failed."""
 
 
+_FORKED: tuple[Callable[..., Any], Any] | None = None  # (fn, shared) the workers inherit
+
+
+def _forked_call(job: Any) -> Any:
+    assert _FORKED is not None
+    fn, shared = _FORKED
+    return fn(job) if shared is None else fn(shared, job)
+
+
+def _worker_init() -> None:
+    import signal
+
+    from threadpoolctl import threadpool_limits
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    threadpool_limits(1)  # workers x BLAS threads > cores ran 4x slower here
+
+
 class Local:
     """A pool of ``workers`` forked processes (1: in this process)."""
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers or os.cpu_count() or 1
 
-    def map(self, fn: Callable[[Any], Any], jobs: Sequence[Any], *, desc: str = "",
-            unit_scale: int = 1, progress: bool = True) -> list[Any]:
+    def map(self, fn: Callable[..., Any], jobs: Sequence[Any], *, shared: Any = None,
+            desc: str = "", unit_scale: int = 1, progress: bool = True) -> list[Any]:
+        """``fn(job)`` (``fn(shared, job)`` with ``shared``) for every job, in order."""
+        global _FORKED
         bar = tqdm(total=len(jobs) * unit_scale, desc=desc, disable=not progress, leave=False)
         out = []
         if self.workers <= 1 or len(jobs) <= 1:
             for j in jobs:
-                out.append(fn(j))
+                out.append(fn(j) if shared is None else fn(shared, j))
                 bar.update(unit_scale)
         else:
-            with mp.get_context("fork").Pool(min(self.workers, len(jobs))) as pool:
-                for r in pool.imap(fn, jobs):
-                    out.append(r)
-                    bar.update(unit_scale)
+            _FORKED = (fn, shared)
+            try:
+                with mp.get_context("fork").Pool(min(self.workers, len(jobs)),
+                                                  initializer=_worker_init) as pool:
+                    for r in pool.imap(_forked_call, jobs):
+                        out.append(r)
+                        bar.update(unit_scale)
+            finally:
+                _FORKED = None
         bar.close()
         return out
 
@@ -62,22 +90,32 @@ class Dask:
         except ImportError as exc:  # pragma: no cover - a dependency of vabh
             raise SchedulerError("--scheduler needs dask.distributed installed") from exc
         self.address = address
+        self._scattered: dict[int, tuple[Any, Any]] = {}  # id(shared): (shared, future)
         try:
             self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError) as exc:
             raise SchedulerError(f"--scheduler {address}: not reachable within {timeout_s:g} s "
                                  f"({type(exc).__name__}: {exc})") from None
 
-    def map(self, fn: Callable[[Any], Any], jobs: Sequence[Any], *, desc: str = "",
-            unit_scale: int = 1, progress: bool = True) -> list[Any]:
-        from distributed import as_completed
-
-        futures = self.client.map(fn, list(jobs), pure=False, retries=2)
+    def map(self, fn: Callable[..., Any], jobs: Sequence[Any], *, shared: Any = None,
+            desc: str = "", unit_scale: int = 1, progress: bool = True) -> list[Any]:
+        """As :meth:`Local.map`; ``shared`` goes to every worker once (kept for later maps)."""
+        if shared is None:
+            futures = self.client.map(fn, list(jobs), pure=False, retries=2)
+        else:
+            if id(shared) not in self._scattered:
+                self._scattered[id(shared)] = (shared, self.client.scatter(
+                    shared, broadcast=True, hash=False))
+            fut = self._scattered[id(shared)][1]
+            futures = self.client.map(fn, [fut] * len(jobs), list(jobs), pure=False,
+                                      retries=2)
         bar = tqdm(total=len(jobs) * unit_scale, desc=desc, disable=not progress, leave=False)
+        out = []
         try:
-            for _ in as_completed(futures):
+            for f in futures:  # in the jobs' order (a worker lost: its tasks rerun)
+                out.append(f.result())
                 bar.update(unit_scale)
-            return self.client.gather(futures)
+            return out
         except Exception as exc:
             raise SchedulerError(f"the run on {self.address} failed: {exc}") from exc
         finally:

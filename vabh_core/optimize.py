@@ -35,9 +35,6 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
-import os
-import signal
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -160,6 +157,7 @@ class Evaluation:
     peak_force_n: float | None = None
     violations: dict[str, float] = field(default_factory=dict)
     reason: str = ""
+    robust: dict[str, Any] | None = None  # over the problem's plant samples, if any
 
     @property
     def feasible(self) -> bool:
@@ -170,7 +168,7 @@ class Evaluation:
                 "max_pole_magnitude": self.max_pole, "gain_margin_db": self.gain_margin_db,
                 "delay_margin_s": self.delay_margin_s, "peak_force_n": self.peak_force_n,
                 "violations": self.violations, "feasible": self.feasible,
-                "reason": self.reason}
+                "reason": self.reason, "robust": self.robust}
 
 
 class Problem:
@@ -183,7 +181,9 @@ class Problem:
 
     def __init__(self, cfg: Config, free: list[Free], *, objective: str = "band",
                  band_hz: tuple[float, float] = (5.0, 500.0),
-                 constraints: Constraints | None = None) -> None:
+                 constraints: Constraints | None = None, robust_samples: int = 0,
+                 robust_quantile: float = 1.0, robust_seed: int = 1,
+                 spread: Any = None) -> None:
         if objective not in OBJECTIVES:
             raise ParamsError(f"--objective {objective!r}: one of {', '.join(OBJECTIVES)}")
         if not 0 <= band_hz[0] < band_hz[1]:
@@ -218,6 +218,50 @@ class Problem:
         self.f_res = fm[(fm >= band_hz[0]) & (fm <= band_hz[1])]
         # a force waveform sampled at >= 40 lines of its highest line: peak within 0.3 %
         self.n_wave = min(self.n_period, max(4 * len(k), int(2 * 40 * k[-1])))
+        self._robust_setup(robust_samples, robust_quantile, robust_seed, spread)
+
+    def _robust_setup(self, n: int, quantile: float, seed: int, spread: Any) -> None:
+        """Common plant samples for every candidate (:mod:`vabh_core.robust`'s draws),
+        each discretized and on the search grid and the lines once."""
+        from .robust import Spread, draw
+
+        self.robust_quantile, self.robust_seed = quantile, seed
+        self.spread = spread or Spread()
+        self.samples: list[tuple[Any, Array, Array, Array, int]] = []
+        if not n:
+            return
+        if not 0 < quantile <= 1:
+            raise ParamsError(f"--robust-quantile {quantile!r}: in (0, 1]")
+        fs = self.cfg.sample_rate_hz
+        self.spread.check(self.plant, fs)
+        smp = draw(self.plant, self.spread, n, seed=seed, block=self.delay)
+        for i in range(n):
+            pd = discretize_plant(smp.plant(self.plant, i), fs)
+            d = int(smp.delay[i])
+            self.samples.append((pd, pd.freqresp(self.grid), pd.freqresp(self.f_lines),
+                                 np.exp(-2j * np.pi * self.f_lines * d / fs), d))
+
+    def robust_check(self, q: DiscreteVabh) -> dict[str, Any]:
+        """Over the plant samples: how many are unstable, and each constraint's value at the
+        quantile (the ``floor((1 - quantile) N)`` worst samples may fail it)."""
+        gms, dms, forces, unstable = [], [], [], 0
+        for pd, P_grid, P_lines, zd, d in self.samples:
+            if max_pole_magnitude(pd, q, d) >= 1.0:
+                unstable += 1
+                gms.append(-math.inf)
+                dms.append(0.0)
+                forces.append(math.inf)
+                continue
+            m = margins(pd, q, d, n_grid=SEARCH_GRID, P_on_grid=P_grid)
+            gms.append(math.inf if m.gain_margin_db is None else m.gain_margin_db)
+            dms.append(math.inf if m.delay_margin_s is None else m.delay_margin_s)
+            Q_lines = q.freqresp(self.f_lines)
+            forces.append(self.peak_force(Q_lines, P_lines / (1 + zd * P_lines * Q_lines)))
+        n = len(self.samples)
+        k = int(math.floor((1 - self.robust_quantile) * n + 1e-9))
+        return {"samples": n, "unstable": unstable, "allowed_failures": k,
+                "gain_margin_db": sorted(gms)[k], "delay_margin_s": sorted(dms)[k],
+                "peak_force_n": sorted(forces, reverse=True)[k]}
 
     # ------------------------------------------------------------------ candidates
     def values(self, x: Array) -> dict[str, float | int]:
@@ -255,7 +299,25 @@ class Problem:
             ev.violations["delay_margin"] = (c.min_delay_margin_s - dm) / c.min_delay_margin_s
         if ev.peak_force_n > c.max_force_n:
             ev.violations["peak_force"] = (ev.peak_force_n - c.max_force_n) / c.max_force_n
+        if self.samples:
+            self._robust_violations(ev, q)
         return ev
+
+    def _robust_violations(self, ev: Evaluation, q: DiscreteVabh) -> None:
+        r = ev.robust = self.robust_check(q)
+        c, n = self.constraints, r["samples"]
+        if r["unstable"] > r["allowed_failures"]:
+            ev.violations["robust_stability"] = (r["unstable"] - r["allowed_failures"]) / n
+        gm = max(r["gain_margin_db"], -100.0)  # -inf: an unstable sample within the quantile
+        if gm < c.min_gain_margin_db:
+            ev.violations["robust_gain_margin"] = (c.min_gain_margin_db - gm) / max(
+                1.0, abs(c.min_gain_margin_db))
+        if r["delay_margin_s"] < c.min_delay_margin_s:
+            ev.violations["robust_delay_margin"] = (c.min_delay_margin_s - r["delay_margin_s"]
+                                                    ) / c.min_delay_margin_s
+        if r["peak_force_n"] > c.max_force_n:
+            ev.violations["robust_peak_force"] = min(10.0, (r["peak_force_n"] - c.max_force_n)
+                                                     / c.max_force_n)
 
     def peak_force(self, Q_lines: Array, T_lines: Array) -> float:
         """Steady-state peak of the control force ``-Q a`` for the bench's multisine."""
@@ -296,31 +358,23 @@ def default_constraints(cfg: Config, *, min_gain_margin_db: float = 6.0,
 
 
 # ----------------------------------------------------------------------------- search
-_PROBLEM: Problem | None = None  # the workers' copy, inherited when they fork
-
-
-def _evaluate_x(x: Array) -> Evaluation:
-    assert _PROBLEM is not None
-    return _PROBLEM.evaluate(_PROBLEM.values(x))
-
-
-def _quiet_worker() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    # one BLAS thread per worker: workers x BLAS threads > cores ran 4x slower here
-    threadpool_limits(1)
+def _evaluate_x(problem: Problem, x: Array) -> Evaluation:
+    with threadpool_limits(1):  # the same numbers wherever it runs
+        return problem.evaluate(problem.values(x))
 
 
 class _Recorder:
-    """DE's map-like ``workers``: evaluates the population in the pool, keeps every
-    evaluation (the history and the trade-off figure come from it)."""
+    """DE's map-like ``workers``: evaluates the population on the executor (the problem
+    handed to the workers once), keeps every evaluation (the history and the trade-off
+    figure come from it)."""
 
-    def __init__(self, problem: Problem, pool: Any, bar: tqdm) -> None:
-        self.problem, self.pool, self.bar = problem, pool, bar
+    def __init__(self, problem: Problem, executor: Any, bar: tqdm) -> None:
+        self.problem, self.executor, self.bar = problem, executor, bar
         self.evaluations: list[Evaluation] = []
 
     def __call__(self, _func: Callable | None, xs: Iterable[Array]) -> list[float]:
         xs = list(xs)
-        evs = self.pool.map(_evaluate_x, xs) if self.pool else [_evaluate_x(x) for x in xs]
+        evs = self.executor.map(_evaluate_x, xs, shared=self.problem, progress=False)
         self.evaluations += evs
         self.bar.update(len(evs))
         return [Problem.score(e) for e in evs]
@@ -365,22 +419,24 @@ class Result:
 
 
 def optimize(problem: Problem, *, budget: int = 600, seed: int = 0, workers: int | None = None,
-             progress: bool = True, polish: bool = True) -> Result:
-    """Search ``problem`` with about ``budget`` evaluations (module doc)."""
-    global _PROBLEM
-    _PROBLEM = problem
+             progress: bool = True, polish: bool = True, executor: Any = None) -> Result:
+    """Search ``problem`` with about ``budget`` evaluations (module doc).
+
+    ``executor``: where the candidates are evaluated (:mod:`vabh_core.executor`; default
+    an in-process pool of ``workers``).
+    """
+    from .executor import Local
+
     t0 = time.monotonic()
     dims = len(problem.free)
     popsize = max(5, min(15, budget // (dims * 10) or 5))
     n_pop = popsize * dims
     maxiter = max(1, int(budget * (0.9 if polish else 1.0)) // n_pop - 1)
     nominal = problem.evaluate(nominal_values(problem.cfg, problem.free))
-    workers = workers or os.cpu_count() or 1
-    ctx = mp.get_context("fork")
-    pool = ctx.Pool(workers, initializer=_quiet_worker) if workers > 1 else None
+    ex = executor or Local(workers)
     bar = tqdm(total=budget, desc="vabh optimize", unit="design",
                disable=not progress, leave=False)
-    rec = _Recorder(problem, pool, bar)
+    rec = _Recorder(problem, ex, bar)
     history: list[dict] = []
 
     def on_generation(intermediate_result: so.OptimizeResult) -> None:
@@ -404,9 +460,6 @@ def optimize(problem: Problem, *, budget: int = 600, seed: int = 0, workers: int
         interrupted = True
     finally:
         bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
     result = Result(problem, rec.best(), nominal, rec.evaluations, history,
                     time.monotonic() - t0, interrupted)
     _check_at_full_resolution(result)
@@ -497,7 +550,10 @@ def to_json(result: Result) -> dict:
     return {
         "problem": {"free": [f.__dict__ for f in p.free], "objective": p.objective,
                     "band_hz": list(p.band_hz), "loop_delay_s": p.cfg.loop_delay_s,
-                    "constraints": c.__dict__},
+                    "constraints": c.__dict__,
+                    "robust": None if not p.samples else {
+                        "samples": len(p.samples), "quantile": p.robust_quantile,
+                        "seed": p.robust_seed, "spread": p.spread.__dict__}},
         "nominal": {**result.nominal.to_json(),
                     "attenuation": [a.__dict__ for a in nominal_design.attenuation]},
         "optimum": None if opt is None else {
@@ -527,6 +583,12 @@ def summary(j: dict) -> str:
     lines.append(f"  constraints: stable at {j['problem']['loop_delay_s'] * 1e6:.0f} µs, gain "
                  f"margin >= {c['min_gain_margin_db']:g} dB, delay margin >= "
                  f"{c['min_delay_margin_s'] * 1e6:.0f} µs, peak force <= {c['max_force_n']:g} N")
+    rb = j["problem"].get("robust")
+    if rb:
+        lines.append(f"  held over {rb['samples']} plant samples (seed {rb['seed']}) at quantile "
+                     f"{rb['quantile']:g}: the params' VABH has "
+                     f"{(n.get('robust') or {}).get('unstable', '-')} unstable"
+                     + ("" if o is None else f", the optimum {o['robust']['unstable']}"))
     if o is None:
         lines.append("  no candidate met every constraint")
         return "\n".join(lines)

@@ -54,17 +54,17 @@ class Spread:
 
     def check(self, plant: PlantModal, fs: float) -> None:
         """Refuse, naming it, a spread that leaves the physical range."""
-        for name, v in (("frequency", self.frequency), ("damping", self.damping),
-                        ("modal_constant", self.modal_constant)):
+        for opt, name, v in (("frequency", "frequency", self.frequency),
+                             ("damping", "damping ratio", self.damping),
+                             ("constant", "modal constant", self.modal_constant)):
             if not (math.isfinite(v) and 0 <= v < 1):
-                raise ParamsError(f"--{name.replace('_', '-')}-spread: {v!r} must be in [0, 1): "
-                                  f"a spread of 1 or more makes a {name.replace('_', ' ')} "
-                                  "zero or negative")
-        f_top = float(plant.frequency_hz.max()) * (1 + self.frequency)
-        if f_top >= fs / 2:
-            raise ParamsError(f"--frequency-spread: {self.frequency:g} moves the highest mode "
-                              f"({plant.frequency_hz.max():.6g} Hz) to {f_top:.6g} Hz, past "
-                              f"Nyquist ({fs / 2:g} Hz)")
+                raise ParamsError(f"--{opt}-spread: {v!r} must be in [0, 1): a spread of 1 or "
+                                  f"more makes a {name} zero or negative")
+        below = plant.frequency_hz[plant.frequency_hz < fs / 2]
+        if len(below) and below.max() * (1 + self.frequency) >= fs / 2:
+            raise ParamsError(f"--frequency-spread: {self.frequency:g} moves the mode at "
+                              f"{below.max():.6g} Hz to {below.max() * (1 + self.frequency):.6g}"
+                              f" Hz, past Nyquist ({fs / 2:g} Hz)")
         if self.damping and float(plant.xi.max()) * (1 + self.damping) >= 1:
             raise ParamsError(f"--damping-spread: {self.damping:g} makes a damping ratio reach "
                               "1 (critical)")
@@ -141,11 +141,13 @@ class Evaluator:
         f = self.att_f
         P = pole_residue_response(pd, plant, self.z_att)
         T = P / (1 + np.exp(-2j * np.pi * f * delay / self.fs) * P * self.Q_att)
-        f_modes = plant.frequency_hz[: self.n_res]
+        # the k-th resonance of the sample, in frequency order (a large spread may swap two)
+        f_modes = np.sort(plant.frequency_hz)[: self.n_res]
         out = []
         for lo, hi in resonance_bands(f_modes):
             s = (f >= lo) & (f <= hi)
-            out.append(float(20 * np.log10(np.abs(P[s]).max() / np.abs(T[s]).max())))
+            out.append(float(20 * np.log10(np.abs(P[s]).max() / np.abs(T[s]).max()))
+                       if s.any() else float("nan"))
         return out
 
 

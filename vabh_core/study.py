@@ -13,9 +13,9 @@ paper's 10 mm case is then a 10 mm wedge truncated at 0.1 mm.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from .controller import synthesize
 from .design import DELAY_LIMIT, delay_samples_of, design
@@ -44,13 +44,45 @@ def length_rule(cfg: Config) -> tuple[Config, str | None]:
             f"x0 / L_ABH held at {frac:g} (tip thickness {h_tip * 1e6:.3g} µm)")
 
 
+def _case(shared: tuple, v: float) -> tuple[dict, Any]:
+    """One value of the study: its entry, and its closed-loop FRF (None if refused)."""
+    base, param, plant, plant_d, delay, f = shared
+    fs = plant_d.sample_rate_hz
+    entry: dict = {"value": v}
+    curve = None
+    try:
+        c = base.with_controller(**{param: v})
+        a = c.controller.abh
+        entry["cut_on_hz"] = f_cut(c.beam.thickness_m, a.length_m, a.youngs_modulus_pa,
+                                   a.density_kg_m3)
+        q = synthesize(c)
+        k_max = max_stable_delay(plant_d, q, start=delay, limit=DELAY_LIMIT)
+        entry["max_stable_delay_s"] = None if k_max is None else k_max / fs
+        entry["max_stable_delay_capped"] = k_max == DELAY_LIMIT
+        d = design(c, plant=plant, plant_d=plant_d, delay_samples=delay,
+                   delay_search=False, controller=q)
+        entry.update(stable=True, attenuation=[x.__dict__ for x in d.attenuation],
+                     delay_margin_s=d.margins.delay_margin_s,
+                     gain_margin_db=d.margins.gain_margin_db)
+        curve = np.abs(closed_loop_response(plant_d, d.controller, d.delay_samples, f))
+    except UnstableLoopError as exc:  # unstable at this delay: why, and up to what delay
+        entry.update(stable=False, reason=exc.reason)
+    except VabhError as exc:  # an impossible case: reported, not fatal
+        entry.update(stable=False, reason=str(exc))
+    return entry, curve
+
+
 def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *,
-        progress: bool = True, delay_s: float | None = None) -> dict:
+        progress: bool = True, delay_s: float | None = None, executor: Any = None) -> dict:
     """Sweep ``param`` over ``values`` (default: the paper's three); figure in ``out``.
 
     ``delay_s``: the loop delay of the study (default: the params' one block).
     Every case reports ``max_stable_delay_s``, also a case refused at ``delay_s``.
+    ``executor``: where the cases run (:mod:`vabh_core.executor`; default: in-process
+    over the cores).
     """
+    from .executor import Local
+
     spec = CONTROLLER_SPECS.get(param)
     if spec is None or isinstance(spec.default, bool | str):
         known = ", ".join(k for k, v in CONTROLLER_SPECS.items()
@@ -67,30 +99,11 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     delay = delay_samples_of(cfg, delay_s)
     base, rule = length_rule(cfg) if param == "abh.length_m" else (cfg, None)
     f = np.linspace(1.0, 500.0, 4000)
-    rows, curves = [], []
-    for v in tqdm(values, desc=f"study {param}", disable=not progress, leave=False):
-        entry: dict = {"value": v}
-        try:
-            c = base.with_controller(**{param: v})
-            a = c.controller.abh
-            entry["cut_on_hz"] = f_cut(c.beam.thickness_m, a.length_m, a.youngs_modulus_pa,
-                                       a.density_kg_m3)
-            q = synthesize(c)
-            k_max = max_stable_delay(plant_d, q, start=delay, limit=DELAY_LIMIT)
-            entry["max_stable_delay_s"] = None if k_max is None else k_max / fs
-            entry["max_stable_delay_capped"] = k_max == DELAY_LIMIT
-            d = design(c, plant=plant, plant_d=plant_d, delay_samples=delay,
-                       delay_search=False, controller=q)
-            entry.update(stable=True, attenuation=[x.__dict__ for x in d.attenuation],
-                         delay_margin_s=d.margins.delay_margin_s,
-                         gain_margin_db=d.margins.gain_margin_db)
-            curves.append((v, np.abs(closed_loop_response(plant_d, d.controller,
-                                                          d.delay_samples, f))))
-        except UnstableLoopError as exc:  # unstable at this delay: why, and up to what delay
-            entry.update(stable=False, reason=exc.reason)
-        except VabhError as exc:  # an impossible case: reported, not fatal
-            entry.update(stable=False, reason=str(exc))
-        rows.append(entry)
+    ex = executor or Local()
+    cases = ex.map(_case, values, shared=(base, param, plant, plant_d, delay, f),
+                   desc=f"study {param}", progress=progress)
+    rows = [e for e, _ in cases]
+    curves = [(e["value"], c) for e, c in cases if c is not None]
     result = {"param": param, "delay_s": delay / fs, "values": rows}
     if rule:
         result["rule"] = rule
