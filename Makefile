@@ -41,6 +41,8 @@ demo: setup
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.
 SECOND_KERNEL ?= Prescott
+# pytest-xdist workers; each speaks DDS on its own ROS domain (tests/conftest.py)
+TEST_WORKERS ?= 2
 # (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop)
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
   tests/vabh_core/test_formulation.py tests/vabh_core/test_estimation.py \
@@ -49,7 +51,7 @@ KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	tools/in_netns.sh $(PY) -m pytest -q --durations=25 tests
+	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25 tests
 	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
 
 lint: setup

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 import warnings
@@ -10,6 +11,29 @@ import yaml
 from scipy.linalg import LinAlgWarning
 
 from vabh_core import params
+
+
+def _one_domain_per_worker() -> None:
+    """Under pytest-xdist (``make test`` runs two workers) each worker speaks DDS on its own
+    ROS domain: the nodes one test starts never meet another test's."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw") and "ROS_DOMAIN_ID" in os.environ:
+        base = int(os.environ["ROS_DOMAIN_ID"])
+        os.environ["ROS_DOMAIN_ID"] = str((base - 1 + 37 * int(worker[2:])) % 100 + 1)
+
+
+_one_domain_per_worker()
+
+# Session fixtures that cost a run each: the tests that share one stay on one worker.
+SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
+               "optimum": "optimum"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        groups = {g for f, g in SHARED_RUNS.items() if f in getattr(item, "fixturenames", ())}
+        if groups:
+            item.add_marker(pytest.mark.xdist_group(sorted(groups)[0]))
 
 
 @pytest.fixture(scope="session")

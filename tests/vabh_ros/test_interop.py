@@ -15,6 +15,7 @@ import yaml
 from mcap_ros2.reader import read_ros2_messages
 
 from vabh_core import bags, params
+from vabh_core import params as vp
 from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
 from vabh_ros import bench
@@ -150,14 +151,18 @@ def test_default_subscriber_receives_every_block(monitored_run):
 
 
 def test_bench_bag_on_simulated_time(monitored_run, small_params):
-    """The bag's duration is the simulated duration (log time = /clock), to one block."""
+    """The bag's duration is the simulated duration (log time = /clock), to the /clock's
+    step: the recorder's clock moves when a /clock arrives (every ``clock_every_blocks``
+    blocks), so the last blocks may be logged at the previous tick (seen on a loaded
+    machine: 10 blocks short), plus one block."""
     s, _, pf = monitored_run
     cfg = params.load(pf)
     meta = yaml.safe_load((Path(s["bag"]) / "metadata.yaml").read_text())
     duration_s = meta["rosbag2_bagfile_information"]["duration"]["nanoseconds"] * 1e-9
     run = bags.read_run(s["bag"])
     simulated_s = len(run.signals["acceleration"].data) / cfg.sample_rate_hz
-    assert abs(duration_s - simulated_s) <= cfg.block_size / cfg.sample_rate_hz
+    every = vp.PLANT_SPECS["clock_every_blocks"].default
+    assert abs(duration_s - simulated_s) <= (every + 1) * cfg.block_size / cfg.sample_rate_hz
     topics = {t["topic_metadata"]["name"] for t in
               meta["rosbag2_bagfile_information"]["topics_with_message_count"]}
     assert {"/clock", "/diagnostics"} <= topics
