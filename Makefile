@@ -43,10 +43,13 @@ demo: setup
 SECOND_KERNEL ?= Prescott
 # pytest-xdist workers; each speaks DDS on its own ROS domain (tests/conftest.py)
 TEST_WORKERS ?= 2
-# (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop)
+# (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop,
+# the modal identification)
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
   tests/vabh_core/test_formulation.py tests/vabh_core/test_estimation.py \
-  tests/vabh_core/test_rtloop.py
+  tests/vabh_core/test_rtloop.py \
+  tests/vabh_core/test_identify.py::test_lscf_and_lsfd_are_exact_on_a_model_of_their_class \
+  tests/vabh_core/test_identify.py::test_sdypy_ema_lscf_agrees_with_our_poles
 
 test: setup
 	$(VENV)/bin/ruff check .

@@ -178,6 +178,11 @@ def cmd_robust(args: argparse.Namespace) -> int:
     cfg = _load(str(params_file))
     spread = rb.Spread(args.frequency_spread, args.damping_spread, args.constant_spread,
                        args.delay_samples or (0, 0))
+    if args.identified:
+        from vabh_core.structures import experimental_plant
+
+        spread = rb.spread_from_identify(args.identified, experimental_plant(cfg),
+                                         delay_samples=args.delay_samples or (0, 0))
     ex = executor(args.scheduler, args.workers)
     try:
         res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
@@ -590,6 +595,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="seed of the draws (the same numbers on any machine and any "
                      "number of workers)")
     _spread_options(rob)
+    rob.add_argument("--identified", help="vabh identify's identify.json: each mode's spreads "
+                     "from its standard errors (±3 of them; --params its plant.yaml), instead "
+                     "of the --*-spread options")
     rob.add_argument("--scheduler", help=SCHEDULER_HELP)
     rob.add_argument("--workers", type=_num(1, integer=True),
                      help="in-process worker processes (default: every core)")

@@ -264,6 +264,9 @@ RT_SPECS: dict[str, Spec] = {
                                  "acceleration", "", 0, 100),
     "autostart": Spec(True, "configure and activate at start-up (false: wait for the "
                       "lifecycle transitions)"),
+    "sensor_noise_m_s2": Spec(0.0, "plant twin: RMS of white noise added to the measured "
+                              "acceleration (the C loop's own generator)", "m/s^2", 0.0, 1e6),
+    "noise_seed": Spec(1, "plant twin: seed of its sensor noise", "", 0, 2**63 - 1),
 }
 RT_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **EXCITATION_SPECS,
                                   **RT_SPECS}

@@ -45,29 +45,39 @@ N_ATT_GRID = 16000  # attenuation grid, 0.5-600 Hz log-spaced: 0.035 Hz at 79 Hz
 
 @dataclass(frozen=True)
 class Spread:
-    """Relative half-widths of the uniform perturbations, and the delay range (samples)."""
+    """Relative half-widths of the uniform perturbations (one for every mode, or one per
+    mode: :func:`spread_from_identify`), and the delay range (samples)."""
 
-    frequency: float = 0.02
-    damping: float = 0.30
-    modal_constant: float = 0.05
+    frequency: float | tuple[float, ...] = 0.02
+    damping: float | tuple[float, ...] = 0.30
+    modal_constant: float | tuple[float, ...] = 0.05
     delay_samples: tuple[int, int] = (0, 0)  # (0, 0): the loop's one block ± 25 %
+    source: str = "options"
 
     def check(self, plant: PlantModal, fs: float) -> None:
         """Refuse, naming it, a spread that leaves the physical range."""
+        m = len(plant.omega)
         for opt, name, v in (("frequency", "frequency", self.frequency),
                              ("damping", "damping ratio", self.damping),
                              ("constant", "modal constant", self.modal_constant)):
-            if not (math.isfinite(v) and 0 <= v < 1):
-                raise ParamsError(f"--{opt}-spread: {v!r} must be in [0, 1): a spread of 1 or "
-                                  f"more makes a {name} zero or negative")
-        below = plant.frequency_hz[plant.frequency_hz < fs / 2]
-        if len(below) and below.max() * (1 + self.frequency) >= fs / 2:
-            raise ParamsError(f"--frequency-spread: {self.frequency:g} moves the mode at "
-                              f"{below.max():.6g} Hz to {below.max() * (1 + self.frequency):.6g}"
-                              f" Hz, past Nyquist ({fs / 2:g} Hz)")
-        if self.damping and float(plant.xi.max()) * (1 + self.damping) >= 1:
-            raise ParamsError(f"--damping-spread: {self.damping:g} makes a damping ratio reach "
-                              "1 (critical)")
+            a = np.broadcast_to(np.asarray(v, float), (m,)) if np.ndim(v) == 0 or \
+                len(np.atleast_1d(v)) == m else None
+            if a is None:
+                raise ParamsError(f"--{opt}-spread: {len(np.atleast_1d(v))} values for {m} "
+                                  "plant modes")
+            if not (np.all(np.isfinite(a)) and np.all(a >= 0) and np.all(a < 1)):
+                raise ParamsError(f"--{opt}-spread: {np.max(a)!r} must be in [0, 1): a "
+                                  f"spread of 1 or more makes a {name} zero or negative")
+        f_hi = plant.frequency_hz * (1 + np.broadcast_to(np.asarray(self.frequency), (m,)))
+        cross = (plant.frequency_hz < fs / 2) & (f_hi >= fs / 2)
+        if cross.any():
+            k = int(np.argmax(cross))
+            raise ParamsError(f"--frequency-spread: moves the mode at "
+                              f"{plant.frequency_hz[k]:.6g} Hz to {f_hi[k]:.6g} Hz, past "
+                              f"Nyquist ({fs / 2:g} Hz)")
+        xi_hi = plant.xi * (1 + np.broadcast_to(np.asarray(self.damping), (m,)))
+        if np.any(xi_hi >= 1):
+            raise ParamsError("--damping-spread: makes a damping ratio reach 1 (critical)")
         lo, hi = self.delay_samples
         if lo < 0 or hi < lo:
             raise ParamsError(f"--delay-samples {lo}:{hi}: need 1 <= LO <= HI")
@@ -91,6 +101,30 @@ class Samples:
                           nominal.b * np.sqrt(self.a_scale[i]))
 
 
+#: an identified mode's values are drawn uniform within this many of its standard errors
+IDENTIFY_SIGMAS = 3.0
+
+
+def spread_from_identify(path: str | Path, plant: PlantModal, *,
+                         delay_samples: tuple[int, int] = (0, 0)) -> Spread:
+    """Per-mode spreads from ``vabh identify``'s ``identify.json``: each mode's frequency,
+    damping ratio and modal constant within ±3 of their standard errors (the scatter over
+    the stable orders, and the fit's for the constant). The params' plant must be the one
+    identified there (its ``plant.yaml``), mode for mode."""
+    doc = json.loads(Path(path).read_text())
+    modes = doc["modes"]
+    f_id = np.array([m["frequency_hz"] for m in modes])
+    if len(f_id) != len(plant.omega) or not np.allclose(f_id, plant.frequency_hz,
+                                                        rtol=1e-9):
+        raise ParamsError(f"--identified {path}: its {len(f_id)} modes are not the params' "
+                          f"plant ({len(plant.omega)} modes): give its plant.yaml as --params")
+    k = IDENTIFY_SIGMAS
+    return Spread(tuple(k * m["frequency_std_hz"] / m["frequency_hz"] for m in modes),
+                  tuple(k * m["damping_std"] / m["damping_ratio"] for m in modes),
+                  tuple(k * m["modal_constant_std"] / m["modal_constant_per_kg"]
+                        for m in modes), delay_samples, f"{path} (±{k:g} standard errors)")
+
+
 def delay_range(spread: Spread, block: int) -> tuple[int, int]:
     """The spread's delay range, or the loop's delay ± 25 % (at least one sample)."""
     if spread.delay_samples != (0, 0):
@@ -102,7 +136,7 @@ def draw(nominal: PlantModal, spread: Spread, n: int, *, seed: int, block: int) 
     """N seeded samples (the same on any machine, for any number of workers)."""
     rng = np.random.default_rng(seed)
     m = len(nominal.omega)
-    u = lambda s: 1 + s * rng.uniform(-1.0, 1.0, (n, m))  # noqa: E731
+    u = lambda s: 1 + np.asarray(s, float) * rng.uniform(-1.0, 1.0, (n, m))  # noqa: E731
     f, x, a = u(spread.frequency), u(spread.damping), u(spread.modal_constant)
     lo, hi = delay_range(spread, block)
     return Samples(f, x, a, rng.integers(lo, hi + 1, n))
@@ -266,6 +300,11 @@ def worst_params(cfg_text: str, res: RobustResult, row: dict[str, Any], cfg: Con
     return head + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
 
 
+def _pct(v: float | tuple[float, ...]) -> str:
+    a = 100 * np.atleast_1d(np.asarray(v, float))
+    return f"{a[0]:g} %" if len(a) == 1 else f"{a.min():.3g}-{a.max():.3g} % (per mode)"
+
+
 def write(out: Path, s: dict[str, Any], res: RobustResult, worst_text: str) -> None:
     from .figures import plt
 
@@ -275,9 +314,10 @@ def write(out: Path, s: dict[str, Any], res: RobustResult, worst_text: str) -> N
     lo, hi = s["probability_unstable_ci95"]
     rows = ["# Robustness over the plant's uncertainty", "",
             f"{s['samples']} plant samples (seed {s['seed']}): frequency ±"
-            f"{100 * res.spread.frequency:g} %, damping ±{100 * res.spread.damping:g} %, modal "
-            f"constant ±{100 * res.spread.modal_constant:g} % (uniform, per mode), delay "
-            f"{res.delay_range[0]}-{res.delay_range[1]} samples.", "",
+            f"{_pct(res.spread.frequency)}, damping ±{_pct(res.spread.damping)}, modal "
+            f"constant ±{_pct(res.spread.modal_constant)} (uniform, per mode; from "
+            f"{res.spread.source}), delay {res.delay_range[0]}-{res.delay_range[1]} samples.",
+            "",
             f"**Unstable: {s['unstable']} of {s['samples']}**, probability "
             f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g}-{hi:.3g}).", "",
             "| margin (stable samples) | 5 % | median | 95 % | nominal |", "|---|---|---|---|---|"]

@@ -124,12 +124,16 @@ class HardLoop:
     fifo_priority, cpu : int
         SCHED_FIFO priority (0: off) and CPU of the loop thread (-1: any); a failure
         is a warning of :meth:`start`, and the loop runs on.
+    sensor_noise_m_s2, noise_seed : float, int
+        The plant twin's acceleration sensor: white Gaussian noise of this RMS, from the
+        C loop's own seeded generator (xoshiro256**: not numpy's stream), which the
+        controller sees as the plant node's does.
     """
 
     def __init__(self, cfg: Config, first: tuple, *, plant_d: DiscretePlant | None = None,
                  backend: str | None = None, backend_args: str = "", pace: str = "free",
                  ring_capacity: int = 1 << 20, end_sample: int = 0, fifo_priority: int = 0,
-                 cpu: int = -1) -> None:
+                 cpu: int = -1, sensor_noise_m_s2: float = 0.0, noise_seed: int = 1) -> None:
         if pace not in PACES:
             raise RtLoopError(f"pace {pace!r}: free or realtime")
         if backend is None and plant_d is None:
@@ -137,9 +141,9 @@ class HardLoop:
         self.fs = cfg.sample_rate_hz
         self.pace = pace
         try:
-            self._loop = _ext().Loop(self.fs, excitation_period(cfg), first,
-                                     twin_matrices(plant_d) if plant_d is not None
-                                     and backend is None else None,
+            twin = (*twin_matrices(plant_d), float(sensor_noise_m_s2), int(noise_seed)) \
+                if plant_d is not None and backend is None else None
+            self._loop = _ext().Loop(self.fs, excitation_period(cfg), first, twin,
                                      backend, backend_args, int(ring_capacity), PACES[pace],
                                      int(end_sample), int(fifo_priority), int(cpu))
         except (OSError, ValueError) as exc:
@@ -235,7 +239,10 @@ def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
                                safety=safety_of(s.parameters), sample_rate_hz=fs,
                                apply_from=s.effective_from_sample)
               for s, q in zip(states, controllers, strict=True)]
-    loop = HardLoop(cfg, tuples[0], plant_d=plant_d, end_sample=end_sample)
+    rt = cfg.raw.get("vabh_rt", {})
+    loop = HardLoop(cfg, tuples[0], plant_d=plant_d, end_sample=end_sample,
+                    sensor_noise_m_s2=rt.get("sensor_noise_m_s2", 0.0),
+                    noise_seed=rt.get("noise_seed", 1))
     starts = [s.effective_from_sample for s in states][1:]
     if starts:
         loop.hold(starts[0])

@@ -104,9 +104,9 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                "states": len(states)}
     sensors_p = cfg.raw["plant_simulator"]
     if loop == "rt" and (sensors_p["sensor_noise_m_s2"] > 0 or sensors_p["measure_force"]):
-        raise VabhError("--loop rt: the hard loop's twin has no sensor noise nor force "
-                        "measurement (plant_simulator.sensor_noise_m_s2, measure_force): "
-                        "use --loop block")
+        raise VabhError("--loop rt: plant_simulator's sensor_noise_m_s2 and measure_force are "
+                        "the block loop's plant; the hard loop's twin takes vabh_rt: "
+                        "sensor_noise_m_s2 and noise_seed (it measures no force)")
     if loop == "rt":
         from .rtloop import run_schedule
 

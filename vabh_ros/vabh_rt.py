@@ -152,7 +152,8 @@ class VabhRt(LifecycleNode):
                 self.cfg, self._tuple(0, c, 0), plant_d=self.plant_d, backend=backend,
                 backend_args=v["backend_args"], pace=v["pace"], ring_capacity=v["ring_size"],
                 end_sample=int(round(v["duration_s"] * self.fs)),
-                fifo_priority=v["fifo_priority"], cpu=v["cpu"])
+                fifo_priority=v["fifo_priority"], cpu=v["cpu"],
+                sensor_noise_m_s2=v["sensor_noise_m_s2"], noise_seed=v["noise_seed"])
         except VabhError as exc:
             self.status = f"configure failed: {exc}"
             self.get_logger().error(self.status)

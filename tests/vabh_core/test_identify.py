@@ -99,6 +99,12 @@ def _check_design(cfg_true: params.Config, plant_yaml: Path) -> list[str]:
     return bad
 
 
+def _with_block_20(path: Path) -> dict:
+    d = yaml.safe_load(path.read_text())
+    d["/**"]["ros__parameters"]["loop"]["block_size"] = 20
+    return d
+
+
 def _nominal_with_block(doc: dict) -> params.Config:
     """The setup the identification ran on, with the nominal loop (one 20-sample block)."""
     d = copy.deepcopy(doc)
@@ -157,6 +163,17 @@ def test_noisy_run_of_the_nominal_plant_identifies_and_designs_like_the_truth(tm
     assert list(cfg_id.plant.modal_frequencies_hz) == [m["frequency_hz"] for m in r["modes"]]
     for name in ("stabilization.png", "frf_fit.png", "identify.md"):
         assert (out / name).stat().st_size > 0
+    # vabh robust over the identification's own uncertainty: the nominal VABH on the
+    # identified plant, each mode within 3 of its standard errors
+    from vabh_core import robust
+    from vabh_core.executor import Local
+
+    plant_id = experimental_plant(cfg_id)
+    sp = robust.spread_from_identify(out / "identify.json", plant_id)
+    assert all(0 < v < 0.05 for v in sp.frequency) and len(sp.damping) == len(r["modes"])
+    res = robust.run(params.parse(yaml.safe_dump(_with_block_20(out / "plant.yaml"))),
+                     n=8, spread=sp, executor=Local(1), progress=False)
+    assert res.unstable == 0
 
 
 def test_a_plant_it_was_not_tuned_for(tmp_path):

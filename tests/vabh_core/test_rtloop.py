@@ -238,3 +238,41 @@ def test_realtime_pace_reports_lateness_as_cyclictest_does(short, plant_d):
     assert 0 <= st["late_min_us"] <= st["late_mean_us"] <= st["late_max_us"]
     assert 0 <= st["late"] <= st["samples"]
     assert all(isinstance(w, str) for w in warnings)  # not permitted: a warning, it runs on
+
+
+def test_the_twins_sensor_noise_is_white_gaussian_seeded_and_seen_by_the_loop(tmp_path,
+                                                                             short, plant_d):
+    """vabh_rt: sensor_noise_m_s2 on the C twin. With the VABH off the noise is the
+    difference from the noiseless run exactly: zero mean, its RMS, white and Gaussian
+    within the bounds of 15 000 samples (5 standard errors); the same seed gives the same
+    samples, another seed others; with the VABH on, the controller acts on it."""
+    from vabh_core import bags
+
+    def run(name, sigma, seed, on=False):
+        c = replace(short, raw={**short.raw, "vabh_rt": {**short.raw["vabh_rt"],
+                                                         "sensor_noise_m_s2": sigma,
+                                                         "noise_seed": seed}})
+        sched = [Segment("s", {"enabled": on}, 0.05, 1)]
+        states, ctrls, _ = vs.plan(c, sched, plant_d, delay=1)
+        n = segment_samples(sched[0], c)
+        rtloop.run_schedule(c, states, ctrls, tmp_path / name, end_sample=n, plant_d=plant_d)
+        r = bags.read_run(tmp_path / name)
+        return r.signals["acceleration"].data, r.signals["control_force"].data
+
+    sigma = 0.1
+    clean, _ = run("clean", 0.0, 5)
+    noisy, _ = run("noisy", sigma, 5)
+    again, _ = run("again", sigma, 5)
+    other, _ = run("other", sigma, 6)
+    e = noisy - clean
+    n = len(e)
+    assert np.array_equal(noisy, again) and not np.array_equal(noisy, other)
+    assert abs(e.mean()) < 5 * sigma / np.sqrt(n)
+    assert abs(e.std() / sigma - 1) < 5 / np.sqrt(2 * n)
+    rho = np.corrcoef(e[:-1], e[1:])[0, 1]
+    assert abs(rho) < 5 / np.sqrt(n)
+    kurt = np.mean((e - e.mean()) ** 4) / e.var() ** 2
+    assert abs(kurt - 3) < 5 * np.sqrt(24 / n)
+    _, f_clean = run("on_clean", 0.0, 5, on=True)
+    _, f_noisy = run("on_noisy", sigma, 5, on=True)
+    assert not np.array_equal(f_clean, f_noisy)

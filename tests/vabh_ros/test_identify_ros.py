@@ -84,7 +84,8 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
         {"name": "on", "set": {"enabled": True}, "settle_s": 0.05, "periods": 1}], "on.yaml")
     s2 = bench.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", progress=False,
                    analyze=False)
-    assert "error" not in s2 and all(e["accepted"] for e in s2["events"]["sets"]), s2
+    assert "error" not in s2 and all(e["accepted"] for e in s2["events"]["sets"]), \
+        (s2.get("reason"), s2.get("error"))
     simulate.run(cfg_m, load_schedule(sched2, cfg_m), tmp_path / "sim_modal", progress=False)
     a, b_ = bags.read_run(s2["bag"]), bags.read_run(tmp_path / "sim_modal")
     for topic in ("acceleration", "control_force"):

@@ -89,8 +89,10 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
     memset(&self->io, 0, sizeof self->io);
     if (backend == NULL) { /* the plant twin: plant = (A, B, C, D) as double buffers */
         Py_buffer A, B, C;
-        double D;
-        if (!PyArg_ParseTuple(plant, "y*y*y*d;plant: (A, B, C, D)", &A, &B, &C, &D)) {
+        double D, noise = 0.0;
+        unsigned long long seed = 0;
+        if (!PyArg_ParseTuple(plant, "y*y*y*d|dK;plant: (A, B, C, D[, noise, seed])", &A, &B,
+                              &C, &D, &noise, &seed)) {
             PyBuffer_Release(&exc);
             return -1;
         }
@@ -106,6 +108,7 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
             PyErr_Format(PyExc_ValueError, "plant twin: %s", bad ? "A, B, C disagree" : err);
             return -1;
         }
+        vabh_twin_noise(&self->io, noise, (uint64_t)seed);
         self->twin = 1;
     } else { /* a backend of the user's: a shared library exporting vabh_io_backend */
         vabh_io_backend_fn fn;

@@ -484,7 +484,38 @@ typedef struct twin {
     int n;
     double *A, *B, *C, *x;
     double D, f;
+    double noise;      /* RMS of the acceleration sensor's white noise (0: none) */
+    uint64_t rng[4];   /* xoshiro256** state */
+    double spare;      /* Box-Muller's second normal */
+    int has_spare;
 } twin;
+
+/* xoshiro256** (Blackman & Vigna 2018), seeded by splitmix64: a fixed cost per sample,
+ * no allocation, no lock. */
+static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+
+static uint64_t xoshiro(uint64_t *s)
+{
+    const uint64_t r = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+    s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3];
+    s[2] ^= t; s[3] = rotl(s[3], 45);
+    return r;
+}
+
+static double normal(twin *w)
+{
+    double u1, u2, r;
+    if (w->has_spare) {
+        w->has_spare = 0;
+        return w->spare;
+    }
+    u1 = ((double)(xoshiro(w->rng) >> 11) + 1.0) * 0x1.0p-53; /* (0, 1]: log is finite */
+    u2 = (double)(xoshiro(w->rng) >> 11) * 0x1.0p-53;
+    r = sqrt(-2.0 * log(u1));
+    w->spare = r * sin(6.283185307179586 * u2);
+    w->has_spare = 1;
+    return r * cos(6.283185307179586 * u2);
+}
 
 static int twin_read(void *ctx, int64_t n, double *acceleration)
 {
@@ -501,6 +532,8 @@ static int twin_read(void *ctx, int64_t n, double *acceleration)
         w->x[2 * k + 1] = A[2] * x0 + A[3] * x1 + B[1] * f;
     }
     *acceleration = w->D * f + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
+    if (w->noise > 0.0) /* the sensor's: the controller and the ring see it */
+        *acceleration += w->noise * normal(w);
     return 0;
 }
 
@@ -543,6 +576,20 @@ int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, con
     io->write = twin_write;
     io->close = twin_close;
     return 0;
+}
+
+void vabh_twin_noise(vabh_io *io, double rms, uint64_t seed)
+{
+    twin *w = io->ctx;
+    int k;
+    w->noise = rms;
+    w->has_spare = 0;
+    for (k = 0; k < 4; ++k) { /* splitmix64 */
+        uint64_t z = (seed += 0x9e3779b97f4a7c15ULL);
+        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+        w->rng[k] = z ^ (z >> 31);
+    }
 }
 
 void vabh_twin_free(vabh_io *io)

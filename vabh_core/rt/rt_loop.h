@@ -43,6 +43,8 @@ typedef int (*vabh_io_backend_fn)(vabh_io *io, const char *args, char *err, size
  * a = C x + D f, then x <- A x + B f. A (n,2,2), B (n,2), C (n,2) row-major, copied. */
 int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, const double *C,
                  double D, char *err, size_t err_len);
+/* The twin's acceleration sensor: white Gaussian noise of RMS rms, seeded (xoshiro256**). */
+void vabh_twin_noise(vabh_io *io, double rms, uint64_t seed);
 void vabh_twin_free(vabh_io *io);
 
 enum { VABH_PACE_FREE = 0, VABH_PACE_REALTIME = 1 };
