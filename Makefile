@@ -38,11 +38,12 @@ demo: setup
 	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
 	$(VENV)/bin/vabh bench --loop rt --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
+# pytest-xdist workers; each speaks DDS on its own ROS domain (tests/conftest.py)
+TEST_WORKERS ?= 2
+
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.
 SECOND_KERNEL ?= Prescott
-# pytest-xdist workers; each speaks DDS on its own ROS domain (tests/conftest.py)
-TEST_WORKERS ?= 2
 # (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop,
 # the modal identification)
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
