@@ -23,6 +23,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from vabh_core import params as _params
 from vabh_core.errors import VabhError
@@ -214,17 +215,6 @@ def cmd_robust(args: argparse.Namespace) -> int:
     return 0
 
 
-def _delay_range(text: str) -> tuple[int, int]:
-    """``LO:HI`` in samples, 1 <= LO <= HI."""
-    try:
-        lo, hi = (int(v) for v in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not LO:HI (samples)") from None
-    if not 1 <= lo <= hi:
-        raise argparse.ArgumentTypeError(f"{text!r}: need 1 <= LO <= HI")
-    return lo, hi
-
-
 def cmd_export(args: argparse.Namespace) -> int:
     from vabh_core import export as ex
     from vabh_core.controller import synthesize
@@ -394,15 +384,22 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _band(text: str) -> tuple[float, float]:
-    """``LO:HI`` in Hz, 0 <= LO < HI."""
-    try:
-        lo, hi = (float(v) for v in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not LO:HI (Hz)") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 <= lo < hi):
-        raise argparse.ArgumentTypeError(f"{text!r}: need 0 <= LO < HI")
-    return lo, hi
+def _pair(cast: type, unit: str, ok: Any, need: str) -> Any:
+    """An argparse type: ``LO:HI`` of ``cast`` values (``unit``), ``ok(lo, hi)`` or refused."""
+    def parse(text: str) -> tuple:
+        try:
+            lo, hi = (cast(v) for v in text.split(":"))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not LO:HI ({unit})") from None
+        if not ok(lo, hi):
+            raise argparse.ArgumentTypeError(f"{text!r}: need {need}")
+        return lo, hi
+    return parse
+
+
+_band = _pair(float, "Hz", lambda lo, hi: math.isfinite(lo) and math.isfinite(hi)
+              and 0 <= lo < hi, "0 <= LO < HI")
+_delay_range = _pair(int, "samples", lambda lo, hi: 1 <= lo <= hi, "1 <= LO <= HI")
 
 
 def cmd_param(args: argparse.Namespace) -> int:
