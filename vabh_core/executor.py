@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -30,52 +31,83 @@ class SchedulerError(VabhError):
     """A Dask scheduler cannot be reached, or a run on it failed."""
 
 
-_FORKED: tuple[Callable[..., Any], Any] | None = None  # (fn, shared) the workers inherit
+_WORKER: tuple[Callable[..., Any], Any] | None = None  # (fn, shared) in each worker
 
 
-def _forked_call(job: Any) -> Any:
-    assert _FORKED is not None
-    fn, shared = _FORKED
+def _worker_call(job: Any) -> Any:
+    assert _WORKER is not None
+    fn, shared = _WORKER
     return fn(job) if shared is None else fn(shared, job)
 
 
-def _worker_init() -> None:
+def _worker_init(fn: Callable[..., Any], shared: Any) -> None:
     import signal
 
     from threadpoolctl import threadpool_limits
 
+    global _WORKER
+    _WORKER = (fn, shared)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     threadpool_limits(1)  # workers x BLAS threads > cores ran 4x slower here
 
 
+def start_method() -> str:
+    """``fork`` from a process with no other thread and no ROS (fast: the workers inherit
+    the problem); else ``forkserver``. Forking a process whose DDS or other threads hold a
+    lock leaves the child waiting on it forever (seen: a pool forked from a test worker that
+    had run a ROS test)."""
+    import threading
+
+    return "fork" if threading.active_count() == 1 and "rclpy" not in sys.modules \
+        else "forkserver"
+
+
 class Local:
-    """A pool of ``workers`` forked processes (1: in this process)."""
+    """A pool of ``workers`` processes (1: in this process), kept for the maps that share
+    the same function and ``shared`` object (an optimization's generations); ``close``
+    ends it."""
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = workers or os.cpu_count() or 1
+        self._pool: Any = None
+        self._key: tuple[Any, int] | None = None
+
+    def _pool_for(self, fn: Callable[..., Any], shared: Any, n_jobs: int) -> Any:
+        key = (fn, id(shared))
+        if self._pool is None or self._key != key:
+            self.close()
+            ctx = mp.get_context(start_method())
+            self._pool = ctx.Pool(min(self.workers, max(2, n_jobs)), initializer=_worker_init,
+                                  initargs=(fn, shared))
+            self._key = key
+        return self._pool
 
     def map(self, fn: Callable[..., Any], jobs: Sequence[Any], *, shared: Any = None,
             desc: str = "", unit_scale: int = 1, progress: bool = True) -> list[Any]:
         """``fn(job)`` (``fn(shared, job)`` with ``shared``) for every job, in order."""
-        global _FORKED
         bar = tqdm(total=len(jobs) * unit_scale, desc=desc, disable=not progress, leave=False)
         out = []
-        if self.workers <= 1 or len(jobs) <= 1:
-            for j in jobs:
-                out.append(fn(j) if shared is None else fn(shared, j))
-                bar.update(unit_scale)
-        else:
-            _FORKED = (fn, shared)
-            try:
-                with mp.get_context("fork").Pool(min(self.workers, len(jobs)),
-                                                  initializer=_worker_init) as pool:
-                    for r in pool.imap(_forked_call, jobs):
-                        out.append(r)
-                        bar.update(unit_scale)
-            finally:
-                _FORKED = None
-        bar.close()
+        try:
+            if self.workers <= 1 or len(jobs) <= 1:
+                for j in jobs:
+                    out.append(fn(j) if shared is None else fn(shared, j))
+                    bar.update(unit_scale)
+            else:
+                for r in self._pool_for(fn, shared, len(jobs)).imap(_worker_call, jobs):
+                    out.append(r)
+                    bar.update(unit_scale)
+        except BaseException:
+            self.close()
+            raise
+        finally:
+            bar.close()
         return out
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool, self._key = None, None
 
     def describe(self) -> str:
         return f"in-process, {self.workers} worker(s)"

@@ -460,6 +460,8 @@ def optimize(problem: Problem, *, budget: int = 600, seed: int = 0, workers: int
         interrupted = True
     finally:
         bar.close()
+        if executor is None:
+            ex.close()
     result = Result(problem, rec.best(), nominal, rec.evaluations, history,
                     time.monotonic() - t0, interrupted)
     _check_at_full_resolution(result)

@@ -239,8 +239,12 @@ def run(cfg: Config, *, n: int = 1000, seed: int = 0, spread: Spread = Spread(),
     ev = Evaluator(ctrl, nominal, fs)
     jobs = [(ev, samples, list(range(i, min(n, i + chunk)))) for i in range(0, n, chunk)]
     ex = executor or local()
-    rows = [r for part in ex.map(evaluate_chunk, jobs, desc="plant samples", unit_scale=chunk,
-                                 progress=progress) for r in part]
+    try:
+        rows = [r for part in ex.map(evaluate_chunk, jobs, desc="plant samples",
+                                     unit_scale=chunk, progress=progress) for r in part]
+    finally:
+        if executor is None:
+            ex.close()
     nom = Samples(np.ones((1, len(nominal.omega))), np.ones((1, len(nominal.omega))),
                   np.ones((1, len(nominal.omega))), np.array([cfg.block_size]))
     return RobustResult(n, seed, spread, delay_range(spread, cfg.block_size), rows,

@@ -100,8 +100,12 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     base, rule = length_rule(cfg) if param == "abh.length_m" else (cfg, None)
     f = np.linspace(1.0, 500.0, 4000)
     ex = executor or Local()
-    cases = ex.map(_case, values, shared=(base, param, plant, plant_d, delay, f),
-                   desc=f"study {param}", progress=progress)
+    try:
+        cases = ex.map(_case, values, shared=(base, param, plant, plant_d, delay, f),
+                       desc=f"study {param}", progress=progress)
+    finally:
+        if executor is None:
+            ex.close()
     rows = [e for e, _ in cases]
     curves = [(e["value"], c) for e, c in cases if c is not None]
     result = {"param": param, "delay_s": delay / fs, "values": rows}

@@ -91,3 +91,41 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
     for topic in ("acceleration", "control_force"):
         assert np.array_equal(a.signals[topic].data, b_.signals[topic].data), topic
     assert np.any(a.signals["control_force"].data != 0)
+
+
+def test_pools_from_a_process_with_ros_running_do_not_hang(tmp_path):
+    """A process with rclpy's DDS threads running forks no pool (a fork inherits their
+    locks and waits forever): robust, optimize and study then use a fork server."""
+    script = tmp_path / "pool_with_ros.py"
+    script.write_text(f"""
+import rclpy
+from vabh_core import params, robust, optimize as op, study
+from vabh_core.executor import Local, start_method
+
+
+def main():  # a fork server imports __main__: the script's work under this guard
+    rclpy.init()
+    node = rclpy.create_node("user_node_with_a_pool")
+    assert start_method() == "forkserver"
+    cfg = params.load({str(ROOT / "params" / "nominal.yaml")!r})
+    r = robust.run(cfg, n=4, executor=Local(2), chunk=1, progress=False)
+    assert len(r.rows) == 4
+    p = op.Problem(cfg, [op.parse_free("gain=0.5:1.5")])
+    res = op.optimize(p, budget=6, workers=2, progress=False, polish=False)
+    assert len(res.evaluations) >= 6
+    s = study.run(cfg, "n_cb", [10, 20], None, progress=False)
+    assert len(s["values"]) == 2
+    node.destroy_node()
+    rclpy.shutdown()
+    print("ok")
+
+
+if __name__ == "__main__":
+    main()
+""")
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       timeout=180)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-3000:]
