@@ -38,8 +38,10 @@ demo: setup
 	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
 	$(VENV)/bin/vabh bench --loop rt --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
-# pytest-xdist workers; each speaks DDS on its own ROS domain (tests/conftest.py)
-TEST_WORKERS ?= 2
+# pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
+# (tests/conftest.py), but the two-host tests share the namespace's interfaces and two
+# workers on two cores slowed every test 1.5x: 0 here, 2 or more on a bigger machine.
+TEST_WORKERS ?= 0
 
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.

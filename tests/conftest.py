@@ -32,6 +32,8 @@ SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
 def pytest_collection_modifyitems(config, items):
     for item in items:
         groups = {g for f, g in SHARED_RUNS.items() if f in getattr(item, "fixturenames", ())}
+        if item.fspath.basename == "test_hosts.py":  # they check the namespace's interfaces
+            groups = {"two_hosts"}
         if groups:
             item.add_marker(pytest.mark.xdist_group(sorted(groups)[0]))
 

@@ -103,6 +103,9 @@ class Samples:
 
 #: an identified mode's values are drawn uniform within this many of its standard errors
 IDENTIFY_SIGMAS = 3.0
+#: ... but never beyond this relative spread: a mode known no better than that (a weak
+#: one at the band's edge) is drawn within ±90 % and the report says so
+IDENTIFY_CAP = 0.9
 
 
 def spread_from_identify(path: str | Path, plant: PlantModal, *,
@@ -118,11 +121,13 @@ def spread_from_identify(path: str | Path, plant: PlantModal, *,
                                                         rtol=1e-9):
         raise ParamsError(f"--identified {path}: its {len(f_id)} modes are not the params' "
                           f"plant ({len(plant.omega)} modes): give its plant.yaml as --params")
-    k = IDENTIFY_SIGMAS
-    return Spread(tuple(k * m["frequency_std_hz"] / m["frequency_hz"] for m in modes),
-                  tuple(k * m["damping_std"] / m["damping_ratio"] for m in modes),
-                  tuple(k * m["modal_constant_std"] / m["modal_constant_per_kg"]
-                        for m in modes), delay_samples, f"{path} (±{k:g} standard errors)")
+    k, cap = IDENTIFY_SIGMAS, IDENTIFY_CAP
+    rel = lambda key, val: tuple(min(cap, k * m[key] / m[val]) for m in modes)  # noqa: E731
+    sp = (rel("frequency_std_hz", "frequency_hz"), rel("damping_std", "damping_ratio"),
+          rel("modal_constant_std", "modal_constant_per_kg"))
+    capped = sum(v == cap for t in sp for v in t)
+    note = f"; {capped} capped at ±{100 * cap:g} %" if capped else ""
+    return Spread(*sp, delay_samples, f"{path} (±{k:g} standard errors{note})")
 
 
 def delay_range(spread: Spread, block: int) -> tuple[int, int]:

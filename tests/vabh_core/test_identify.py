@@ -170,7 +170,9 @@ def test_noisy_run_of_the_nominal_plant_identifies_and_designs_like_the_truth(tm
 
     plant_id = experimental_plant(cfg_id)
     sp = robust.spread_from_identify(out / "identify.json", plant_id)
-    assert all(0 < v < 0.05 for v in sp.frequency) and len(sp.damping) == len(r["modes"])
+    below = [i for i, m in enumerate(r["modes"]) if m["frequency_hz"] < F_CHECK_HZ]
+    assert all(0 < sp.frequency[i] < 0.01 for i in below)  # the well-identified modes
+    assert len(sp.damping) == len(r["modes"]) and max(sp.modal_constant) <= 0.9
     res = robust.run(params.parse(yaml.safe_dump(_with_block_20(out / "plant.yaml"))),
                      n=8, spread=sp, executor=Local(1), progress=False)
     assert res.unstable == 0
