@@ -117,7 +117,9 @@ def lscf(f_hz: Array, H: Array, *, max_order: int, weight: Array | None = None,
     for k in range(2, n + 1, 2):
         Rk, Sk = R[:k + 1, :k + 1], S[:k + 1, :k + 1]
         M = T[:k + 1, :k + 1] - Sk.T @ np.linalg.solve(Rk, Sk)
-        a = np.linalg.solve(M[:k, :k], -M[:k, k])
+        # least squares, not solve: above the data's own order M is singular (exactly, for
+        # noiseless data in the model's class; which orders raise depends on the BLAS kernel)
+        a = np.linalg.lstsq(M[:k, :k], -M[:k, k], rcond=None)[0]
         roots = np.roots(np.append(a, 1.0)[::-1])
         out[k] = -np.log(roots.astype(complex)) / dt
     return out
