@@ -39,7 +39,7 @@ from .errors import IdentificationError
 from .estimation import h1_h2
 from .excitation import multisine_lines
 from .identify import PERSIST, STABLE, Identification, identify
-from .params import SHARED, Config
+from .params import Config, with_modal_plant
 
 Array = np.ndarray
 MIN_PERIODS = 2  # the noise estimate needs the spread of two periods at least
@@ -278,15 +278,9 @@ def to_json(ident: Identification, frf: FRF, *, bag: str, hold: str, warnings: l
 
 def plant_yaml(ident: Identification, params_text: str | None, *, bag: str) -> str:
     """The params file (``params_text``, or the defaults) with the identified modal plant."""
-    doc = yaml.safe_load(params_text or "") or {}
-    shared = doc.setdefault(SHARED, {}).setdefault("ros__parameters", {}) or {}
-    doc[SHARED]["ros__parameters"] = shared
-    plant = shared.setdefault("plant", {}) or {}
-    shared["plant"] = plant
-    plant["model"] = "modal"
-    plant["modal_frequencies_hz"] = [float(m.frequency_hz) for m in ident.modes]
-    plant["modal_damping_ratios"] = [float(m.damping_ratio) for m in ident.modes]
-    plant["modal_constants_per_kg"] = [float(m.modal_constant_per_kg) for m in ident.modes]
+    doc = with_modal_plant(params_text, [m.frequency_hz for m in ident.modes],
+                           [m.damping_ratio for m in ident.modes],
+                           [m.modal_constant_per_kg for m in ident.modes])
     orders = ", ".join(f"{b.own_hz[0]:.3g}-{b.own_hz[1]:.3g} Hz: {b.order or '-'}"
                        for b in ident.bands)
     head = (f"# Identified by vabh identify from {bag}: {len(ident.modes)} modes in "

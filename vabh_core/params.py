@@ -539,6 +539,20 @@ def _check_modal(p: PlantParams, sample_rate_hz: float) -> None:
                               "> 0 (a driving-point constant is phi_k^2)")
 
 
+def with_modal_plant(text: str | None, f_hz: Any, xi: Any, a_per_kg: Any) -> dict:
+    """The params document ``text`` (or the defaults) with ``plant.model: modal`` and these
+    modes (what ``vabh identify`` and ``vabh robust`` write)."""
+    doc = yaml.safe_load(text or "") or {}
+    shared = doc.setdefault(SHARED, {}).setdefault("ros__parameters", {}) or {}
+    doc[SHARED]["ros__parameters"] = shared
+    plant = shared.setdefault("plant", {}) or {}
+    shared["plant"] = plant
+    plant.update(model="modal", modal_frequencies_hz=[float(x) for x in f_hz],
+                 modal_damping_ratios=[float(x) for x in xi],
+                 modal_constants_per_kg=[float(x) for x in a_per_kg])
+    return doc
+
+
 def load(path: str | Path) -> Config:
     """Load and validate a params file.
 

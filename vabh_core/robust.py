@@ -34,7 +34,7 @@ from .controller import DiscreteVabh, synthesize
 from .design import resonance_bands
 from .errors import ParamsError
 from .loop import discretize_plant, margin_grid, margins, max_pole_magnitude
-from .params import SHARED, Config
+from .params import SHARED, Config, with_modal_plant
 from .structures import PlantModal, experimental_plant
 
 Array = np.ndarray
@@ -292,14 +292,8 @@ def worst_params(cfg_text: str, res: RobustResult, row: dict[str, Any], cfg: Con
     nominal = experimental_plant(cfg)
     samples = draw(nominal, res.spread, res.n, seed=res.seed, block=cfg.block_size)
     p = samples.plant(nominal, row["sample"])
-    doc = yaml.safe_load(cfg_text or "") or {}
-    shared = doc.setdefault(SHARED, {}).setdefault("ros__parameters", {}) or {}
-    doc[SHARED]["ros__parameters"] = shared
-    plant = shared.setdefault("plant", {}) or {}
-    shared["plant"] = plant
-    plant.update(model="modal", modal_frequencies_hz=[float(x) for x in p.frequency_hz],
-                 modal_damping_ratios=[float(x) for x in p.xi],
-                 modal_constants_per_kg=[float(x) for x in p.b**2])
+    doc = with_modal_plant(cfg_text, p.frequency_hz, p.xi, p.b**2)
+    shared = doc[SHARED]["ros__parameters"]
     loop = shared.setdefault("loop", {}) or {}
     shared["loop"] = loop
     loop["block_size"] = int(row["delay_samples"])
