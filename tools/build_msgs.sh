@@ -21,6 +21,6 @@ export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV"
   --install-base "$VENV" --merge-install --packages-select vabh_msgs \
   --cmake-args -DPython3_EXECUTABLE="$PY" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
   > "$BUILD/colcon.log" 2>&1 || { tail -50 "$BUILD/colcon.log"; exit 1; }
-"$PY" -c 'from vabh_msgs.msg import SignalBlock, ControllerState' \
+"$PY" -c 'from vabh_msgs.msg import SignalBlock, ControllerState, FrequencyResponse, Attenuation' \
   || { echo "vabh_msgs built but does not import"; exit 1; }
 echo "vabh_msgs installed into $VENV (colcon)"

@@ -12,6 +12,7 @@ coherence) by Welch averaging (:mod:`vabh_core.estimation`).
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -179,19 +180,32 @@ def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFR
         s.predicted = T
         if not s.periods or s is base:
             continue
-        for k, (lo, hi) in enumerate(bands):
-            band = (f >= lo) & (f < hi)
-            ib = np.flatnonzero(band)
-            jb, js = ib[np.argmax(np.abs(base.H[ib]))], ib[np.argmax(np.abs(s.H[ib]))]
-            meas = 20 * np.log10(np.abs(base.H[jb]) / np.abs(s.H[js]))
-            pred = 20 * np.log10(np.abs(P_lines[band]).max() / np.abs(T[band]).max())
-            item = {"mode": k + 1, "frequency_hz": float(peaks[k]),
-                    "attenuation_db": float(meas), "predicted_db": float(pred)}
-            if base.rel_err is not None and s.rel_err is not None:
-                # one standard error of the dB value from the period-to-period spread
-                item["std_error_db"] = float(20 / np.log(10) * np.hypot(base.rel_err[jb],
-                                                                       s.rel_err[js]))
-            entry["attenuation"].append(item)
+        entry["attenuation"] = band_attenuation(
+            f, bands, peaks, base.H, s.H, P=P_lines, T=T, base_rel=base.rel_err,
+            rel=s.rel_err if base.rel_err is not None else None)
+
+
+def band_attenuation(f: Array, bands: list[tuple[float, float]], peaks: Array, base_H: Array,
+                     H: Array, *, P: Array | None = None, T: Array | None = None,
+                     base_rel: Array | None = None, rel: Array | None = None) -> list[dict]:
+    """Per resonance band: ``20 log10`` of the baseline's peak over this FRF's peak in
+    the band (a shifted peak is still compared with its own), the model's (``P`` open,
+    ``T`` closed loop) beside it (NaN without), and one standard error of the dB value
+    from the relative errors ``base_rel``, ``rel`` (the periods' spread)."""
+    rows = []
+    for k, (lo, hi) in enumerate(bands):
+        ib = np.flatnonzero((f >= lo) & (f < hi))
+        if not len(ib):
+            continue
+        jb, js = ib[np.argmax(np.abs(base_H[ib]))], ib[np.argmax(np.abs(H[ib]))]
+        item = {"mode": k + 1, "frequency_hz": float(peaks[k]),
+                "attenuation_db": float(20 * np.log10(np.abs(base_H[jb]) / np.abs(H[js]))),
+                "predicted_db": float(20 * np.log10(np.abs(P[ib]).max() / np.abs(T[ib]).max()))
+                if P is not None and T is not None else math.nan}
+        if base_rel is not None and rel is not None:
+            item["std_error_db"] = float(20 / np.log(10) * np.hypot(base_rel[jb], rel[js]))
+        rows.append(item)
+    return rows
 
 
 def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:

@@ -29,6 +29,8 @@ Array = np.ndarray
 
 SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
 CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
+FREQUENCY_RESPONSE = "vabh_msgs/msg/FrequencyResponse"  # vabh_monitor's
+ATTENUATION = "vabh_msgs/msg/Attenuation"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
 FORCE_TOPIC = "force"  # the force on the structure as measured (plant measure_force)
@@ -55,6 +57,35 @@ float64 delay_margin_s
 uint64 effective_from_sample
 string status
 """
+FREQUENCY_RESPONSE_MSG = """\
+std_msgs/Header header
+uint32 config_id
+bool enabled
+string method
+uint32 periods
+uint64 first_sample
+uint64 end_sample
+float64[] frequency_hz
+float64[] magnitude
+float64[] magnitude_db
+float64[] phase_deg
+float64[] coherence
+float64[] baseline_magnitude_db
+float64[] predicted_magnitude_db
+"""
+ATTENUATION_MSG = """\
+std_msgs/Header header
+uint32 config_id
+bool enabled
+uint32 periods
+uint32 baseline_config_id
+float64[] frequency_hz
+float64[] measured_db
+float64[] predicted_db
+float64[] std_error_db
+float64[] change_db
+string parameters
+"""
 
 
 class BagError(VabhError):
@@ -67,6 +98,8 @@ def typestore() -> Typestore:
     types = {}
     types.update(get_types_from_msg(SIGNAL_BLOCK_MSG, SIGNAL_BLOCK))
     types.update(get_types_from_msg(CONTROLLER_STATE_MSG, CONTROLLER_STATE))
+    types.update(get_types_from_msg(FREQUENCY_RESPONSE_MSG, FREQUENCY_RESPONSE))
+    types.update(get_types_from_msg(ATTENUATION_MSG, ATTENUATION))
     ts.register(types)
     return ts
 

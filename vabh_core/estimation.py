@@ -36,6 +36,16 @@ def multisine_frf(exc: Array, acc: Array, *, n_period: int, lines: Array,
     return H, n_per, rel
 
 
+def cross_spectra(x: Array, y: Array, *, fs: float, nperseg: int = 2**14, window: str = "hann",
+                  noverlap: int | None = None) -> tuple[Array, Array, Array, Array]:
+    """Welch's (f, S_xx, S_yy, S_xy): sums of these over records give their H1."""
+    kw = {"fs": fs, "nperseg": min(nperseg, len(x)), "window": window, "noverlap": noverlap}
+    f, Sxx = sig.welch(x, **kw)
+    _, Syy = sig.welch(y, **kw)
+    _, Sxy = sig.csd(x, y, **kw)
+    return f, Sxx, Syy, Sxy
+
+
 def h1_h2(x: Array, y: Array, *, fs: float, nperseg: int = 2**14, window: str = "hann",
           noverlap: int | None = None) -> tuple[Array, Array, Array, Array]:
     """H1 = S_xy / S_xx, H2 = S_yy / S_yx and the coherence, by Welch averaging.
@@ -43,10 +53,8 @@ def h1_h2(x: Array, y: Array, *, fs: float, nperseg: int = 2**14, window: str = 
     Returns (f, H1, H2, coherence). H1 is unbiased by output noise, H2 by
     input noise; their ratio is the coherence.
     """
-    kw = {"fs": fs, "nperseg": min(nperseg, len(x)), "window": window, "noverlap": noverlap}
-    f, Sxx = sig.welch(x, **kw)
-    _, Syy = sig.welch(y, **kw)
-    _, Sxy = sig.csd(x, y, **kw)
+    f, Sxx, Syy, Sxy = cross_spectra(x, y, fs=fs, nperseg=nperseg, window=window,
+                                     noverlap=noverlap)
     with np.errstate(divide="ignore", invalid="ignore"):
         H1 = Sxy / Sxx
         H2 = Syy / np.conj(Sxy)

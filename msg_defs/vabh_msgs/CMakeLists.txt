@@ -8,6 +8,8 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SignalBlock.msg"
   "msg/ControllerState.msg"
+  "msg/FrequencyResponse.msg"
+  "msg/Attenuation.msg"
   DEPENDENCIES std_msgs
 )
 
