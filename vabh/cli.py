@@ -280,7 +280,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                   monitors=args.monitors, compression=args.compression,
                   domain_id=args.domain_id, topology=args.topology,
                   analyze=not args.no_analyze, monitor_host=args.monitor_host,
-                  loop=args.loop, pace=args.pace,
+                  loop=args.loop, pace=args.pace, live=args.live,
                   link=bench.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
                                         down_at_s=args.link_down_at, down_s=args.link_down_s,
@@ -292,6 +292,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         _print_sets(s["events"].get("sets", []))
         if "analysis" in s:
             print(table(s["analysis"]))
+        if "monitor" in s:
+            print(bench.monitor_line(s["monitor"]))
     if "error" in s:
         print(f"vabh: error: {s['error']}", file=sys.stderr)
         return 1
@@ -536,6 +538,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--monitors", type=_num(0, 100, integer=True), default=0,
                    help="start the loop only once this many extra subscribers (your own "
                    "nodes) listen on every loop topic, so that they get every block")
+    b.add_argument("--live", action="store_true",
+                   help="run vabh_monitor beside the loop (out/monitor: frf.png each period, "
+                   "monitor.json); the summary compares it with the analysis")
     b.add_argument("--domain-id", type=_num(0, 232, integer=True),
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else random)")
     b.add_argument("--topology", choices=("one-host", "two-hosts"), default="one-host",

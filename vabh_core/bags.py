@@ -123,6 +123,24 @@ def signal_block_cdr(first_sample: int, sample_rate: float, data: Array) -> byte
                      b"\0\0\0\0" if len(d) else b"", d.tobytes()))
 
 
+def signal_block_from_cdr(buf: bytes | memoryview) -> tuple[int, float, Array]:
+    """(first_sample, sample_rate, data) of a serialized SignalBlock (little-endian CDR,
+    any frame_id): what a raw subscription receives, read without building a message.
+    ``data`` is a read-only view of ``buf``."""
+    b = memoryview(buf)
+    if bytes(b[:2]) != b"\0\1":
+        raise BagError("SignalBlock: not little-endian CDR")
+    # offsets count from the end of the 4-byte encapsulation header
+    (n_id,) = struct.unpack_from("<I", b, 4 + 8)
+    a = _align8(12 + n_id)  # first_sample (uint64), sample_rate, then len(data)
+    first, rate, n = struct.unpack_from("<QdI", b, 4 + a)
+    return first, rate, np.frombuffer(b, "<f8", count=n, offset=4 + _align8(a + 20))
+
+
+def _align8(off: int) -> int:
+    return off + (-off % 8)
+
+
 # encapsulation (CDR_LE), stamp, frame_id's length; then first_sample, sample_rate, len(data)
 _CDR_HEAD = struct.Struct("<4siII")
 _CDR_BLOCK = struct.Struct("<QdI")

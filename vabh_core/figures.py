@@ -111,3 +111,32 @@ def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
     ax.set_title(delay_title(sweep), fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)
+
+
+def live_frf(path: Path, f_hz: Any, magnitude_db: Any, *, baseline_db: Any = None,
+             predicted_db: Any = None, title: str = "") -> Path:
+    """The live monitor's FRF (current, baseline, prediction) as a PNG, written whole
+    (to a temporary file, then renamed: a viewer never reads half a figure). No pyplot:
+    it runs in a thread of its own."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 4.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    if baseline_db is not None and len(baseline_db):
+        ax.semilogx(f_hz, baseline_db, color="0.55", lw=0.9, label="baseline")
+    ax.semilogx(f_hz, magnitude_db, color="C0", lw=1.0, label="measured")
+    if predicted_db is not None and len(predicted_db):
+        ax.semilogx(f_hz, predicted_db, "--", color="C3", lw=0.9, label="predicted")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|a / f| (dB re 1 m/s² / N)")
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, dpi=100, format="png")
+    tmp.replace(path)
+    return path

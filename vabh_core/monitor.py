@@ -225,7 +225,7 @@ class OnlineFRF:
         if method == "multisine":
             self.n_period = int(round(excitation.period_s * fs))
             self.lines = multisine_lines(excitation)
-            self.f_hz = self.lines / excitation.period_s
+            self.f_hz: Array = self.lines / excitation.period_s
         else:
             self.n_period = int(round(update_s * fs))
             self.nperseg = min(nperseg, self.n_period)
@@ -292,7 +292,7 @@ class OnlineFRF:
         ends = [r.end for r in self.rings.values()]
         if not self.states or any(e is None for e in ends):
             return events
-        avail = min(ends)  # type: ignore[type-var]
+        avail = min(e for e in ends if e is not None)
         hold = 0 if flush else self.hold
         if self.cursor is None:
             self.cursor = self.states[0].effective_from_sample
@@ -444,7 +444,7 @@ class OnlineFRF:
         for r in rows:
             r["change_db"] = math.nan
             if prev is not None:
-                k = r["mode"] - 1
+                k = int(r["mode"]) - 1
                 if k < len(prev):
                     r["change_db"] = r["attenuation_db"] - prev[k]["attenuation_db"]
         return rows
@@ -482,3 +482,30 @@ class OnlineFRF:
                 item["attenuation"] = self.attenuation(est)
             out["configs"].append(item)
         return out
+
+
+def baseline_from_bag(bag: str, cfg: Any, mon: OnlineFRF) -> Array:
+    """The FRF of a recorded run's first configuration with the VABH off, on ``mon``'s
+    lines (the same multisine), its settling dropped as ``mon`` drops it."""
+    from .analysis import segments
+    from .bags import read_run
+    from .estimation import multisine_frf
+
+    if mon.method != "multisine":
+        raise ParamsError("a baseline from a bag needs the multisine method")
+    run = read_run(bag, only=SIGNALS)
+    exc, acc = run.signals["excitation"], run.signals["acceleration"]
+    if abs(acc.sample_rate - mon.fs) > 1e-9 * mon.fs:
+        raise ParamsError(f"baseline {bag}: recorded at {acc.sample_rate:g} Hz, the run is "
+                          f"at {mon.fs:g} Hz")
+    n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
+    e = exc.data[acc.first_sample - exc.first_sample:][:n]
+    for state, s0, s1 in segments(run, n_total=n):
+        if state.enabled:
+            continue
+        H, periods = multisine_frf(e[s0 + mon.settle:s1], acc.data[s0 + mon.settle:s1],
+                                   n_period=mon.n_period, lines=mon.lines)
+        if periods and np.isfinite(H).all():
+            return H
+    raise ParamsError(f"baseline {bag}: no configuration with the VABH off holds a whole "
+                      "period without a gap after settling")

@@ -242,6 +242,31 @@ RECORDER_SPECS: dict[str, Spec] = {
                           "the bag's metadata: the analysis takes each one's settling"),
 }
 
+# The live monitor (vabh_monitor, vabh watch): its own keys; it reads the shared ones and
+# the excitation_generator's section too (the run's multisine).
+MONITOR_SPECS: dict[str, Spec] = {
+    "method": Spec("auto", "auto (multisine when the excitation is one) | multisine | h1"),
+    "settle_s": Spec(1.0, "dropped at the start of each configuration (as vabh analyze)", "s",
+                     0.0, 1e5),
+    "update_s": Spec(1.0, "h1: one estimate per this much signal", "s", 1e-3, 1e5),
+    "nperseg": Spec(4096, "h1: Welch segment", "samples", 16, 2**24),
+    "average_periods": Spec(0, "average a configuration's last this many periods (0: all)", "",
+                            0, 10**6),
+    "hold_s": Spec(0.05, "estimate a period once this much signal has followed it (a "
+                   "configuration announced late is known first)", "s", 0.0, 100.0),
+    "f_max_hz": Spec(500.0, "resonances of the baseline looked for up to here", "Hz", 0.0,
+                     1e7),
+    "baseline": Spec("run", "run (the first configuration with the VABH off) | model (the "
+                     "params' plant) | the path of a bag (its first VABH-off configuration)"),
+    "predict": Spec(True, "the model's prediction beside each measurement (the params' "
+                    "plant, each configuration's controller)"),
+    "loop_delay_samples": Spec(0, "the loop's delay for the prediction (0: 1 when the "
+                               "controller is vabh_rt, else one block)", "samples", 0, 10**6),
+    "out_dir": Spec("", "write frf.png each period and monitor.json at the end here "
+                    "('': none)"),
+    "depth": Spec(10000, "history of the signal subscriptions (best effort)", "", 10, 10**6),
+}
+
 # The hard loop's supervisor (vabh_rt): the controller's and the excitation's parameters,
 # plus the loop's own.
 RT_SPECS: dict[str, Spec] = {
@@ -282,6 +307,7 @@ NODE_SPECS: dict[str, dict[str, Spec]] = {
     "plant_simulator": PLANT_SPECS,
     "bag_recorder": RECORDER_SPECS,
     "vabh_rt": RT_NODE_SPECS,
+    "vabh_monitor": {**EXCITATION_SPECS, **MONITOR_SPECS},
 }
 
 

@@ -83,7 +83,7 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
                     *, record: bool = True, monitors: int = 0,
                     compression: str = "none", loop: str = "block",
-                    pace: str = "free") -> Path:
+                    pace: str = "free", live: bool = False) -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
@@ -91,6 +91,7 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     for k, v in schedule[0].set.items():
         _set_nested(ctrl, k, v)
     # every publisher of the loop waits for its peer and the recorder: no block unrecorded
+    monitors += int(live)
     n_subs = (2 if record else 1) + monitors
     ctrl["wait_for_subscribers"] = n_subs
     gen = doc.setdefault("excitation_generator", {}).setdefault("ros__parameters", {})
@@ -113,6 +114,13 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
         if pace == "realtime" and len(schedule) > 1:
             raise BenchError("--pace realtime cannot hold the loop at a segment boundary: "
                              "run a one-segment schedule (or --pace free)")
+    if live:  # vabh_monitor beside the loop: counted above, so that it gets the first block
+        mon = doc.setdefault("vabh_monitor", {}).setdefault("ros__parameters", {})
+        mon.setdefault("out_dir", str(out / "monitor"))
+        settles = {seg.settle_s for seg in schedule}
+        if len(settles) == 1:  # the schedule's settling, as the analysis takes it
+            mon.setdefault("settle_s", settles.pop())
+        mon.setdefault("loop_delay_samples", 1 if loop == "rt" else cfg.block_size)
     # simulated time everywhere but on its owner: bag log times and stamps follow /clock
     for sec in (ctrl, gen, rec):
         sec.setdefault("use_sim_time", True)
@@ -285,7 +293,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         record: bool = True, monitors: int = 0, compression: str = "none",
         domain_id: int | None = None, topology: str = "one-host",
         link: LinkFaults | None = None, monitor_host: bool = False, loop: str = "block",
-        pace: str = "free") -> dict:
+        pace: str = "free", live: bool = False) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary.
 
     ``loop="rt"``: the hard loop (``vabh_rt``: the VABH per sample at one sample of delay,
@@ -299,6 +307,9 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     ``topology="two-hosts"``: plant and excitation on one network host, the
     controller and the recorder on another, joined by a link (:mod:`.hosts`)
     with ``link`` faults; ``monitor_host`` adds a third host on the link.
+
+    ``live``: ``vabh_monitor`` runs beside the loop (its figures and ``monitor.json``
+    in ``out/monitor``); the summary compares its last estimates with the analysis.
     """
     if topology not in ("one-host", "two-hosts"):
         raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
@@ -328,7 +339,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         bounds.append(n)
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
                                  monitors=monitors, compression=compression, loop=loop,
-                                 pace=pace)
+                                 pace=pace, live=live)
     env = ros_env(out, domain_id)
     lf = link or LinkFaults()
     hosts = _two_hosts(out, lf, monitor_host) if topology == "two-hosts" else None
@@ -348,7 +359,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
                               down_s=lf.down_s)
     try:
         procs = start_nodes(run_params, env, out, composed=composed, record=record, hosts=hosts,
-                            names=RT_NODES if loop == "rt" else NODES)
+                            names=(RT_NODES if loop == "rt" else NODES)
+                            + (("vabh_monitor",) if live else ()))
         try:
             events = drive(cfg, schedule, bounds, procs, progress=progress, stop=stop,
                            stall_s=lf.timeout_s if hosts is not None else STALL_S,
@@ -400,5 +412,45 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         whole = run is not None and all(t in run.signals for t in SIGNAL_TOPICS)
         summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
                                           run=run if whole else None)
+    if live:
+        summary["monitor"] = _monitor_summary(out, summary.get("analysis"))
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
+
+
+def monitor_line(m: dict) -> str:
+    """The live monitor's part of a bench, in one line."""
+    if "error" in m:
+        return f"monitor: {m['error']}"
+    st = m.get("stats") or {}
+    line = (f"monitor: {st.get('estimates', 0)} estimates, {m.get('skipped_periods', 0)} "
+            f"periods skipped, worst lag {st.get('worst_lag_samples', 0)} samples")
+    d = m.get("max_difference_from_analysis_db")
+    if d is not None:
+        line += f"; within {d:.2g} dB of the analysis ({m['compared_values']} values)"
+    return line
+
+
+def _monitor_summary(out: Path, analysis: dict | None) -> dict:
+    """What the live monitor estimated and how it kept up; with the analysis, the
+    largest difference of their attenuations (dB) where both used the same periods."""
+    path = out / "monitor" / "monitor.json"
+    if not path.exists():
+        return {"error": f"no {path}: the monitor did not close cleanly"}
+    mon = json.loads(path.read_text())
+    got = {"received": mon.get("received"), "stats": mon.get("stats"),
+           "skipped_periods": mon.get("skipped_periods"), "skip_reasons": mon.get("skip_reasons"),
+           "configs": [{k: c.get(k) for k in ("config", "periods", "attenuation")}
+                       for c in mon.get("configs", [])]}
+    if analysis:
+        diffs = []
+        by_id = {c["config"]: c for c in mon.get("configs", [])}
+        for seg in analysis.get("segments", []):
+            c = by_id.get(seg["config"])
+            if c is None or c.get("periods") != seg["periods"] or not seg["attenuation"]:
+                continue
+            for a, b in zip(seg["attenuation"], c.get("attenuation", []), strict=False):
+                diffs.append(abs(a["attenuation_db"] - b["attenuation_db"]))
+        got["max_difference_from_analysis_db"] = max(diffs) if diffs else None
+        got["compared_values"] = len(diffs)
+    return got

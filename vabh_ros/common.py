@@ -449,6 +449,52 @@ def command_line_overrides(node_name: str, argv: Sequence[str] | None = None
     return list(out.values())
 
 
+def section_overrides(argv: Sequence[str], sections: Sequence[str], specs: dict
+                      ) -> list[Parameter]:
+    """The ``sections`` of the params files on the command line (``--params-file``), as
+    overrides of this node's own names in ``specs``, later sections winning: a node that
+    reads another node's section (vabh_rt the controller's, the monitor the excitation's)
+    with the same file the loop runs on."""
+    from pathlib import Path
+
+    import yaml
+
+    argv = list(argv)
+    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
+    out: dict[str, Any] = {}
+    for section in sections:
+        for f in files:
+            try:
+                doc = yaml.safe_load(Path(f).read_text()) or {}
+            except (OSError, yaml.YAMLError):
+                continue  # rcl reports an unreadable file itself
+            body = (doc.get(section) or doc.get("/" + section) or {}).get("ros__parameters")
+            for k, v in vp.flatten(body or {}).items():
+                if k in specs:
+                    out[k] = v
+    return [Parameter(k, value=v) for k, v in out.items()]
+
+
+STATE_SUB_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST, depth=100,
+                           durability=DurabilityPolicy.VOLATILE)
+
+
+def state_subscriptions(node: Node, callback: Any) -> list[Any]:
+    """``controller_state`` twice: transient local, for the configurations so far from a
+    latched publisher (vabh's), and volatile, which a publisher with rclpy's default QoS
+    matches (it cannot serve the first). A message may come on both: the callback is
+    idempotent (a state is known by its ``config_id``). The first's refusal of a
+    volatile publisher is expected and silenced."""
+    from vabh_msgs.msg import ControllerState
+
+    quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _i: None,
+                                       use_default_callbacks=False)
+    return [node.create_subscription(ControllerState, "controller_state", callback, qos,
+                                     event_callbacks=quiet)
+            for qos in (copy.copy(STATE_QOS), copy.copy(STATE_SUB_QOS))]
+
+
 def run_node(factory, *, split_io: bool = False) -> int:
     """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code."""
     stopper = init()

@@ -14,7 +14,8 @@ from pathlib import Path
 from setuptools import Extension, setup
 
 PACKAGE = "vabh_ros"
-NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_recorder", "vabh_rt")
+NODES = ("plant_simulator", "vabh_controller", "excitation_generator", "bag_recorder", "vabh_rt",
+         "vabh_monitor")
 
 
 def _extensions() -> list[Extension]:

@@ -32,11 +32,9 @@ import json
 import math
 import sys
 import threading
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
@@ -67,6 +65,7 @@ from .common import (
     init,
     io_overrides,
     refused,
+    section_overrides,
     set_time,
     spin,
 )
@@ -369,28 +368,11 @@ class VabhRt(LifecycleNode):
         self.qos.publish([st])
 
 
-def _file_overrides(argv: list[str]) -> list[Parameter]:
-    """The ``vabh_controller`` and ``excitation_generator`` sections of the params files
-    on the command line, as overrides of this node's own names (vabh_rt's own section
-    and ``-p`` take precedence)."""
-    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
-    out: dict[str, Any] = {}
-    for section in ("vabh_controller", "excitation_generator", "vabh_rt"):
-        for f in files:
-            try:
-                doc = yaml.safe_load(Path(f).read_text()) or {}
-            except (OSError, yaml.YAMLError):
-                continue  # rcl reports an unreadable file itself
-            body = (doc.get(section) or doc.get("/" + section) or {}).get("ros__parameters")
-            for k, v in vp.flatten(body or {}).items():
-                if k in vp.RT_NODE_SPECS:
-                    out[k] = v
-    return [Parameter(k, value=v) for k, v in out.items()]
-
-
 def main() -> int:
     stopper = init()
-    overrides = {p.name: p for p in _file_overrides(sys.argv)}
+    # the controller's and the excitation's sections of the same file; vabh_rt's and -p win
+    overrides = {p.name: p for p in section_overrides(
+        sys.argv, ("vabh_controller", "excitation_generator", "vabh_rt"), vp.RT_NODE_SPECS)}
     overrides.update({p.name: p for p in command_line_overrides(VabhRt.NAME)})
     try:
         node = VabhRt(parameter_overrides=list(overrides.values()))
