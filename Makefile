@@ -10,15 +10,16 @@ OUT    ?= out/demo
 
 setup: $(STAMP) netfilter
 
-# The two-host tests inject link faults with nftables (or iptables) and tc; as root,
+# The two-host tests inject link faults with nftables (or iptables) and tc, the watch's
+# test runs it in tmux; as root,
 # install what is missing from Debian's packages (a user without root gets a clear
 # error from `vabh bench --topology two-hosts` instead).
 netfilter:
-	@if ! command -v nft >/dev/null || ! command -v tc >/dev/null; then \
+	@if ! command -v nft >/dev/null || ! command -v tc >/dev/null || ! command -v tmux >/dev/null; then \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
-	      nftables iptables iproute2 >/dev/null; \
-	  else echo "note: nftables/iproute2 missing and not root: two-host tests will skip"; fi; \
+	      nftables iptables iproute2 tmux >/dev/null; \
+	  else echo "note: nftables/iproute2/tmux missing and not root: two-host and tmux tests will skip"; fi; \
 	fi
 
 MSGS := $(wildcard msg_defs/vabh_msgs/msg/*.msg) msg_defs/vabh_msgs/CMakeLists.txt

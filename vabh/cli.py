@@ -410,6 +410,20 @@ def cmd_param(args: argparse.Namespace) -> int:
     return param_main(args.action, args.node, args.name, args.value)
 
 
+def cmd_watch(args: argparse.Namespace) -> int:
+    if args.params:
+        _load(args.params)  # a bad params file is refused before any node
+    from vabh_ros.watch import run
+
+    own = {k: v for k, v in (("settle_s", args.settle_s), ("method", args.method),
+                             ("baseline", args.baseline),
+                             ("loop_delay_samples", args.loop_delay_samples),
+                             ("out_dir", args.out_dir)) if v is not None}
+    return run(params_file=Path(args.params) if args.params else None, attach=args.attach,
+               plot=Path(args.plot) if args.plot else None, overrides=own,
+               duration_s=args.duration_s)
+
+
 def cmd_lifecycle(args: argparse.Namespace) -> int:
     from vabh_ros.lifecycle_tool import main as lifecycle_main
 
@@ -651,6 +665,23 @@ def build_parser() -> argparse.ArgumentParser:
     pa.add_argument("name", nargs="?", help="parameter name, e.g. abh.length_m")
     pa.add_argument("value", nargs="?", help="new value (set), converted to the declared type")
     pa.set_defaults(func=cmd_param)
+    w = sub.add_parser("watch", help="the running loop live in the terminal: configuration, "
+                       "margins, attenuation per resonance each period, diagnostics")
+    w.add_argument("--params", help="the loop's params file (its plant, multisine and "
+                   "vabh_monitor section; default: the embedded defaults)")
+    w.add_argument("--attach", metavar="NODE", help="show a running vabh_monitor (e.g. "
+                   "vabh_monitor) instead of running a monitor here")
+    w.add_argument("--plot", metavar="PNG", help="refresh this PNG of the FRF each period")
+    w.add_argument("--settle-s", type=_num(0.0), help="dropped after each change "
+                   "(default 1 s, as vabh analyze)")
+    w.add_argument("--method", choices=("auto", "multisine", "h1"))
+    w.add_argument("--baseline", help="run (default) | model | a bag's path")
+    w.add_argument("--loop-delay-samples", type=_num(0, 10**6, integer=True),
+                   help="the prediction's loop delay (default: 1 for vabh_rt, else a block)")
+    w.add_argument("--out-dir", help="the monitor's frf.png and monitor.json (at the end)")
+    w.add_argument("--duration-s", type=_num(0.0), default=0.0,
+                   help="stop after this long (default: Ctrl-C)")
+    w.set_defaults(func=cmd_watch)
     lc = sub.add_parser("lifecycle", help="get/list/set a managed node's lifecycle state "
                         "(like ros2 lifecycle)")
     lc.add_argument("action", choices=("get", "list", "set"),

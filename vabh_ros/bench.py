@@ -413,7 +413,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
                                           run=run if whole else None)
     if live:
-        summary["monitor"] = _monitor_summary(out, summary.get("analysis"))
+        an = summary.get("analysis")
+        summary["monitor"] = _monitor_summary(out, an if isinstance(an, dict) else None)
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
 

@@ -34,6 +34,9 @@ TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTE
               ParameterType.PARAMETER_STRING_ARRAY: "string array"}
 
 
+SET_TIMEOUT_S = 60.0
+
+
 def _wait(ex: Any, fut: Any, timeout_s: float = 10.0) -> Any:
     ex.spin_until_future_complete(fut, timeout_sec=timeout_s)
     if not fut.done():
@@ -191,7 +194,9 @@ def _run(node: Any, ex: Any, action: str, node_name: str, name: str | None,
     if why is not None:
         print(f"refused: {why}")
         return 1
-    res = _wait(ex, client.set_parameters([Parameter(name, value=v)])).results[0]
+    # a set is synthesized and checked by the node before it answers: seconds on a busy core
+    res = _wait(ex, client.set_parameters([Parameter(name, value=v)]),
+                timeout_s=SET_TIMEOUT_S).results[0]
     if not res.successful:
         print(f"refused: {res.reason}")
         return 1

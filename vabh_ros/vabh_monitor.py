@@ -133,6 +133,10 @@ class VabhMonitor(Node):
         self.att_pub = self.qos.publisher(self, Attenuation, "~/attenuation", OUT_QOS)
         self.plot_slot: list[Any] = []
         self.plot_wake = threading.Event()
+        # predictions (a synthesis each) in a thread of their own: estimates never wait
+        self.to_predict: collections.deque = collections.deque()
+        self.predict_wake = threading.Event()
+        threading.Thread(target=self._predictor, daemon=True).start()
         self.worker = threading.Thread(target=self._work, name="vabh_monitor", daemon=True)
         self.worker.start()
         if self.out_dir is not None:
@@ -180,8 +184,9 @@ class VabhMonitor(Node):
                 st = State.from_msg(item)
                 new = st.config_id not in self.core.records
                 events += self.core.add_state(st)
-                if new:
-                    self._predict(st)
+                if new and self.own["predict"]:
+                    self.to_predict.append(st)
+                    self.predict_wake.set()
                 continue
             self.last_rx = t0
             try:
@@ -204,6 +209,14 @@ class VabhMonitor(Node):
             return d
         pubs = self.get_publishers_info_by_topic(self.resolve_topic_name("controller_state"))
         return 1 if any(p.node_name == "vabh_rt" for p in pubs) else self.cfg.block_size
+
+    def _predictor(self) -> None:
+        while not self.stopping:
+            if not self.predict_wake.wait(0.2):
+                continue
+            self.predict_wake.clear()
+            while self.to_predict:
+                self._predict(self.to_predict.popleft())
 
     def _predict(self, st: State) -> None:
         if not self.own["predict"] or self.plant_d is None:
@@ -285,6 +298,7 @@ class VabhMonitor(Node):
             ("baseline", (c.baseline() or (None, None, "none yet"))[2]),
             ("gaps_samples", json.dumps({s: r.missing for s, r in c.rings.items()})),
             ("received", json.dumps(self.counts)),
+            ("received_to_sample", min((r.end or 0) for r in c.rings.values())),
             ("worst_lag_samples", self.stats["worst_lag_samples"]),
             ("queue", len(self.queue)))]
         for r in rows or []:

@@ -1,0 +1,163 @@
+"""vabh watch as a person uses it: in tmux, beside a hard loop started by hand at real
+time, while `vabh param set` changes the VABH; what the screen shows is read back with
+capture-pane and checked against `vabh analyze` of the run's bag."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .conftest import ROOT, run_cli, started
+
+BIN = Path(sys.executable).parent
+FS, PERIOD_S, SETTLE_S = 5000.0, 2.0, 2.0
+N_PERIOD = int(FS * PERIOD_S)
+
+
+def _params(tmp_path: Path) -> Path:
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    sp = doc["/**"]["ros__parameters"]
+    sp["loop"].update(sample_rate_hz=FS, block_size=20)
+    sp["plant"]["f_max_hz"] = 2000.0
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=0.5, f_max_hz=500.0,
+                                                          period_s=PERIOD_S)
+    ctrl = doc["vabh_controller"]["ros__parameters"]
+    ctrl["enabled"] = False
+    ctrl["abh"]["n_elements"] = 300  # a quicker synthesis on each set
+    p = tmp_path / "watch.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+class Tmux:
+    def __init__(self, sock: Path) -> None:
+        self.base = ["tmux", "-S", str(sock), "-f", "/dev/null"]
+
+    def __call__(self, *args: str) -> str:
+        return subprocess.run([*self.base, *args], capture_output=True, text=True,
+                              timeout=20).stdout
+
+    def screen(self) -> str:
+        return self("capture-pane", "-p", "-t", "watch")
+
+
+def _history(screen: str) -> dict[int, tuple[str, int, list[float]]]:
+    """The screen's history rows: config -> (on/off, periods, dB per resonance)."""
+    out = {}
+    for ln in screen.splitlines():
+        m = re.match(r"\s*#(\d+)\s+(on|off)\s+(\d+)\s+(.*)$", ln)
+        if m:
+            out[int(m[1])] = (m[2], int(m[3]), [float(v) for v in m[4].split()])
+    return out
+
+
+def _current(screen: str) -> tuple[int, int] | None:
+    """(config, periods) of the attenuation table on screen."""
+    m = re.search(r"attenuation, config (\d+), (\d+) period", screen)
+    return (int(m[1]), int(m[2])) if m else None
+
+
+def _num(screen: str, pattern: str) -> int:
+    m = re.search(pattern, screen)
+    assert m, (pattern, screen)
+    return int(m[1])
+
+
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
+                    "installs it as root)")
+def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
+    pf = _params(tmp_path)
+    bag = tmp_path / "bag"
+    tmux = Tmux(tmp_path / "tmux.sock")
+    watch = [sys.executable, "-m", "vabh.cli", "watch", "--params", str(pf), "--settle-s",
+             str(SETTLE_S), "--plot", str(tmp_path / "frf.png")]
+    log = tmp_path / "watch.log"
+    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
+                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
+        # the loop starts once the recorder and the watch's monitor listen
+        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
+             # the pane's own size (a COLUMNS inherited from the caller would override it)
+             f"env -u COLUMNS -u LINES {' '.join(watch)} 2> {log}; sleep 600")
+        try:
+            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
+                          "-p", "pace:=realtime", "-p", "samples_per_message:=250",
+                          "-p", "wait_for_subscribers:=2"], tmp_path / "rt.log") as rt:
+                screens = _session(tmux, tmp_path)
+                rt.send_signal(signal.SIGINT)
+                rt.wait(timeout=30)
+            # the loop has stopped: the monitor estimates what is whole, the screen settles
+            time.sleep(3.0)
+            final = tmux.screen()
+        finally:
+            tmux("kill-server")
+    (tmp_path / "screens.txt").write_text("\n\n=====\n\n".join([*screens, final]))
+    hist = _history(final)
+    assert sorted(hist) == [0, 1, 2, 3], final
+    r = run_cli("analyze", str(bag), "--params", str(pf), "--settle-s", str(SETTLE_S),
+                "--json")
+    assert r.returncode == 0, r.stderr
+    ref = json.loads(r.stdout.strip().splitlines()[-1])
+    compared = 0
+    for seg in ref["segments"]:
+        on, periods, values = hist[seg["config"]]
+        assert on == ("on" if seg["enabled"] else "off")
+        if seg["config"] == 0:
+            assert all(v == 0.0 for v in values)
+            continue
+        assert periods == seg["periods"] >= 2, (seg, hist)
+        assert len(values) == len(seg["attenuation"])
+        for v, a in zip(values, seg["attenuation"], strict=True):
+            assert abs(v - a["attenuation_db"]) < 0.2, (seg["config"], v, a)
+            compared += 1
+    assert compared >= 12
+    assert (tmp_path / "frf.png").stat().st_size > 10_000
+
+
+def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
+    """Baseline, then three sets by `vabh param set`; after each, the screen must show
+    the new configuration's attenuation within three periods of its first sample (in
+    the samples the watch has received). Returns the screens seen at each step."""
+    screens = []
+
+    def wait_for(cond, what: str, timeout_s: float = 60.0) -> str:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            s = tmux.screen()
+            if cond(s):
+                return s
+            time.sleep(0.2)
+        raise AssertionError(f"{what}: not on screen within {timeout_s} s:\n{tmux.screen()}"
+                             f"\n{(tmp_path / 'watch.log').read_text()[-2000:]}")
+
+    s = wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 2, "the baseline")
+    screens.append(s)
+    latency, set_s = [], []
+    for cid, (name, value) in enumerate((("enabled", "true"), ("gain", "0.5"),
+                                         ("abh.length_m", "0.8")), start=1):
+        t0 = time.monotonic()
+        r = run_cli("param", "set", "vabh_rt", name, value)
+        assert r.returncode == 0, r.stdout + r.stderr
+        set_s.append(time.monotonic() - t0)
+        s = wait_for(lambda s, c=cid: (_current(s) or (-1,))[0] == c,
+                     f"config {cid}'s first estimate")
+        latency.append(time.monotonic() - t0)
+        screens.append(s)
+        start = _num(s, rf"config {cid}\s+VABH on\s+from sample (\d+)")
+        seen = _num(s, r"signal to sample (\d+)")
+        assert seen - start <= 3 * N_PERIOD, (seen, start, s)
+        assert f"{name}={value}" in s.replace("True", "true") or name == "enabled"
+        s = wait_for(lambda s, c=cid: _history(s).get(c, ("", 0, []))[1] >= 2,
+                     f"config {cid}'s second period")
+        screens.append(s)
+    print(f"wall seconds of each `vabh param set`: {set_s}; from each set to its first "
+          f"estimate on screen: {latency}")
+    return screens
