@@ -281,6 +281,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                   domain_id=args.domain_id, topology=args.topology,
                   analyze=not args.no_analyze, monitor_host=args.monitor_host,
                   loop=args.loop, pace=args.pace, live=args.live,
+                  record_monitor=args.record_monitor,
                   link=bench.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
                                         down_at_s=args.link_down_at, down_s=args.link_down_s,
@@ -555,6 +556,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--live", action="store_true",
                    help="run vabh_monitor beside the loop (out/monitor: frf.png each period, "
                    "monitor.json); the summary compares it with the analysis")
+    b.add_argument("--record-monitor", action="store_true",
+                   help="with --live: record the monitor's topics into the bag (Foxglove)")
     b.add_argument("--domain-id", type=_num(0, 232, integer=True),
                    help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else random)")
     b.add_argument("--topology", choices=("one-host", "two-hosts"), default="one-host",

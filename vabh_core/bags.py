@@ -31,6 +31,7 @@ SIGNAL_BLOCK = "vabh_msgs/msg/SignalBlock"
 CONTROLLER_STATE = "vabh_msgs/msg/ControllerState"
 FREQUENCY_RESPONSE = "vabh_msgs/msg/FrequencyResponse"  # vabh_monitor's
 ATTENUATION = "vabh_msgs/msg/Attenuation"
+MONITOR_FRF, MONITOR_ATTENUATION = "/vabh_monitor/frf", "/vabh_monitor/attenuation"
 SIGNAL_TOPICS = ("excitation", "acceleration", "control_force")
 STATE_TOPIC = "controller_state"
 FORCE_TOPIC = "force"  # the force on the structure as measured (plant measure_force)

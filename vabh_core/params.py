@@ -236,6 +236,8 @@ RECORDER_SPECS: dict[str, Spec] = {
                     "loses at most this much)", "s", 0.01, 3600.0),
     "record_clock": Spec(False, "record /clock too"),
     "record_diagnostics": Spec(True, "record /diagnostics too"),
+    "record_monitor": Spec(False, "record vabh_monitor's /vabh_monitor/frf and "
+                           "/vabh_monitor/attenuation too (for Foxglove from the bag)"),
     "loop_delay_samples": Spec(0, "the run's loop delay, for the bag's metadata (0: not "
                                "recorded)", "samples", 0, 10**6),
     "schedule_json": Spec("", "the run's planned segments (JSON, as vabh bench writes it) for "

@@ -7,7 +7,8 @@ when it arrived: with ``use_sim_time`` the simulated time of ``/clock``, as
 ``ros2 bag record --use-sim-time`` does, so the bag's duration is the simulated
 duration and tools plot the run on its own time axis. ``/clock`` and
 ``/diagnostics`` are recorded too when asked (``record_clock``,
-``record_diagnostics``). SIGINT/SIGTERM close the bag cleanly; every ``flush_s``
+``record_diagnostics``), and the monitor's FRF and attenuation (``record_monitor``).
+SIGINT/SIGTERM close the bag cleanly; every ``flush_s``
 (steady time) the pending messages go to disk, so a recorder killed outright
 leaves a bag that reads up to its last flushed message.
 """
@@ -20,16 +21,20 @@ from collections.abc import Callable
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from vabh_msgs.msg import ControllerState
+from vabh_msgs.msg import Attenuation, ControllerState, FrequencyResponse
 
 from vabh_core import params as vp
 from vabh_core.bags import (
+    ATTENUATION,
     CLOCK,
     CLOCK_TOPIC,
     CONTROLLER_STATE,
     DIAGNOSTICS,
     DIAGNOSTICS_TOPIC,
     FORCE_TOPIC,
+    FREQUENCY_RESPONSE,
+    MONITOR_ATTENUATION,
+    MONITOR_FRF,
     SIGNAL_BLOCK,
     SIGNAL_TOPICS,
     STATE_TOPIC,
@@ -77,6 +82,10 @@ class BagRecorder(Node):
             self._subscribe(Clock, CLOCK_TOPIC, CLOCK, CLOCK_QOS)
         if own["record_diagnostics"]:
             self._subscribe(DiagnosticArray, DIAGNOSTICS_TOPIC, DIAGNOSTICS, 100)
+        if own["record_monitor"]:
+            for cls, topic, msgtype in ((FrequencyResponse, MONITOR_FRF, FREQUENCY_RESPONSE),
+                                        (Attenuation, MONITOR_ATTENUATION, ATTENUATION)):
+                self._subscribe(cls, topic, msgtype, STATE_QOS)
         self.create_timer(own["flush_s"], self.writer.flush, clock=STEADY)
 
     def _subscribe(self, cls: type, topic: str, msgtype: str, qos) -> None:

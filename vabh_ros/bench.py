@@ -83,7 +83,8 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
                     *, record: bool = True, monitors: int = 0,
                     compression: str = "none", loop: str = "block",
-                    pace: str = "free", live: bool = False) -> Path:
+                    pace: str = "free", live: bool = False,
+                    record_monitor: bool = False) -> Path:
     """The params file the nodes start with: the user's, plus the run's own keys."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
@@ -105,6 +106,7 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
     rec = doc.setdefault("bag_recorder", {}).setdefault("ros__parameters", {})
     rec["bag_path"] = str(out / "bag")
     rec["compression"] = compression
+    rec["record_monitor"] = record_monitor
     rec["schedule_json"] = json.dumps(planned_segments(cfg, schedule))
     rec["loop_delay_samples"] = 1 if loop == "rt" else cfg.block_size
     if loop == "rt":  # the supervisor reads the controller's section; the run's keys here
@@ -293,7 +295,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         record: bool = True, monitors: int = 0, compression: str = "none",
         domain_id: int | None = None, topology: str = "one-host",
         link: LinkFaults | None = None, monitor_host: bool = False, loop: str = "block",
-        pace: str = "free", live: bool = False) -> dict:
+        pace: str = "free", live: bool = False, record_monitor: bool = False) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary.
 
     ``loop="rt"``: the hard loop (``vabh_rt``: the VABH per sample at one sample of delay,
@@ -310,6 +312,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
 
     ``live``: ``vabh_monitor`` runs beside the loop (its figures and ``monitor.json``
     in ``out/monitor``); the summary compares its last estimates with the analysis.
+    ``record_monitor``: its topics go into the bag too (for Foxglove).
     """
     if topology not in ("one-host", "two-hosts"):
         raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
@@ -339,7 +342,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         bounds.append(n)
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
                                  monitors=monitors, compression=compression, loop=loop,
-                                 pace=pace, live=live)
+                                 pace=pace, live=live, record_monitor=record_monitor)
     env = ros_env(out, domain_id)
     lf = link or LinkFaults()
     hosts = _two_hosts(out, lf, monitor_host) if topology == "two-hosts" else None
