@@ -237,3 +237,39 @@ def test_bad_parameters_are_refused(cfg):
 
     with pytest.raises(ParamsError, match="auto, multisine or h1"):
         _monitor(cfg, method="welch")
+
+
+def test_a_baseline_from_the_model_or_from_a_bag(cfg, tmp_path):
+    """Without any VABH-off configuration in the run: the params' plant as the baseline
+    gives the model's attenuation; a recorded run's first VABH-off configuration, read
+    from its bag, is the same baseline as estimated live."""
+    from vabh_core import simulate
+    from vabh_core.monitor import baseline_from_bag
+    from vabh_core.schedule import Segment
+
+    run, plant_d = _run(cfg, sets=SETS[1:2], periods=2, settle_s=1.5)
+    mon = _monitor(cfg, settle_s=1.5)
+    mon.open_loop = P = plant_d.freqresp(mon.f_hz)
+    mon.set_baseline(P, "model")
+    q = synthesize(cfg.with_controller(**run.states[0].parameters))
+    mon.predictions[0] = closed_loop_response(plant_d, q, cfg.block_size, mon.f_hz)
+    _feed(mon, run)
+    rows = mon.summary()["configs"][0]["attenuation"]
+    assert mon.summary()["baseline"] == "model" and len(rows) >= 6
+    for r in rows:
+        if r["frequency_hz"] > 100:
+            assert abs(r["attenuation_db"] - r["predicted_db"]) < 0.05, r
+
+    sched = [Segment("off", {"enabled": False}, settle_s=SETTLE_S, periods=2)]
+    simulate.run(cfg, sched, tmp_path / "bag", progress=False)
+    live = _monitor(cfg)
+    off, _ = _run(cfg, sets=SETS[:1], periods=2)
+    _feed(live, off)
+    H = baseline_from_bag(str(tmp_path / "bag"), cfg, live)
+    assert np.allclose(H, live.estimate(0).H, rtol=1e-9)
+    from vabh_core.errors import ParamsError
+
+    with pytest.raises(ParamsError, match="no configuration with the VABH off"):
+        simulate.run(cfg, [Segment("on", {"enabled": True}, settle_s=0.1, periods=1)],
+                     tmp_path / "on", progress=False)
+        baseline_from_bag(str(tmp_path / "on"), cfg, live)

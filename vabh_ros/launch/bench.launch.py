@@ -2,6 +2,7 @@
 
     ros2 launch vabh_ros bench.launch.py                      # installed nominal + by_hand
     ros2 launch vabh_ros bench.launch.py params_file:=my.yaml run_file:=my_run.yaml
+    ros2 launch vabh_ros bench.launch.py monitor:=true        # + vabh_monitor (live FRF)
 
 Every node gets ``params_file`` (the setup) then ``run_file`` (the run keys:
 ``wait_for_subscribers``, ``use_sim_time``, ``duration_s``, ``bag_path``), as
@@ -15,6 +16,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -28,6 +30,11 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=os.path.join(share, "nominal.yaml")),
         DeclareLaunchArgument("run_file", default_value=os.path.join(share, "by_hand.yaml")),
+        DeclareLaunchArgument("monitor", default_value="false"),
         *[Node(package="vabh_ros", executable=exe, name=exe, parameters=[params, run],
                output="screen") for exe in EXECUTABLES],
+        # the live monitor: it reads the params file's excitation_generator section itself
+        Node(package="vabh_ros", executable="vabh_monitor", name="vabh_monitor",
+             parameters=[params], output="screen",
+             condition=IfCondition(LaunchConfiguration("monitor"))),
     ])
