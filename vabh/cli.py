@@ -677,7 +677,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--plot", metavar="PNG", help="refresh this PNG of the FRF each period")
     w.add_argument("--settle-s", type=_num(0.0), help="dropped after each change "
                    "(default 1 s, as vabh analyze)")
-    w.add_argument("--method", choices=("auto", "multisine", "h1"))
+    w.add_argument("--method", choices=("auto", "multisine", "h1"),
+                   help="the FRF: per multisine period, or H1 (default auto: by excitation)")
     w.add_argument("--baseline", help="run (default) | model | a bag's path")
     w.add_argument("--loop-delay-samples", type=_num(0, 10**6, integer=True),
                    help="the prediction's loop delay (default: 1 for vabh_rt, else a block)")
