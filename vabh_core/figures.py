@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -113,11 +114,21 @@ def delay_figure(d: Design, sweep: list[dict], path: Path) -> Path:
     return _save(fig, path)
 
 
+LIVE_FRF_MIN_S = 2.0  # a live figure is redrawn at most this often (a PNG costs ~0.3 s)
+_LIVE_LOCK = threading.Lock()  # matplotlib's text layout is not thread-safe
+
+
 def live_frf(path: Path, f_hz: Any, magnitude_db: Any, *, baseline_db: Any = None,
              predicted_db: Any = None, title: str = "") -> Path:
     """The live monitor's FRF (current, baseline, prediction) as a PNG, written whole
     (to a temporary file, then renamed: a viewer never reads half a figure). No pyplot:
     it runs in a thread of its own."""
+    with _LIVE_LOCK:
+        return _live_frf(Path(path), f_hz, magnitude_db, baseline_db, predicted_db, title)
+
+
+def _live_frf(path: Path, f_hz: Any, magnitude_db: Any, baseline_db: Any, predicted_db: Any,
+              title: str) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -135,7 +146,6 @@ def live_frf(path: Path, f_hz: Any, magnitude_db: Any, *, baseline_db: Any = Non
     ax.grid(True, which="both", lw=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     fig.savefig(tmp, dpi=100, format="png")
     tmp.replace(path)

@@ -509,3 +509,14 @@ def baseline_from_bag(bag: str, cfg: Any, mon: OnlineFRF) -> Array:
             return H
     raise ParamsError(f"baseline {bag}: no configuration with the VABH off holds a whole "
                       "period without a gap after settling")
+
+
+def predict_closed_loop(cfg: Any, controller: dict, plant_d: Any, delay: int, f_hz: Array
+                        ) -> Array:
+    """The model's closed loop ``P / (1 + z^-d P Q)`` on ``f_hz`` for the controller
+    parameters ``controller`` (synthesized here: a worker process's job)."""
+    from .controller import synthesize
+    from .loop import closed_loop_response
+
+    q = synthesize(cfg.with_controller(**controller))
+    return closed_loop_response(plant_d, q, delay, f_hz)

@@ -46,7 +46,7 @@ from vabh_msgs.msg import Attenuation, FrequencyResponse, SignalBlock
 from vabh_core import params as vp
 from vabh_core.bags import BagError, signal_block_from_cdr
 from vabh_core.errors import VabhError
-from vabh_core.monitor import Event, OnlineFRF, State, baseline_from_bag
+from vabh_core.monitor import Event, OnlineFRF, State, baseline_from_bag, predict_closed_loop
 
 from .common import (
     OVERRIDABLE,
@@ -133,15 +133,18 @@ class VabhMonitor(Node):
         self.att_pub = self.qos.publisher(self, Attenuation, "~/attenuation", OUT_QOS)
         self.plot_slot: list[Any] = []
         self.plot_wake = threading.Event()
-        # predictions (a synthesis each) in a thread of their own: estimates never wait
+        # predictions (a synthesis each) from a thread of their own: estimates never wait
+        self.pool: Any = None
         self.to_predict: collections.deque = collections.deque()
         self.predict_wake = threading.Event()
         threading.Thread(target=self._predictor, daemon=True).start()
         self.worker = threading.Thread(target=self._work, name="vabh_monitor", daemon=True)
         self.worker.start()
+        self.plotter: threading.Thread | None = None
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            threading.Thread(target=self._plotter, daemon=True).start()
+            self.plotter = threading.Thread(target=self._plotter, daemon=True)
+            self.plotter.start()
         self.create_timer(1.0, self._heartbeat, clock=STEADY)
         self.get_logger().info(
             f"monitoring at {self.fs:g} Hz: {self.core.method}, {self.core.n_period} samples "
@@ -219,21 +222,28 @@ class VabhMonitor(Node):
                 self._predict(self.to_predict.popleft())
 
     def _predict(self, st: State) -> None:
+        """The model's closed loop for ``st``, synthesized in a process of its own: a
+        synthesis holds the interpreter for a second or more, which would delay the
+        estimates (and the view in ``vabh watch``) by as much."""
         if not self.own["predict"] or self.plant_d is None:
             return
         if not st.enabled:
             if self.core.open_loop is not None:
                 self.core.predictions[st.config_id] = self.core.open_loop
             return
-        from vabh_core.controller import synthesize
-        from vabh_core.loop import closed_loop_response
+        flat = {k: v for k, v in st.parameters.items() if k in vp.CONTROLLER_SPECS}
+        if self.pool is None:
+            import concurrent.futures
+            import multiprocessing
 
+            # a fork server: a fork of this process (DDS threads running) could hang
+            self.pool = concurrent.futures.ProcessPoolExecutor(
+                max_workers=1, mp_context=multiprocessing.get_context("forkserver"))
         try:
-            flat = {k: v for k, v in st.parameters.items() if k in vp.CONTROLLER_SPECS}
-            q = synthesize(self.cfg.with_controller(**flat))
-            self.core.predictions[st.config_id] = closed_loop_response(
-                self.plant_d, q, self._delay(), self.core.f_hz)
-        except (VabhError, TypeError, ValueError) as exc:
+            T = self.pool.submit(predict_closed_loop, self.cfg, flat, self.plant_d,
+                                 self._delay(), self.core.f_hz).result()
+            self.core.predictions[st.config_id] = T
+        except Exception as exc:  # a refused configuration, a worker that died
             self.notes.append(f"config {st.config_id}: no prediction: {exc}")
 
     # ------------------------------------------------------------------ publishing
@@ -314,13 +324,14 @@ class VabhMonitor(Node):
                               if self.counts["acceleration"] else "waiting for signals")
 
     def _plotter(self) -> None:
-        from vabh_core.figures import live_frf
+        from vabh_core.figures import LIVE_FRF_MIN_S, live_frf
 
         while not self.stopping:
             if not self.plot_wake.wait(0.2):
                 continue
+            time.sleep(LIVE_FRF_MIN_S)  # the latest estimate after the pause, not each one
             self.plot_wake.clear()
-            if self.plot_slot and self.out_dir is not None:
+            if self.plot_slot and self.out_dir is not None and not self.stopping:
                 self._plot(live_frf, self.plot_slot[0])
 
     def _plot(self, live_frf: Any, est: Any) -> None:
@@ -336,7 +347,11 @@ class VabhMonitor(Node):
     def close(self) -> None:
         self.stopping = True
         self.worker.join(timeout=10.0)
+        if self.plotter is not None:
+            self.plotter.join(timeout=10.0)
         self._drain(flush=True)
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
         summary = {**self.core.summary(), "received": self.counts, "stats": self.stats}
         if self.out_dir is not None:
             from vabh_core.figures import live_frf

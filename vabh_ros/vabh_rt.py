@@ -32,6 +32,7 @@ import json
 import math
 import sys
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -75,6 +76,8 @@ STATIC = set(vp.SHARED_SPECS) | set(vp.EXCITATION_SPECS) | (
     set(vp.RT_SPECS) - {"duration_s", "hold_at_sample"})
 DRAIN_S = 0.005
 ACK_S = 2.0  # longest wait for the subscribers to acknowledge a batch
+ACK_POLL_S = 0.0005
+NO_WAIT = Duration(seconds=0)
 
 
 class VabhRt(LifecycleNode):
@@ -264,9 +267,16 @@ class VabhRt(LifecycleNode):
             c = Clock()
             set_time(c.clock, (int(d.sample[done - 1]) + 1) / self.fs)
             self.clock.publish(c)
-            # flow control: a subscriber that cannot keep up holds the publisher back
-            for p in self.pubs.values():
-                p.pub.wait_for_all_acked(Duration(seconds=ACK_S))
+            # flow control: a subscriber that cannot keep up holds the publisher back.
+            # Polled with a zero timeout and a sleep between: rclpy's wait holds the
+            # interpreter, which starved a set's synthesis (30 s for a 1 s set at realtime
+            # pace with a recorder listening)
+            end = time.monotonic() + ACK_S
+            pending = list(self.pubs.values())
+            while pending and time.monotonic() < end:
+                pending = [p for p in pending if not p.pub.wait_for_all_acked(NO_WAIT)]
+                if pending:
+                    time.sleep(ACK_POLL_S)
 
     def _event(self, kind: int, cid: int, n: int) -> None:
         if kind == rtloop.EVENT_SWAP:

@@ -90,11 +90,12 @@ class View(Node):
                     self.notes.append(f"{st.name}: {st.message}")
 
     def _plotter(self) -> None:
-        from vabh_core.figures import live_frf
+        from vabh_core.figures import LIVE_FRF_MIN_S, live_frf
 
         while True:
             if not self.plot_wake.wait(0.5):
                 continue
+            time.sleep(LIVE_FRF_MIN_S)  # the latest estimate after the pause, not each one
             self.plot_wake.clear()
             with self.lock:
                 m = self.frf
@@ -236,13 +237,13 @@ def run(*, params_file: Path | None, attach: str | None, plot: Path | None,
         nodes.append(view)
         console = console or Console()
         end = time.monotonic() + duration_s if duration_s else math.inf
-        with Live(view.render(), console=console, refresh_per_second=refresh_hz,
-                  screen=False) as live:
+        # drawn only here, at refresh_hz (no refresh thread of rich's own beside it)
+        with Live(view.render(), console=console, auto_refresh=False, screen=False) as live:
             t = threading.Thread(target=spin, args=(nodes, stopper), daemon=True)
             t.start()
             while not stopper.stop and time.monotonic() < end:
                 time.sleep(1 / refresh_hz)
-                live.update(view.render())
+                live.update(view.render(), refresh=True)
             stopper.stop = True
             t.join(timeout=5)
         return 0

@@ -79,9 +79,15 @@ def test_the_foxglove_layout_opens_the_monitors_topics_from_a_bag(tmp_path, smal
     for topic, field in paths:
         assert topic in fields, topic
         assert re.search(rf"\s{field}\n", fields[topic] + "\n"), (topic, field)
-    s = subprocess.run([sys.executable, "-m", "vabh.cli", "bench", "--live", "--record-monitor",
-                        "--params", str(small_params), "--out", str(tmp_path / "run"),
-                        "--json"], capture_output=True, text=True, timeout=600)
+    sched = tmp_path / "s.yaml"  # the hard loop (quick), the VABH off then on
+    sched.write_text(yaml.safe_dump([{"name": "off", "set": {"enabled": False}, "settle_s": 0.1,
+                                      "periods": 3},
+                                     {"name": "on", "set": {"enabled": True}, "settle_s": 0.1,
+                                      "periods": 3}]))
+    s = subprocess.run([sys.executable, "-m", "vabh.cli", "bench", "--loop", "rt", "--live",
+                        "--record-monitor", "--params", str(small_params), "--schedule",
+                        str(sched), "--out", str(tmp_path / "run"), "--json"],
+                       capture_output=True, text=True, timeout=600)
     assert s.returncode == 0, s.stderr[-3000:]
     res = json.loads(s.stdout.strip().splitlines()[-1])
     assert res["monitor"]["max_difference_from_analysis_db"] < 1e-6

@@ -19,7 +19,7 @@ import yaml
 from .conftest import ROOT, run_cli, started
 
 BIN = Path(sys.executable).parent
-FS, PERIOD_S, SETTLE_S = 5000.0, 2.0, 2.0
+FS, PERIOD_S, SETTLE_S = 5000.0, 1.0, 1.0
 N_PERIOD = int(FS * PERIOD_S)
 
 
@@ -28,7 +28,7 @@ def _params(tmp_path: Path) -> Path:
     sp = doc["/**"]["ros__parameters"]
     sp["loop"].update(sample_rate_hz=FS, block_size=20)
     sp["plant"]["f_max_hz"] = 2000.0
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=0.5, f_max_hz=500.0,
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1.0, f_max_hz=500.0,
                                                           period_s=PERIOD_S)
     ctrl = doc["vabh_controller"]["ros__parameters"]
     ctrl["enabled"] = False
