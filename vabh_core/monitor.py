@@ -49,6 +49,7 @@ Array = np.ndarray
 MIN_LINE_POWER = 0.9  # share of the excitation's power at the multisine's lines
 MAX_LINE_CHANGE = 0.01  # median relative change of the lines from the previous period
 SIGNALS = ("excitation", "acceleration")
+H1_WINDOWS = 10  # h1's sliding window by default: the last this many update windows
 
 
 @dataclass(frozen=True)
@@ -186,7 +187,8 @@ class OnlineFRF:
     nperseg : int
         h1: Welch's segment.
     average_periods : int
-        Average the last this many periods of a configuration (0: all of them).
+        Average the last this many periods of a configuration (0: all of them for a
+        multisine, the last :data:`H1_WINDOWS` windows for h1).
     hold_s : float
         A period is estimated once this much more signal has arrived after it, so
         that a configuration change announced a little later than the samples it
@@ -221,7 +223,9 @@ class OnlineFRF:
         self.fs, self.method, self.f_max_hz = fs, method, f_max_hz
         self.settle = int(round(settle_s * fs))
         self.hold = int(round(hold_s * fs))
-        self.average = average_periods
+        # h1 slides over its last windows (the record keeps growing); a multisine's
+        # periods all estimate the same steady state: all of them by default
+        self.average = average_periods or (H1_WINDOWS if method == "h1" else 0)
         if method == "multisine":
             self.n_period = int(round(excitation.period_s * fs))
             self.lines = multisine_lines(excitation)

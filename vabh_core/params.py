@@ -252,8 +252,8 @@ MONITOR_SPECS: dict[str, Spec] = {
                      0.0, 1e5),
     "update_s": Spec(1.0, "h1: one estimate per this much signal", "s", 1e-3, 1e5),
     "nperseg": Spec(4096, "h1: Welch segment", "samples", 16, 2**24),
-    "average_periods": Spec(0, "average a configuration's last this many periods (0: all)", "",
-                            0, 10**6),
+    "average_periods": Spec(0, "average a configuration's last this many periods (0: all for "
+                            "a multisine, the last 10 windows for h1)", "", 0, 10**6),
     "hold_s": Spec(0.05, "estimate a period once this much signal has followed it (a "
                    "configuration announced late is known first)", "s", 0.0, 100.0),
     "f_max_hz": Spec(500.0, "resonances of the baseline looked for up to here", "Hz", 0.0,

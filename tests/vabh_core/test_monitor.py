@@ -225,7 +225,7 @@ def test_h1_on_noise_is_the_plant(cfg):
     mon = _monitor(cfg, method="h1", update_s=0.4, nperseg=1000)
     events = _feed(mon, run)
     est = [e for e in events if e.kind == "estimate"][-1].estimate
-    assert est.periods == 12 and est.method == "h1"
+    assert est.periods == 10 and est.method == "h1"  # the sliding window: the last 10
     P = plant_d.freqresp(est.f_hz)
     good = est.coherence > 0.99
     assert good.mean() > 0.5
