@@ -495,11 +495,15 @@ def state_subscriptions(node: Node, callback: Any) -> list[Any]:
             for qos in (copy.copy(STATE_QOS), copy.copy(STATE_SUB_QOS))]
 
 
-def run_node(factory, *, split_io: bool = False) -> int:
-    """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code."""
+def run_node(factory, *, split_io: bool = False,
+             overrides: list[Parameter] | None = None) -> int:
+    """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code.
+    ``overrides``: the node's parameter overrides (default: the ``-p`` of the command
+    line, :func:`command_line_overrides`)."""
     stopper = init()
     try:
-        node = factory(parameter_overrides=command_line_overrides(factory.NAME))
+        node = factory(parameter_overrides=command_line_overrides(factory.NAME)
+                       if overrides is None else overrides)
     except (StartupError, vp.ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()

@@ -56,10 +56,9 @@ from .common import (
     check_overrides,
     command_line_overrides,
     declare,
-    init,
+    run_node,
     section_overrides,
     set_time,
-    spin,
     state_subscriptions,
 )
 
@@ -372,24 +371,7 @@ def overrides(argv: list[str], name: str = VabhMonitor.NAME) -> list[Any]:
 
 
 def main() -> int:
-    stopper = init()
-    try:
-        node = VabhMonitor(parameter_overrides=overrides(sys.argv))
-    except (StartupError, vp.ParamsError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        import rclpy
-
-        rclpy.try_shutdown()
-        return 2
-    try:
-        spin([node], stopper)
-    finally:
-        node.close()
-        node.destroy_node()
-        import rclpy
-
-        rclpy.try_shutdown()
-    return 0
+    return run_node(VabhMonitor, overrides=overrides(sys.argv))
 
 
 if __name__ == "__main__":
