@@ -78,11 +78,9 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         method = "multisine" if (cfg or defaults()).excitation.kind == "multisine" else "h1"
     cfg = cfg or defaults()
     run = run or read_run(bag)
-    exc, acc = run.signals["excitation"], run.signals["acceleration"]
-    fs = acc.sample_rate
-    n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
-    e = exc.data[acc.first_sample - exc.first_sample:][:n]
-    a = acc.data[:n]
+    e, a = aligned_signals(run)
+    fs = run.signals["acceleration"].sample_rate
+    n = len(a)
     settle, settle_from = _settling(run, settle_s)
     segs = []
     coherence = {}
@@ -131,6 +129,22 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     return result
 
 
+def aligned_signals(run: Run) -> tuple[Array, Array]:
+    """The run's excitation and acceleration on the same samples (from the
+    acceleration's first), as long as both go."""
+    exc, acc = run.signals["excitation"], run.signals["acceleration"]
+    n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
+    return exc.data[acc.first_sample - exc.first_sample:][:n], acc.data[:n]
+
+
+def predict_closed_loop(cfg: Config, controller: dict, plant_d: Any, delay: int, f_hz: Array
+                        ) -> Array:
+    """The model's closed loop ``P / (1 + z^-d P Q)`` on ``f_hz`` for the controller
+    parameters ``controller`` of ``cfg`` (synthesized here)."""
+    q = synthesize(cfg.with_controller(**controller))
+    return closed_loop_response(plant_d, q, delay, f_hz)
+
+
 def _settling(run: Run, settle_s: float | None) -> tuple[Any, str]:
     """Settling per configuration, by its first sample, and where it comes from: the
     value given, else the segment the run planned to start there (the bag's recorded
@@ -175,8 +189,7 @@ def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFR
     for s, entry in zip(segs, result["segments"], strict=True):
         T = P_lines
         if s.state.enabled:
-            q = synthesize(cfg.with_controller(**s.state.parameters))
-            T = closed_loop_response(plant_d, q, delay, f)
+            T = predict_closed_loop(cfg, s.state.parameters, plant_d, delay, f)
         s.predicted = T
         if not s.periods or s is base:
             continue

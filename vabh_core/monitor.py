@@ -38,7 +38,12 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import DEFAULT_SETTLE_S, band_attenuation, find_resonances
+from .analysis import (
+    DEFAULT_SETTLE_S,
+    aligned_signals,
+    band_attenuation,
+    find_resonances,
+)
 from .design import resonance_bands
 from .errors import ParamsError
 from .estimation import cross_spectra
@@ -434,7 +439,7 @@ class OnlineFRF:
         base = self.baseline()
         if base is None:
             return []
-        peaks = self.resonances()
+        peaks = find_resonances(self.f_hz, base[0], f_max_hz=self.f_max_hz)
         if not len(peaks):
             return []
         if self.baseline_id == est.state.config_id:
@@ -444,7 +449,7 @@ class OnlineFRF:
             rows = band_attenuation(self.f_hz, resonance_bands(peaks), peaks, base[0], est.H,
                                     P=self.open_loop, T=est.predicted, base_rel=base[1],
                                     rel=est.rel_err if est.periods > 1 else None)
-        prev = self._previous(est.state)
+        prev = self._previous(est.state, len(peaks))
         for r in rows:
             r["change_db"] = math.nan
             if prev is not None:
@@ -453,14 +458,14 @@ class OnlineFRF:
                     r["change_db"] = r["attenuation_db"] - prev[k]["attenuation_db"]
         return rows
 
-    def _previous(self, st: State) -> list[dict] | None:
+    def _previous(self, st: State, n_modes: int) -> list[dict] | None:
         """The last attenuation of the configuration before ``st`` that has one; the
-        baseline's, all zero."""
+        baseline's (``n_modes`` resonances), all zero."""
         i = next(k for k, s in enumerate(self.states) if s.config_id == st.config_id)
         for s in reversed(self.states[:i]):
             rec = self.records[s.config_id]
             if s.config_id == self.baseline_id and rec.periods:
-                return [{"attenuation_db": 0.0}] * len(self.resonances())
+                return [{"attenuation_db": 0.0}] * n_modes
             if rec.periods and rec.last_attenuation:
                 return rec.last_attenuation
         return None
@@ -498,29 +503,18 @@ def baseline_from_bag(bag: str, cfg: Any, mon: OnlineFRF) -> Array:
     if mon.method != "multisine":
         raise ParamsError("a baseline from a bag needs the multisine method")
     run = read_run(bag, only=SIGNALS)
-    exc, acc = run.signals["excitation"], run.signals["acceleration"]
-    if abs(acc.sample_rate - mon.fs) > 1e-9 * mon.fs:
-        raise ParamsError(f"baseline {bag}: recorded at {acc.sample_rate:g} Hz, the run is "
-                          f"at {mon.fs:g} Hz")
-    n = min(len(acc.data), len(exc.data) - (acc.first_sample - exc.first_sample))
-    e = exc.data[acc.first_sample - exc.first_sample:][:n]
-    for state, s0, s1 in segments(run, n_total=n):
+    rate = run.signals["acceleration"].sample_rate
+    if abs(rate - mon.fs) > 1e-9 * mon.fs:
+        raise ParamsError(f"baseline {bag}: recorded at {rate:g} Hz, the run is at "
+                          f"{mon.fs:g} Hz")
+    e, a = aligned_signals(run)
+    for state, s0, s1 in segments(run, n_total=len(a)):
         if state.enabled:
             continue
-        H, periods = multisine_frf(e[s0 + mon.settle:s1], acc.data[s0 + mon.settle:s1],
+        H, periods = multisine_frf(e[s0 + mon.settle:s1], a[s0 + mon.settle:s1],
                                    n_period=mon.n_period, lines=mon.lines)
         if periods and np.isfinite(H).all():
             return H
     raise ParamsError(f"baseline {bag}: no configuration with the VABH off holds a whole "
                       "period without a gap after settling")
 
-
-def predict_closed_loop(cfg: Any, controller: dict, plant_d: Any, delay: int, f_hz: Array
-                        ) -> Array:
-    """The model's closed loop ``P / (1 + z^-d P Q)`` on ``f_hz`` for the controller
-    parameters ``controller`` (synthesized here: a worker process's job)."""
-    from .controller import synthesize
-    from .loop import closed_loop_response
-
-    q = synthesize(cfg.with_controller(**controller))
-    return closed_loop_response(plant_d, q, delay, f_hz)

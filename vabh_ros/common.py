@@ -333,6 +333,26 @@ class BlockPublisher:
         return self.pub.get_subscription_count()
 
 
+_NO_WAIT = Duration(seconds=0)
+
+
+def wait_for_acks(publishers: Sequence[Any], timeout_s: float, *, poll_s: float = 0.0005
+                  ) -> bool:
+    """True once every subscriber of every rclpy publisher in ``publishers`` has
+    acknowledged what it was sent, False after ``timeout_s``. Polled with a zero timeout
+    and a sleep between: rclpy's own wait holds the interpreter while it waits, which
+    starved a node's other threads (a set's synthesis took 30 s instead of 1 s)."""
+    end = time.monotonic() + timeout_s
+    pending = list(publishers)
+    while True:
+        pending = [p for p in pending if not p.wait_for_all_acked(_NO_WAIT)]
+        if not pending:
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(poll_s)
+
+
 def block_data(m: SignalBlock) -> np.ndarray:
     return np.asarray(m.data, dtype=np.float64)
 

@@ -39,6 +39,7 @@ from .common import (
     declare,
     run_node,
     set_time,
+    wait_for_acks,
 )
 
 OWN = vp.PLANT_SPECS
@@ -114,9 +115,7 @@ class PlantSimulator(Node):
         """Done, asked to exit then, and every subscriber has every block (run_node ends)."""
         if not (self.exit_at_end and self.done()):
             return False
-        from rclpy.duration import Duration
-
-        return self.pub.pub.wait_for_all_acked(Duration(seconds=5.0))
+        return wait_for_acks([self.pub.pub], 5.0)
 
     def held(self) -> bool:
         """At the hold: the next block starts at ``hold_at_sample``."""

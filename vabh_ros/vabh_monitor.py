@@ -31,6 +31,7 @@ import collections
 import copy
 import json
 import math
+import struct
 import sys
 import threading
 import time
@@ -44,9 +45,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from vabh_msgs.msg import Attenuation, FrequencyResponse, SignalBlock
 
 from vabh_core import params as vp
+from vabh_core.analysis import predict_closed_loop
 from vabh_core.bags import BagError, signal_block_from_cdr
 from vabh_core.errors import VabhError
-from vabh_core.monitor import Event, OnlineFRF, State, baseline_from_bag, predict_closed_loop
+from vabh_core.monitor import Event, OnlineFRF, State, baseline_from_bag
 
 from .common import (
     OVERRIDABLE,
@@ -193,7 +195,7 @@ class VabhMonitor(Node):
             self.last_rx = t0
             try:
                 first, _rate, data = signal_block_from_cdr(item)
-            except (BagError, ValueError, Exception) as exc:  # a message that is no block
+            except (BagError, ValueError, struct.error) as exc:  # a message that is no block
                 events.append(Event("note", None, f"{topic}: unreadable block: {exc}"))
                 continue
             ev = self.core.add_block(topic, first, data)

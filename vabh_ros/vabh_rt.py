@@ -32,13 +32,11 @@ import json
 import math
 import sys
 import threading
-import time
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,6 +67,7 @@ from .common import (
     section_overrides,
     set_time,
     spin,
+    wait_for_acks,
 )
 
 LOOP_DELAY = 1  # samples: the force of sample n acts from sample n + 1
@@ -76,8 +75,6 @@ STATIC = set(vp.SHARED_SPECS) | set(vp.EXCITATION_SPECS) | (
     set(vp.RT_SPECS) - {"duration_s", "hold_at_sample"})
 DRAIN_S = 0.005
 ACK_S = 2.0  # longest wait for the subscribers to acknowledge a batch
-ACK_POLL_S = 0.0005
-NO_WAIT = Duration(seconds=0)
 
 
 class VabhRt(LifecycleNode):
@@ -267,16 +264,8 @@ class VabhRt(LifecycleNode):
             c = Clock()
             set_time(c.clock, (int(d.sample[done - 1]) + 1) / self.fs)
             self.clock.publish(c)
-            # flow control: a subscriber that cannot keep up holds the publisher back.
-            # Polled with a zero timeout and a sleep between: rclpy's wait holds the
-            # interpreter, which starved a set's synthesis (30 s for a 1 s set at realtime
-            # pace with a recorder listening)
-            end = time.monotonic() + ACK_S
-            pending = list(self.pubs.values())
-            while pending and time.monotonic() < end:
-                pending = [p for p in pending if not p.pub.wait_for_all_acked(NO_WAIT)]
-                if pending:
-                    time.sleep(ACK_POLL_S)
+            # flow control: a subscriber that cannot keep up holds the publisher back
+            wait_for_acks([p.pub for p in self.pubs.values()], ACK_S)
 
     def _event(self, kind: int, cid: int, n: int) -> None:
         if kind == rtloop.EVENT_SWAP:

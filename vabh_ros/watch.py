@@ -213,7 +213,7 @@ def run(*, params_file: Path | None, attach: str | None, plot: Path | None,
     from vabh_core import params as vp
 
     from .common import StartupError, init, spin
-    from .vabh_monitor import SPECS, VabhMonitor
+    from .vabh_monitor import VabhMonitor
 
     stopper = init()
     nodes: list[Node] = []
@@ -222,10 +222,12 @@ def run(*, params_file: Path | None, attach: str | None, plot: Path | None,
         if attach is None:
             argv = ["--params-file", str(params_file)] if params_file else []
             from .common import section_overrides
+            from .vabh_monitor import overrides as monitor_overrides
 
-            ov = {p.name: p for p in section_overrides(
-                argv, ("/**", "excitation_generator", "vabh_monitor"),
-                {**vp.SHARED_SPECS, **SPECS})}
+            # in-process, rcl applies no params file: the shared section, then the
+            # monitor's own sections as the node reads them
+            ov = {p.name: p for p in section_overrides(argv, ("/**",), vp.SHARED_SPECS)}
+            ov.update({p.name: p for p in monitor_overrides(argv)})
             ov.update({k: Parameter(k, value=v) for k, v in overrides.items()})
             try:
                 monitor = VabhMonitor("vabh_watch", parameter_overrides=list(ov.values()))
