@@ -43,6 +43,8 @@ demo: setup
 # (tests/conftest.py), but the two-host tests share the namespace's interfaces and two
 # workers on two cores slowed every test 1.5x: 0 here, 2 or more on a bigger machine.
 TEST_WORKERS ?= 0
+# more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
+PYTEST_ARGS ?=
 
 # The numerical core once more under another CPU's BLAS kernel (OpenBLAS picks one per
 # CPU): a tolerance that only this machine's kernel meets fails here too.
@@ -58,7 +60,7 @@ KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25 tests
+	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25 $(PYTEST_ARGS) tests
 	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
 
 lint: setup
