@@ -12,7 +12,7 @@ import sys
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 
-from .common import cli_node
+from .common import answered, cli_node
 
 TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "cleanup": Transition.TRANSITION_CLEANUP,
@@ -21,11 +21,18 @@ TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
 TIMEOUT_S = 10.0
 
 
-def _call(node, ex, srv_type, name: str, request):
+def _call(node, ex, srv_type, name: str, request, *, read: bool = True):
+    """The service's answer. A read (get_state, get_available_transitions) is asked again
+    while unanswered (common.answered); a transition, once only."""
     client = node.create_client(srv_type, name)
     if not client.wait_for_service(timeout_sec=TIMEOUT_S):
         raise TimeoutError(f"no service {name} (is the node running, and a lifecycle node, in "
                            "this network namespace and ROS domain?)")
+    if read:
+        r = answered(ex, lambda: client.call_async(request), timeout_s=30.0)
+        if r is None:
+            raise TimeoutError(f"{name}: no answer in 30 s")
+        return r
     fut = client.call_async(request)
     ex.spin_until_future_complete(fut, timeout_sec=30.0)
     if not fut.done():
@@ -59,9 +66,10 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
               file=sys.stderr)
         return 2
     req = ChangeState.Request()
+    # a read first: the node has then seen this client (its transition's answer is not lost)
+    label = _call(node, ex, GetState, f"{target}/get_state",
+                  GetState.Request()).current_state.label
     if transition == "shutdown":
-        st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-        label = st.current_state.label
         req.transition.label = "shutdown"
         req.transition.id = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
                              "inactive": Transition.TRANSITION_INACTIVE_SHUTDOWN,
@@ -72,7 +80,7 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
         print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
               "shutdown)", file=sys.stderr)
         return 2
-    ok = _call(node, ex, ChangeState, f"{target}/change_state", req).success
+    ok = _call(node, ex, ChangeState, f"{target}/change_state", req, read=False).success
     st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
     if not ok:
         print(f"refused: {transition} from {st.current_state.label} (the node's log says "

@@ -23,7 +23,7 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from vabh_core import params as vp
 
-from .common import cli_node
+from .common import answered, cli_node
 
 TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTEGER: "integer",
               ParameterType.PARAMETER_DOUBLE: "double", ParameterType.PARAMETER_STRING: "string",
@@ -35,6 +35,14 @@ TYPE_NAMES = {ParameterType.PARAMETER_BOOL: "bool", ParameterType.PARAMETER_INTE
 
 
 SET_TIMEOUT_S = 60.0
+
+
+def _read(ex: Any, call: Any, timeout_s: float = 10.0) -> Any:
+    """A read of the parameter services, asked again while unanswered (common.answered)."""
+    r = answered(ex, call, timeout_s=timeout_s)
+    if r is None:
+        raise TimeoutError("no answer from the parameter service")
+    return r
 
 
 def _wait(ex: Any, fut: Any, timeout_s: float = 10.0) -> Any:
@@ -157,7 +165,7 @@ def _run(node: Any, ex: Any, action: str, node_name: str, name: str | None,
         print(f"vabh: error: node {node_name} has no parameter services",
               file=sys.stderr)
         return 2
-    names = sorted(_wait(ex, client.list_parameters()).result.names)
+    names = sorted(_read(ex, client.list_parameters).result.names)
     if action == "list":
         print("\n".join(names))
         return 0
@@ -173,10 +181,10 @@ def _run(node: Any, ex: Any, action: str, node_name: str, name: str | None,
         print(f"vabh: error: {node_name} has no parameter {name!r}{hint}", file=sys.stderr)
         return 1
     if action == "get":
-        values = _wait(ex, client.get_parameters([name])).values
+        values = _read(ex, lambda: client.get_parameters([name])).values
         print(parameter_value_to_python(values[0]))
         return 0
-    desc = _wait(ex, client.describe_parameters([name])).descriptors[0]
+    desc = _read(ex, lambda: client.describe_parameters([name])).descriptors[0]
     if action == "describe":
         print(describe(desc))
         return 0

@@ -18,7 +18,7 @@ from vabh_msgs.msg import ControllerState
 from vabh_core import params as vp
 from vabh_core.schedule import segment_samples
 
-from .common import CLOCK_QOS, STATE_QOS, samples_at
+from .common import CLOCK_QOS, STATE_QOS, parameters_answer, samples_at
 
 STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 # Discovery and the first matches (across a link, on a loaded machine) may take
@@ -162,6 +162,10 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                           60.0)
         if not ok:
             events["died"] = "nodes did not come up within 60 s"
+            return events
+        up = d.ctrl.services_are_ready() and d.plant.services_are_ready()
+        if up and not all(parameters_answer(d.ex, c) for c in (d.ctrl, d.plant)):
+            events["died"] = "the nodes' parameter services did not answer within 30 s"
             return events
         end = bounds[0]  # the plant holds here (run_params_file) until the next set is in
         seg = 0

@@ -19,7 +19,7 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 from vabh_core import bags, params
 from vabh_core.controller import synthesize
 from vabh_core.loop import controller_filter
-from vabh_ros.common import BLOCK_QOS, BLOCK_SUB_QOS, STATE_QOS, block
+from vabh_ros.common import BLOCK_QOS, BLOCK_SUB_QOS, STATE_QOS, block, parameters_answer
 
 from .conftest import ROOT, started
 
@@ -76,6 +76,8 @@ def controller(small_params, tmp_path):
         try:
             assert probe.spin_until(lambda: probe.pub.get_subscription_count() > 0
                                     and probe.params.services_are_ready(), 60)
+            # as vabh's tools do: a read answered before the first set (common.answered)
+            assert parameters_answer(probe.ex, probe.params)
             yield probe, params.load(pf)
         finally:
             probe.close()

@@ -105,9 +105,11 @@ def test_qos_mismatch_on_the_publisher_side_names_the_peer(small_params, tmp_pat
 
 
 # ----------------------------------------------------------------------------- a monitored bench
+# 0.03 s multisine periods: 400 blocks in all, 16 s at the monitors' pace
+MONITORED_PERIOD_S = 0.03
 MONITORED = [
-    {"name": "plant", "set": {"enabled": False}, "settle_s": 0.02, "periods": 1},
-    {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.02, "periods": 1},
+    {"name": "plant", "set": {"enabled": False}, "settle_s": 0.01, "periods": 1},
+    {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.01, "periods": 1},
 ]
 
 
@@ -121,6 +123,8 @@ def monitored_run(tmp_path_factory, small_params):
     d = tmp_path_factory.mktemp("monitored")
     doc = yaml.safe_load(small_params.read_text())
     doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": MONITOR_RTF}}
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1 / MONITORED_PERIOD_S,
+                                                          period_s=MONITORED_PERIOD_S)
     doc["bag_recorder"] = {"ros__parameters": {"record_clock": True}}
     pf, sched = d / "p.yaml", d / "s.yaml"
     pf.write_text(yaml.safe_dump(doc))

@@ -3,13 +3,15 @@
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
-from vabh_core import bags, params
+from vabh_core import bags, params, simulate
 from vabh_core.analysis import analyze_bag, table
+from vabh_core.schedule import load_schedule
 from vabh_core.structures import experimental_plant
 from vabh_ros import bench
 from vabh_ros.replay import replay
@@ -104,23 +106,57 @@ def test_foreign_bag_names_what_is_missing(tmp_path):
         bags.read_run(tmp_path / "foreign", require=("acceleration",))
 
 
+def _noisy(small_params: Path, tmp_path: Path) -> Path:
+    doc = yaml.safe_load(small_params.read_text())
+    doc["plant_simulator"] = {"ros__parameters": {"sensor_noise_m_s2": 0.02, "noise_seed": 7,
+                                                  "measure_force": True,
+                                                  "force_noise_n": 0.01}}
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    return pf
+
+
+def _schedule(tmp_path: Path, settle_s: float, periods: int) -> Path:
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": settle_s, "periods": periods},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": settle_s, "periods": periods}]))
+    return sched
+
+
+def test_the_plant_nodes_sensor_noise_is_the_simulated_one(small_params, tmp_path):
+    """Over ROS the plant adds the same seeded noise, block by block, as `vabh simulate`
+    over the whole run: the controller acts on it and the bags agree bit for bit."""
+    pf, sched = _noisy(small_params, tmp_path), _schedule(tmp_path, 0.05, 1)
+    s = bench.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s
+    cfg = params.load(pf)
+    simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)
+    ros, sim = bags.read_run(s["bag"]), bags.read_run(tmp_path / "sim")
+    for topic in ("acceleration", "control_force", "force"):
+        assert np.array_equal(ros.signals[topic].data, sim.signals[topic].data), topic
+    clean = yaml.safe_load(pf.read_text())
+    clean["plant_simulator"]["ros__parameters"].update(sensor_noise_m_s2=0.0,
+                                                       force_noise_n=0.0)
+    (tmp_path / "clean.yaml").write_text(yaml.safe_dump(clean))
+    c = params.load(tmp_path / "clean.yaml")
+    simulate.run(c, load_schedule(sched, c), tmp_path / "clean", progress=False)
+    ref = bags.read_run(tmp_path / "clean")
+    n = ros.signals["acceleration"].data - ref.signals["acceleration"].data
+    assert 0.015 < np.std(n) < 0.025  # the noise is there, and at its level
+
+
 def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_path):
     """Sensor noise on: |measured - predicted| <= 0.5 dB + 3 standard errors, where the
     standard error of each dB value comes from the spread of the averaged periods
-    (std over P periods / sqrt(P), relative to the line, base and segment combined)."""
-    doc = yaml.safe_load(small_params.read_text())
-    doc["plant_simulator"] = {"ros__parameters": {"sensor_noise_m_s2": 0.02, "noise_seed": 7}}
-    pf = tmp_path / "p.yaml"
-    pf.write_text(yaml.safe_dump(doc))
-    sched = tmp_path / "s.yaml"
-    sched.write_text(yaml.safe_dump([
-        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 6},
-        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 6}]))
-    s = bench.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
-    assert "error" not in s
-    acc = bags.read_run(s["bag"]).signals["acceleration"].data
+    (std over P periods / sqrt(P), relative to the line, base and segment combined).
+    The bag is `vabh simulate`'s: the nodes' with this noise, bit for bit (above)."""
+    pf, sched = _noisy(small_params, tmp_path), _schedule(tmp_path, 2.0, 6)
+    cfg = params.load(pf)
+    simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "bag", progress=False)
+    acc = bags.read_run(tmp_path / "bag").signals["acceleration"].data
     assert np.std(np.diff(acc)) > 0.02  # the noise is really there (white: diff std ~ 1.4 σ)
-    r = analyze_bag(s["bag"], cfg=params.load(pf), settle_s=2.0)
+    r = analyze_bag(tmp_path / "bag", cfg=cfg, settle_s=2.0)
     att = [a for seg in r["segments"] for a in seg["attenuation"]]
     _check_resonances_found(att, pf)
     for a in att:
