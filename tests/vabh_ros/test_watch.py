@@ -19,7 +19,10 @@ import yaml
 from .conftest import ROOT, run_cli, started
 
 BIN = Path(sys.executable).parent
-FS, PERIOD_S, SETTLE_S = 5000.0, 1.0, 1.0
+# A settling of half a period: the first estimate is whole 1.5 periods after a change,
+# which leaves the view 1.5 periods (3 s) to show it within the issue's three. (At 1 s
+# periods a loaded machine's view once took 1.4 s beyond its 2 periods of signal.)
+FS, PERIOD_S, SETTLE_S = 5000.0, 2.0, 1.0
 N_PERIOD = int(FS * PERIOD_S)
 
 
@@ -28,8 +31,8 @@ def _params(tmp_path: Path) -> Path:
     sp = doc["/**"]["ros__parameters"]
     sp["loop"].update(sample_rate_hz=FS, block_size=20)
     sp["plant"]["f_max_hz"] = 2000.0
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1.0, f_max_hz=500.0,
-                                                          period_s=PERIOD_S)
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1 / PERIOD_S,
+                                                          f_max_hz=500.0, period_s=PERIOD_S)
     ctrl = doc["vabh_controller"]["ros__parameters"]
     ctrl["enabled"] = False
     ctrl["abh"]["n_elements"] = 300  # a quicker synthesis on each set
@@ -124,8 +127,8 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
 
 def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
     """Baseline, then three sets by `vabh param set`; after each, the screen must show
-    the new configuration's attenuation, estimated over its own periods after settling.
-    Returns the screens seen at each step."""
+    the new configuration's attenuation, estimated over its own periods after settling,
+    within three periods of the change. Returns the screens seen at each step."""
     screens = []
 
     def wait_for(cond, what: str, timeout_s: float = 60.0) -> str:
@@ -154,10 +157,12 @@ def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
         start = _num(s, rf"config {cid}\s+VABH on\s+from sample (\d+)")
         periods = _num(s, rf"attenuation, config {cid}, (\d+) period")
         # the estimate is of the configuration's own whole periods, right after its
-        # settling; how far behind the signal the screen is, is timing: reported
+        # settling, and on screen within three periods of the change, counted in the
+        # samples the monitor had received (its last heartbeat's, at most 1 s old)
         assert _num(s, r"estimated to sample (\d+)") == \
             start + int(FS * SETTLE_S) + periods * N_PERIOD, (start, periods, s)
         behind.append(_num(s, r"signal to sample (\d+)") - start)
+        assert behind[-1] <= 3 * N_PERIOD, (behind, start, s)
         assert f"{name}={value}" in s.replace("True", "true") or name == "enabled"
         s = wait_for(lambda s, c=cid: _history(s).get(c, ("", 0, []))[1] >= 2,
                      f"config {cid}'s second period")
