@@ -40,9 +40,9 @@ demo: setup
 	$(VENV)/bin/vabh bench --loop rt --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
 
 # pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
-# (tests/conftest.py), but the two-host tests share the namespace's interfaces and two
-# workers on two cores slowed every test 1.5x: 0 here, 2 or more on a bigger machine.
-TEST_WORKERS ?= 0
+# (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay
+# on one worker. On two cores, 2 workers ran the suite in 16.5 min against 23.7 serially.
+TEST_WORKERS ?= 2
 # more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
 PYTEST_ARGS ?=
 

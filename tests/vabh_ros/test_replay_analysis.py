@@ -16,12 +16,15 @@ from vabh_core.structures import experimental_plant
 from vabh_ros import bench
 from vabh_ros.replay import replay
 
+from .conftest import configurations
+
 
 def test_replay_acceleration_into_fresh_controller(separate_run, small_params, tmp_path):
     run = bags.read_run(separate_run["bag"])
-    on = run.states[1]  # the nominal VABH, from zero state at its first sample
-    assert on.enabled and on.parameters == {**run.states[0].parameters, "enabled": True}
-    lo, hi = on.effective_from_sample, run.states[2].effective_from_sample
+    # the nominal VABH, from zero state at its first sample, to the next configuration
+    # (each once: a state published again, e.g. by the watchdog in a hold, is not one)
+    (_, _, off), (_, lo, on), (_, hi, _) = configurations(run)[:3]
+    assert on == {**off, "enabled": True}
     doc = yaml.safe_load(small_params.read_text())
     doc["vabh_controller"]["ros__parameters"]["enabled"] = True
     pf = tmp_path / "p.yaml"
@@ -176,15 +179,15 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     mcap.write_bytes(data[: int(len(data) * 0.6)])
     cfg = params.load(small_params)
     run = bags.read_run(cut)
-    on = run.states[1]
-    left_s = (len(run.signals["acceleration"].data) - on.effective_from_sample) / 1e5
+    on_id, on_from, _ = configurations(run)[1]
+    left_s = (len(run.signals["acceleration"].data) - on_from) / 1e5
     assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
     r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
     _check_resonances_found(r["resonances"], small_params)
     base, cut_seg = r["segments"]
     assert base["periods"] >= 4 and "baseline" in base["note"]  # the switch lands when it lands
     assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
-    assert cut_seg["note"].startswith(f"config {on.config_id} (on): 0 whole periods of 0.1 s "
+    assert cut_seg["note"].startswith(f"config {on_id} (on): 0 whole periods of 0.1 s "
                                       "after 2 s settling")
     text = table(r)
     assert cut_seg["note"] in text and "baseline resonances (Hz)" in text

@@ -106,6 +106,11 @@ def _wait(cond, timeout_s=60.0):
         time.sleep(0.2)
 
 
+# 5 messages/s: rclpy's default keeps the last 10, which a Python subscriber stalled for
+# under 2 s still takes whole (at 20/s, one stalled 0.5 s under a loaded suite and lost two)
+USER_SPM = 20000
+
+
 def test_lifecycle_by_its_services_and_a_default_subscriber(small_params, tmp_path):
     """configure, activate, deactivate (the loop pauses), activate, cleanup, as a user does
     with `vabh lifecycle`; a user's monitor with rclpy's default QoS gets the blocks; a
@@ -115,7 +120,7 @@ def test_lifecycle_by_its_services_and_a_default_subscriber(small_params, tmp_pa
                   str(mon), "--idle", "60"], tmp_path / "mon.log") as m, \
          started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(small_params),
                   "-p", "autostart:=false", "-p", "wait_for_subscribers:=1",
-                  "-p", "pace:=realtime", "-p", "samples_per_message:=5000"],
+                  "-p", "pace:=realtime", "-p", f"samples_per_message:={USER_SPM}"],
                  tmp_path / "rt.log"):
         _wait(lambda: run_cli("lifecycle", "get", "vabh_rt").stdout.startswith("unconfigured"))
         r = run_cli("lifecycle", "set", "vabh_rt", "configure")
@@ -137,7 +142,7 @@ def test_lifecycle_by_its_services_and_a_default_subscriber(small_params, tmp_pa
         m.wait(timeout=20)
     got = json.loads(mon.read_text())
     acc = got["blocks"]["acceleration"]
-    assert len(acc) >= 10 and acc == list(range(0, 5000 * len(acc), 5000))  # none missing
+    assert len(acc) >= 10 and acc == list(range(0, USER_SPM * len(acc), USER_SPM))  # all
     assert got["counts"]["controller_state"] >= 2  # config 0, then the longer wedge
     log = (tmp_path / "rt.log").read_text()
     assert "configured: realtime pace" in log
