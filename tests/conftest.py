@@ -26,7 +26,8 @@ _one_domain_per_worker()
 
 # Session fixtures that cost a run each: the tests that share one stay on one worker.
 SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
-               "optimum": "optimum"}
+               "optimum": "optimum", "long_run": "long_run", "rt_bench": "rt_bench",
+               "monitored_run": "monitored_run"}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -18,10 +18,14 @@ def test_one_free_parameter_optimum_matches_a_fine_sweep(cfg):
     it; differential evolution must find the sweep's best feasible gain."""
     free = [op.parse_free("gain=0.2:1.5")]
     problem = op.Problem(cfg, free)
-    sweep = [problem.evaluate({"gain": float(g)}) for g in np.linspace(0.2, 1.5, 131)]
-    feasible = [e for e in sweep if e.feasible]
-    best = max(feasible, key=lambda e: e.objective)
-    assert any(not e.feasible for e in sweep)  # the constraint cuts the box
+    # the sweep: 0.05 steps over the box, then 0.01 steps within one coarse step of the
+    # coarse best (a peak narrower than 0.05 elsewhere would fail the test, not pass it)
+    coarse = [problem.evaluate({"gain": float(g)}) for g in np.linspace(0.2, 1.5, 27)]
+    assert any(not e.feasible for e in coarse)  # the constraint cuts the box
+    g0 = max((e for e in coarse if e.feasible), key=lambda e: e.objective).values["gain"]
+    fine = [problem.evaluate({"gain": float(g)})
+            for g in np.linspace(max(0.2, g0 - 0.05), min(1.5, g0 + 0.05), 11)]
+    best = max((e for e in coarse + fine if e.feasible), key=lambda e: e.objective)
     r = op.optimize(problem, budget=40, seed=1, workers=2, progress=False)
     assert r.optimum is not None and r.optimum.feasible
     # the sweep steps the gain by 0.01, so its best is within one step of the true one; the
