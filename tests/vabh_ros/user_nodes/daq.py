@@ -46,7 +46,9 @@ def spin_for(cond, seconds):
     return cond()
 
 
-matched = spin_for(lambda: pub.get_subscription_count() > 0, 30.0)
+# the controller in the graph, then matched if the QoS allow (a best-effort DAQ is not)
+spin_for(lambda: node.count_subscribers("acceleration") > 0, 60.0)
+matched = spin_for(lambda: pub.get_subscription_count() > 0, 10.0)
 spin_for(lambda: False, 1.0)  # let discovery settle on both sides
 rng = np.random.default_rng(7)
 sent = []
