@@ -28,16 +28,11 @@ def _call(node, ex, srv_type, name: str, request, *, read: bool = True):
     if not client.wait_for_service(timeout_sec=TIMEOUT_S):
         raise TimeoutError(f"no service {name} (is the node running, and a lifecycle node, in "
                            "this network namespace and ROS domain?)")
-    if read:
-        r = answered(ex, lambda: client.call_async(request), timeout_s=30.0)
-        if r is None:
-            raise TimeoutError(f"{name}: no answer in 30 s")
-        return r
-    fut = client.call_async(request)
-    ex.spin_until_future_complete(fut, timeout_sec=30.0)
-    if not fut.done():
+    r = answered(ex, lambda: client.call_async(request), timeout_s=30.0,
+                 retry_s=1.0 if read else 30.0)  # asked once when retry_s >= timeout_s
+    if r is None:
         raise TimeoutError(f"{name}: no answer in 30 s")
-    return fut.result()
+    return r
 
 
 def main(action: str, node_name: str, transition: str | None) -> int:
