@@ -185,6 +185,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
         spread = rb.spread_from_identify(args.identified, experimental_plant(cfg),
                                          delay_samples=args.delay_samples or (0, 0))
     ex = executor(args.scheduler, args.workers)
+    where = ex.describe()  # asked while the client is open (a closed one cannot answer)
     try:
         res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
                      progress=not args.json)
@@ -199,7 +200,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
         print(json.dumps({k: v for k, v in s.items()}, default=str))
         return 0
     lo, hi = s["probability_unstable_ci95"]
-    print(f"robust: {s['samples']} plant samples (seed {s['seed']}) on {ex.describe()}; "
+    print(f"robust: {s['samples']} plant samples (seed {s['seed']}) on {where}; "
           f"delay {s['delay_range_samples'][0]}-{s['delay_range_samples'][1]} samples")
     print(f"  unstable: {s['unstable']} of {s['samples']}, probability "
           f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})")
@@ -734,10 +735,27 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     args.argv = argv
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, where a reader gone is caught, not at the exit
+        return code
     except VabhError as exc:
         print(f"vabh: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _reader_gone()
+    except KeyboardInterrupt:  # Ctrl-C outside a command's own handling: no traceback
+        print("vabh: interrupted", file=sys.stderr)
+        return 130
+
+
+def _reader_gone() -> int:
+    """stdout's reader has gone (``vabh ... | head -1``): end quietly with the exit code
+    of a command ended by SIGPIPE (128 + 13), as a shell pipeline expects. What is still
+    buffered goes to /dev/null, so that the interpreter's exit does not fail on it."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return 128 + 13
 
 
 if __name__ == "__main__":

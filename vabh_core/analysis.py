@@ -28,6 +28,7 @@ from .excitation import multisine_lines
 from .loop import closed_loop_response, discretize_plant
 from .params import Config, defaults
 from .structures import experimental_plant
+from .text import plural
 
 Array = np.ndarray
 DEFAULT_SETTLE_S = 1.0  # dropped at the start of each configuration when nothing says more
@@ -168,10 +169,10 @@ def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, settle_s: float,
                     f"settling ({have_s:.3g} s left): nothing to estimate")
         return f"{label}: {have_s:.3g} s after settling, too short for H1: nothing to estimate"
     if s is base:
-        return f"{label}: baseline, {s.periods} periods (the resonances are found here)"
+        return f"{label}: baseline, {plural(s.periods, 'period')} (the resonances are found here)"
     if base is None:
-        return f"{label}: {s.periods} periods, but no baseline to compare with"
-    return f"{label}: {s.periods} periods"
+        return f"{label}: {plural(s.periods, 'period')}, but no baseline to compare with"
+    return f"{label}: {plural(s.periods, 'period')}"
 
 
 def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFRF,

@@ -30,6 +30,7 @@ from .loop import (
 )
 from .params import Config
 from .structures import PlantModal, experimental_plant
+from .text import duration, samples
 
 Array = np.ndarray
 DELAY_SWEEP_S = np.linspace(0.0, 1e-3, 41)  # the delay figure: 0 (one sample) to 1 ms
@@ -242,8 +243,8 @@ def summary(d: Design) -> str:
         f"({d.controller.n_sections} sections), f_LP = {c.controller.f_lp_hz:g} Hz, "
         f"static gain {d.controller.dc_gain():.6g} kg (wedge mass "
         f"{_wedge_mass_kg(d):.6g} kg)",
-        f"  loop         fs = {c.sample_rate_hz:g} Hz, delay {d.delay_samples} samples "
-        f"({d.delay_samples / c.sample_rate_hz * 1e6:.0f} µs), stable "
+        f"  loop         fs = {c.sample_rate_hz:g} Hz, delay "
+        f"{samples(d.delay_samples, c.sample_rate_hz)}, stable "
         f"(max |z| = {d.max_pole_magnitude:.8f}){_max_delay_text(d)}",
         *margin_lines(m),
         "  predicted attenuation of the plant resonances:",
@@ -269,7 +270,7 @@ def _max_delay_text(d: Design) -> str:
     if k is None:
         return ""
     more = " or more" if k == d.delay_limit_samples else ""
-    return f"; stable up to {k} samples ({k / d.cfg.sample_rate_hz * 1e6:.0f} µs{more})"
+    return f"; stable up to {samples(k, d.cfg.sample_rate_hz)}{more}"
 
 
 def margin_lines(m: Margins) -> list[str]:
@@ -280,7 +281,7 @@ def margin_lines(m: Margins) -> list[str]:
     pm = "inf (|L| never 1)" if m.phase_margin_deg is None \
         else f"{m.phase_margin_deg:.3g} deg{at(m.phase_margin_hz)}"
     dm = "inf" if m.delay_margin_s is None \
-        else f"{m.delay_margin_s * 1e6:.3g} µs{at(m.delay_margin_hz)}"
+        else f"{duration(m.delay_margin_s)}{at(m.delay_margin_hz)}"
     lines = [f"  margins      gain {gm}, phase {pm}, delay {dm}"]
     if len(m.gain_crossings) > 1:
         lines.append(f"    gain crossings within {GM_NEAR_DB:g} dB: " + ", ".join(

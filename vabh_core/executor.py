@@ -154,6 +154,8 @@ class Dask:
             bar.close()
 
     def describe(self) -> str:
+        if self.client.status != "running":  # closed: its scheduler can no longer be asked
+            return f"Dask at {self.address}"
         n = len(self.client.scheduler_info().get("workers", {}))
         return f"Dask at {self.address}, {n} worker(s)"
 

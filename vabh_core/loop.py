@@ -30,6 +30,7 @@ import scipy.optimize as so
 from .controller import DiscreteVabh
 from .errors import UnstableLoopError
 from .structures import PlantModal
+from .text import samples
 
 Array = np.ndarray
 
@@ -256,7 +257,7 @@ def check_stable(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> float:
     if r >= 1.0:
         raise UnstableLoopError(
             f"closed loop unstable: a pole has |z| = {r:.6f} >= 1 with a loop delay of "
-            f"{delay} samples ({delay / plant.sample_rate_hz * 1e6:.0f} µs)",
+            f"{samples(delay, plant.sample_rate_hz)}",
             max_pole_magnitude=r)
     return r
 

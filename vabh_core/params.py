@@ -12,8 +12,10 @@ CLI and the nodes validate the same way. Unknown keys and bad values raise
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -417,7 +419,8 @@ class Config:
         for key, value in changes.items():
             key = key.replace("__", ".")
             if key not in CONTROLLER_SPECS:
-                raise ParamsError(f"vabh_controller: unknown parameter {key!r}")
+                raise ParamsError(f"vabh_controller: unknown parameter {key!r}"
+                                  f"{did_you_mean(key, CONTROLLER_SPECS)}")
             flat[key] = CONTROLLER_SPECS[key].check(key, value)
         ctrl = _controller_from_flat(flat)
         _check_controller(ctrl)
@@ -449,6 +452,18 @@ def _check_controller(c: ControllerParams) -> None:
             "the tip geometry when the length changes)")
 
 
+def did_you_mean(name: str, known: Iterable[str]) -> str:
+    """``"; did you mean 'n_cb'?"`` for the known names closest to a mistyped one, else ``""``
+    (a dotted name is matched by its last part too: ``n_elments`` finds ``abh.n_elements``)."""
+    known = list(known)
+    near = difflib.get_close_matches(name, known, n=3, cutoff=0.6)
+    if not near:
+        tails = {k.rsplit(".", 1)[-1]: k for k in known}
+        near = [tails[t] for t in difflib.get_close_matches(name.rsplit(".", 1)[-1], tails,
+                                                            n=3, cutoff=0.6)]
+    return f"; did you mean {' or '.join(repr(n) for n in near)}?" if near else ""
+
+
 def flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     """Flatten nested mappings to ROS 2 dotted parameter names."""
     out: dict[str, Any] = {}
@@ -465,7 +480,8 @@ def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
     """Check a node's flattened parameters against its specs; fill defaults."""
     specs = NODE_SPECS.get(node)
     if specs is None:
-        raise ParamsError(f"unknown node section {node!r} (known: {', '.join(NODE_SPECS)})")
+        raise ParamsError(f"unknown node section {node!r}{did_you_mean(node, NODE_SPECS)} "
+                          f"(known: {', '.join(NODE_SPECS)})")
     out = {k: s.default for k, s in specs.items()}
     for key, value in values.items():
         if key == "use_sim_time":  # ROS's own keys: checked here, used by rclpy only
@@ -478,7 +494,7 @@ def validate_node(node: str, values: dict[str, Any]) -> dict[str, Any]:
                               "by plant.identified_frequencies_hz and plant.identified_damping "
                               "(matched by frequency)")
         if key not in specs:
-            raise ParamsError(f"{node}: unknown parameter {key!r}")
+            raise ParamsError(f"{node}: unknown parameter {key!r}{did_you_mean(key, specs)}")
         out[key] = specs[key].check(key, value)
     return out
 

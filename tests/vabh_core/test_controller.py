@@ -100,7 +100,7 @@ def test_nominal_loop_stable_at_200us_unstable_at_2ms(cfg, nominal):
     assert nominal.margins.delay_margin_s > 0
     with pytest.raises(UnstableLoopError) as e:
         lp.check_stable(nominal.plant_d, nominal.controller, 200)
-    assert "2000 µs" in str(e.value)
+    assert "200 samples (2 ms)" in str(e.value)
     # delay margin is consistent with the pole test: just inside and just beyond it
     fs = cfg.sample_rate_hz
     extra = int(nominal.margins.delay_margin_s * fs)

@@ -242,3 +242,44 @@ def test_the_robust_optimum_holds_on_fresh_samples_the_nominal_one_is_reported_b
     miss = {name: np.mean([not r["stable"] or r["gain_margin_db"] < 2.0 for r in run.rows])
             for name, run in runs.items()}
     assert miss["rob"] <= 0.10 and miss["rob"] < miss["nom"], miss
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "vabh.cli", *args], capture_output=True,
+                          text=True, timeout=600, cwd=ROOT)
+
+
+def test_every_command_s_text_mode_on_a_real_cluster_equals_its_in_process_run(tmp_path):
+    """`robust`, `study` and `optimize` in their text mode (the summary a person reads),
+    with --scheduler: exit 0, no traceback, the summary names the cluster, and the files
+    hold the in-process run's numbers."""
+    import yaml
+
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
+    pf = tmp_path / "small.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    runs = {"robust": ["robust", "--params", str(pf), "--samples", "6", "--seed", "2"],
+            "study": ["study", "--params", str(pf), "--param", "gain", "--values", "0.5,1"],
+            "optimize": ["optimize", "--params", str(pf), "--free", "gain=0.3:1.5",
+                         "--budget", "12", "--seed", "1"]}
+    with cluster(tmp_path) as (ex, _):
+        addr = ex.address
+        on = {k: _cli(*a, "--scheduler", addr, "--out", str(tmp_path / f"{k}_dask"))
+              for k, a in runs.items()}
+    here = {k: _cli(*a, "--workers", "1", "--out", str(tmp_path / f"{k}_local"))
+            for k, a in runs.items()}
+    for k, r in on.items():
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (k, r.stdout, r.stderr)
+        assert here[k].returncode == 0, (k, here[k].stderr)
+        assert r.stdout.strip(), k
+    assert "Dask" in on["robust"].stdout, on["robust"].stdout
+    rj = {w: json.loads((tmp_path / f"robust_{w}" / "robust.json").read_text())
+          for w in ("dask", "local")}
+    assert rj["dask"]["samples"] == rj["local"]["samples"]
+    sj = {w: json.loads((tmp_path / f"study_{w}" / "study.json").read_text())
+          for w in ("dask", "local")}
+    assert sj["dask"] == sj["local"]
+    oj = {w: json.loads((tmp_path / f"optimize_{w}" / "optimize.json").read_text())
+          for w in ("dask", "local")}
+    assert oj["dask"]["optimum"] == oj["local"]["optimum"]

@@ -130,7 +130,7 @@ def test_lifecycle_by_its_services_and_a_default_subscriber(small_params, tmp_pa
         # refused at the loop's own delay: the gain beyond the 31.7 dB margin
         r = run_cli("param", "set", "vabh_rt", "gain", "50.0")
         assert r.returncode == 1 and "closed loop unstable" in r.stdout, r.stdout
-        assert "1 samples (10 µs)" in r.stdout
+        assert "1 sample (10 µs)" in r.stdout
         r = run_cli("param", "set", "vabh_rt", "abh.length_m", "1.5")
         assert r.returncode == 0, r.stdout + r.stderr
         time.sleep(1.0)

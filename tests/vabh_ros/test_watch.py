@@ -4,7 +4,9 @@ capture-pane and checked against `vabh analyze` of the run's bag."""
 
 from __future__ import annotations
 
+import collections
 import json
+import os
 import re
 import shutil
 import signal
@@ -104,6 +106,7 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
             tmux("kill-server")
     (tmp_path / "screens.txt").write_text("\n\n=====\n\n".join([*screens, final]))
     hist = _history(final)
+    skipped = _skipped(log)
     assert sorted(hist) == [0, 1, 2, 3], final
     r = run_cli("analyze", str(bag), "--params", str(pf), "--settle-s", str(SETTLE_S),
                 "--json")
@@ -116,13 +119,28 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
         if seg["config"] == 0:
             assert all(v == 0.0 for v in values)
             continue
-        assert periods == seg["periods"] >= 2, (seg, hist)
+        # the watch's monitor subscribes best effort (it never holds the loop back): under
+        # load it may lose samples, and then it must say so, skipping those periods
+        lost = skipped.get(seg["config"], 0)
+        assert seg["periods"] >= 2 and 1 <= periods <= seg["periods"] <= periods + lost, \
+            (seg, hist, skipped)
         assert len(values) == len(seg["attenuation"])
         for v, a in zip(values, seg["attenuation"], strict=True):
             assert abs(v - a["attenuation_db"]) < 0.2, (seg["config"], v, a)
             compared += 1
     assert compared >= 12
     assert (tmp_path / "frf.png").stat().st_size > 10_000
+
+
+def _skipped(log: Path) -> dict[int, int]:
+    """Periods the watch's monitor (node ``vabh_watch``) said it skipped, per configuration,
+    from the watch's standard error and the run's ROS log files."""
+    texts = [log.read_text()] if log.exists() else []
+    ros_logs = Path(os.environ.get("ROS_LOG_DIR", "/nonexistent"))
+    texts += [f.read_text(errors="replace") for f in ros_logs.glob("*.log")]
+    mine = "\n".join(ln for t in texts for ln in t.splitlines() if "[vabh_watch]" in ln)
+    seen = set(re.findall(r"config (\d+): period (\d+)\.\.\d+ skipped", mine))
+    return dict(collections.Counter(int(c) for c, _ in seen))
 
 
 def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
@@ -159,8 +177,11 @@ def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
         # the estimate is of the configuration's own whole periods, right after its
         # settling, and on screen within three periods of the change, counted in the
         # samples the monitor had received (its last heartbeat's, at most 1 s old)
-        assert _num(s, r"estimated to sample (\d+)") == \
-            start + int(FS * SETTLE_S) + periods * N_PERIOD, (start, periods, s)
+        # (a period the best-effort monitor lost in between is skipped, and said so)
+        whole, rest = divmod(_num(s, r"estimated to sample (\d+)") - start - int(FS * SETTLE_S),
+                             N_PERIOD)
+        assert rest == 0 and whole >= periods, (start, periods, s)
+        assert whole == periods or _skipped(tmp_path / "watch.log").get(cid, 0), s
         behind.append(_num(s, r"signal to sample (\d+)") - start)
         assert behind[-1] <= 3 * N_PERIOD, (behind, start, s)
         assert f"{name}={value}" in s.replace("True", "true") or name == "enabled"

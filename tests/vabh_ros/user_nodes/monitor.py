@@ -16,6 +16,7 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -52,7 +53,9 @@ try:
         now = time.monotonic()
         if (all(blocks.values()) and now - last > args.idle) or now - start > 120.0:
             break
-except KeyboardInterrupt:
+# rclpy's SIGINT handler shuts the context down: spin_once then raises
+# ExternalShutdownException, or the KeyboardInterrupt arrives between two spins
+except (KeyboardInterrupt, ExternalShutdownException):
     pass
 with open(args.out, "w") as f:
     json.dump({"blocks": blocks, "counts": counts}, f)
