@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -470,10 +471,23 @@ def _spread_options(p: argparse.ArgumentParser) -> None:
                    "± 25 %%)")
 
 
+class _Help(argparse.HelpFormatter):
+    """Every option's default in its help, where the help does not say it already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if (action.option_strings and "default" not in text
+                and action.default not in (None, False, argparse.SUPPRESS)):
+            text += " (default %(default)s)"
+        return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0].replace("``", "'"))
     p.add_argument("--version", action="version", version=f"vabh {_version()}")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=functools.partial(argparse.ArgumentParser,
+                                                          formatter_class=_Help))
     d = sub.add_parser("design", help="synthesize a VABH and report its loop")
     d.add_argument("--params", help=PARAMS_HELP)
     d.add_argument("--json", action="store_true", help=JSON_HELP)
@@ -519,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="peak control force for the bench's excitation (default: the "
                    "params' force_limit_n)")
     o.add_argument("--budget", type=_num(1, integer=True), default=600,
-                   help="designs evaluated (about)")
+                   help="designs evaluated, about (default 600)")
     o.add_argument("--seed", type=_num(0, integer=True), default=0,
                    help="seed of the differential evolution (default 0)")
     o.add_argument("--workers", type=_num(1, integer=True), help="processes (default: every core)")

@@ -20,6 +20,7 @@ from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rosbags.rosbag2 import WriterError
 from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import Attenuation, ControllerState, FrequencyResponse
 
@@ -38,6 +39,7 @@ from vabh_core.bags import (
     SIGNAL_BLOCK,
     SIGNAL_TOPICS,
     STATE_TOPIC,
+    BagError,
     BagWriter,
 )
 
@@ -64,8 +66,12 @@ class BagRecorder(Node):
         declare(self, vp.SHARED_SPECS)
         own = declare(self, OWN)
         check_overrides(self, set(vp.SHARED_SPECS) | set(OWN))
-        self.writer = BagWriter(own["bag_path"], storage=own["storage"],
-                                compression=own["compression"])
+        try:
+            self.writer = BagWriter(own["bag_path"], storage=own["storage"],
+                                    compression=own["compression"])
+        except (OSError, WriterError, BagError) as exc:  # exit 2 with the reason, at once
+            raise StartupError(f"bag_recorder: cannot open the bag {own['bag_path']}: "
+                               f"{exc}") from exc
         if own["loop_delay_samples"]:
             self.writer.set_loop_delay(own["loop_delay_samples"])
         if own["schedule_json"]:

@@ -251,12 +251,41 @@ def reached_samples(bag: Path | None, events: dict) -> tuple[int, str, Run | Non
     return int(events.get("end_sample", 0)), "clock", None
 
 
-def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> str | None:
-    """Why a run did not reach its end, in words (None when it did)."""
+ERROR_WORDS = ("error", "fatal", "traceback", "refused", "failed", "cannot")
+
+
+def last_error_line(log: Path) -> str | None:
+    """The last line of a node's log that reads as an error (its own reason), else None."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    for ln in reversed(lines):
+        if any(w in ln.lower() for w in ERROR_WORDS):
+            return ln.strip()
+    return None
+
+
+def exit_text(name: str, code: int, log: Path | None) -> str:
+    """``node NAME exited with code C``, how (a signal), its own last error line, its log."""
+    text = f"node {name} exited with code {code}"
+    if code < 0 and -code in {s.value for s in signal.Signals}:
+        text += f" (killed by {signal.Signals(-code).name})"
+    if log is None:
+        return text
+    why = last_error_line(log)
+    return text + (f": {why!r}" if why else ": no error in its log") + f"; log {log}"
+
+
+def failure_reason(events: dict, failed: dict[str, int], reached_s: float,
+                   logs: dict[str, Path] | None = None) -> str | None:
+    """Why a run did not reach its end, in words (None when it did); a node that exited
+    is named with its own last error line and its log (``logs``: node -> log file)."""
     at = f"at {reached_s:.3f} s simulated"
+    logs = logs or {}
     died = events.get("died")
     if isinstance(died, dict):
-        return "; ".join(f"node {k} exited with code {v} {at}" for k, v in died.items())
+        return "; ".join(f"{exit_text(k, v, logs.get(k))} ({at})" for k, v in died.items())
     if died:
         return f"{died} ({at})"
     if "stalled_at_sample" in events:
@@ -271,7 +300,7 @@ def failure_reason(events: dict, failed: dict[str, int], reached_s: float) -> st
         return (f"the loop stalled {at}: no progress for {events.get('stall_s', 60):g} s"
                 + where)
     if failed:
-        return "; ".join(f"node {k} exited with code {v}" for k, v in failed.items())
+        return "; ".join(exit_text(k, v, logs.get(k)) for k, v in failed.items())
     return None
 
 
@@ -401,7 +430,7 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         summary["blocks_per_s"] = events["loop_samples"] / cfg.block_size / events["loop_wall_s"]
         summary["loop_real_time_factor"] = (events["loop_samples"] / fs / events["loop_wall_s"])
     failed = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
-    reason = failure_reason(events, failed, reached / fs)
+    reason = failure_reason(events, failed, reached / fs, {p.name: p.log for p in procs})
     if reason:
         summary["status"] = "failed"
         summary["reason"] = summary["error"] = reason

@@ -18,7 +18,7 @@ from vabh_msgs.msg import ControllerState
 from vabh_core import params as vp
 from vabh_core.schedule import segment_samples
 
-from .common import CLOCK_QOS, STATE_QOS, parameters_answer, samples_at
+from .common import CLOCK_QOS, STATE_QOS, answered, samples_at
 
 STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 # Discovery and the first matches (across a link, on a loaded machine) may take
@@ -31,10 +31,16 @@ def _typed(name: str, value):
     return spec.check(name, value) if spec else value
 
 
+def exited(procs) -> dict[str, int]:
+    """The nodes of ``procs`` whose process has exited, with their exit codes."""
+    return {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
+
+
 class _Driver:
     def __init__(self, cfg: vp.Config, ctrl_node: str = "vabh_controller",
-                 loop_node: str = "plant_simulator") -> None:
+                 loop_node: str = "plant_simulator", procs=()) -> None:
         self.fs = cfg.sample_rate_hz
+        self.procs = list(procs)  # every wait ends as soon as one of them exits
         self.node = rclpy.create_node("vabh_bench")
         self.now = 0
         self.states: list[ControllerState] = []
@@ -63,12 +69,23 @@ class _Driver:
                     self.loop_figures = {kv.key: kv.value for kv in s.values}
 
     def spin_until(self, cond, timeout_s: float) -> bool:
+        """True once ``cond()``; False after ``timeout_s`` or as soon as a node exits."""
         end = time.monotonic() + timeout_s
         while not cond():
-            if time.monotonic() > end:
+            if time.monotonic() > end or exited(self.procs):
                 return False
             self.ex.spin_once(timeout_sec=0.02)
         return True
+
+    def answers(self, client: AsyncParameterClient, timeout_s: float = 30.0) -> bool:
+        """A read of ``client``'s node answered (common.answered, asked each second), False
+        after ``timeout_s`` or once a node has exited."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not exited(self.procs):
+            if answered(self.ex, lambda: client.get_parameters(["use_sim_time"]),
+                        timeout_s=1.0) is not None:
+                return True
+        return False
 
     def set(self, client: AsyncParameterClient, values: dict) -> list:
         fut = client.set_parameters([Parameter(k, value=_typed(k, v)) for k, v in values.items()])
@@ -120,12 +137,12 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     release = ({"duration_s": end / d.fs, "hold_at_sample": 0} if last
                else {"hold_at_sample": end})
     if not all(ok for ok, _ in d.set(d.plant, release)):
-        events["died"] = f"the plant refused to leave its hold at sample {at}"
+        events["died"] = exited(d.procs) or f"the plant refused to leave its hold at sample {at}"
         return False
     def new() -> list:
         return [st for st in d.states if st.config_id > last_id]
     if accepted and not d.spin_until(lambda: bool(new()), 30.0):
-        events["died"] = f"accepted set of {seg.name!r} never took effect"
+        events["died"] = exited(d.procs) or f"accepted set of {seg.name!r} never took effect"
         return False
     start = new()[0].effective_from_sample if accepted else at
     events["sets"].append({"segment": seg.name, "set": seg.set, "accepted": accepted,
@@ -151,21 +168,21 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
     schedule.
     """
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    d = _Driver(cfg, *(("vabh_rt", "vabh_rt") if loop == "rt" else ()))
+    ctrl, owner = ("vabh_rt", "vabh_rt") if loop == "rt" else ("vabh_controller",
+                                                                "plant_simulator")
+    d = _Driver(cfg, ctrl, owner, procs=procs)
     events: dict = {"sets": []}
     ms = d.fs / 1000  # the bar counts whole simulated milliseconds (no float residue)
     bar = tqdm(total=int(bounds[-1] / ms), unit="sim ms", disable=not progress,
                mininterval=1.0, desc="bench", leave=False)
     try:
         ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
-                          or any(p.popen.poll() is not None for p in procs) or stop["flag"],
-                          60.0)
-        if not ok:
-            events["died"] = "nodes did not come up within 60 s"
-            return events
-        up = d.ctrl.services_are_ready() and d.plant.services_are_ready()
-        if up and not all(parameters_answer(d.ex, c) for c in (d.ctrl, d.plant)):
-            events["died"] = "the nodes' parameter services did not answer within 30 s"
+                          or stop["flag"], 60.0)
+        if not ok or not stop["flag"] and not all(d.answers(c) for c in (d.ctrl, d.plant)):
+            # a node that exited says why itself (its log); else name what did not answer
+            events["died"] = exited(procs) or (
+                "nodes did not come up within 60 s" if not ok
+                else "the nodes' parameter services did not answer within 30 s")
             return events
         end = bounds[0]  # the plant holds here (run_params_file) until the next set is in
         seg = 0
@@ -175,7 +192,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
             d.ex.spin_once(timeout_sec=0.02)
             if link is not None:
                 link.step(d.now)
-            dead = {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
+            dead = exited(procs)
             if dead:
                 events["died"] = dead
                 break
