@@ -18,7 +18,6 @@
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
 import os
@@ -482,12 +481,17 @@ class _Help(argparse.HelpFormatter):
         return text
 
 
+class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="vabh", description=__doc__.splitlines()[0].replace("``", "'"))
     p.add_argument("--version", action="version", version=f"vabh {_version()}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
-                           parser_class=functools.partial(argparse.ArgumentParser,
-                                                          formatter_class=_Help))
+                           parser_class=_Parser)
     d = sub.add_parser("design", help="synthesize a VABH and report its loop")
     d.add_argument("--params", help=PARAMS_HELP)
     d.add_argument("--json", action="store_true", help=JSON_HELP)

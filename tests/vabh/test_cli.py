@@ -30,6 +30,22 @@ def test_every_option_has_a_help_line():
     assert not missing, missing
 
 
+def test_every_option_with_a_default_shows_it_in_the_help():
+    """The help line `vabh CMD --help` prints for each option with a default says it
+    (e.g. optimize's --budget, 600 designs), and its value."""
+    silent = []
+    for name, sp in _subparsers(build_parser()).items():
+        for a in sp._actions:
+            if (not a.option_strings or isinstance(a, argparse._HelpAction)
+                    or a.default in (None, False, argparse.SUPPRESS)):
+                continue
+            line = sp._get_formatter()._expand_help(a)  # the text --help prints for it
+            if "default" not in line:
+                silent.append(f"{name} {a.option_strings[-1]} (default {a.default!r})")
+    assert not silent, silent
+    assert "(default 600)" in _subparsers(build_parser())["optimize"].format_help()
+
+
 def test_top_level_help_is_plain_text_and_version_answers():
     r = subprocess.run([sys.executable, "-m", "vabh.cli", "--help"], capture_output=True,
                        text=True)
