@@ -222,3 +222,11 @@ def test_yaml_exponent_without_sign_is_explained(tmp_path):
     p.write_text(text.replace("youngs_modulus_pa: 210.0e+9", "youngs_modulus_pa: 2.1e11", 1))
     r = _vabh(tmp_path, "design", "--params", p)
     assert r.returncode == 2 and "write 2.1e+11" in r.stderr, r.stderr
+
+
+def test_the_readme_runs_vabh_from_where_make_setup_puts_it():
+    """`make setup` installs the command in .venv/bin, not on PATH: a README line that
+    starts with a bare `vabh` fails for a new user as written."""
+    blocks = (ROOT / "README.md").read_text().split("```")[1::2]
+    bare = [ln for b in blocks for ln in b.splitlines() if ln.lstrip().startswith("vabh ")]
+    assert not bare, bare
