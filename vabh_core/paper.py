@@ -8,7 +8,7 @@ and ``report.md``; returns a JSON-ready dict.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -152,9 +152,182 @@ def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     return result
 
 
-# What the paper prints in its text (Sections 3-5) where it is not withheld.
-PAPER_PRINTED: dict[str, float] = {"tip_thickness_m": 0.6e-6}
-WITHHELD = "[withheld]"
+# ----------------------------------------------------------------------------- the paper
+#: SI factor and unit of each unit the paper prints
+_UNITS: dict[str, tuple[float, str]] = {
+    "": (1.0, ""), "m": (1.0, "m"), "mm": (1e-3, "m"), "µm": (1e-6, "m"), "Hz": (1.0, "Hz"),
+    "kHz": (1e3, "Hz"), "GPa": (1e9, "Pa"), "kg/m^3": (1.0, "kg/m^3"), "%": (1.0, "%"),
+    "dB": (1.0, "dB"), "V": (1.0, "V"), "N/V": (1.0, "N/V"), "g": (1e-3, "kg"),
+    "N/m": (1.0, "N/m")}
+
+
+@dataclass(frozen=True)
+class PaperFigure:
+    """A number the paper states, as printed (``"86 kHz"``), where (section or table) and in
+    the paper's own words (``quote``); ``key`` names our figure beside it (:func:`ours`)."""
+
+    key: str
+    name: str
+    printed: str
+    where: str
+    quote: str
+
+    @property
+    def value(self) -> float:
+        """The printed number in SI units (``%`` and ``dB`` kept)."""
+        number, _, unit = self.printed.partition(" ")
+        return float(number) * _UNITS[unit][0]
+
+    @property
+    def unit(self) -> str:
+        return _UNITS[self.printed.partition(" ")[2]][1]
+
+
+#: the paper's bending modes (Table 3's columns) are our FE plant's modes 1..7 in order;
+#: its modes 3, 6, 8 and 10 are the stinger's and torsional ones, which the FE model has not
+TABLE3_MODES = (1, 2, 4, 5, 7, 9, 11)
+_T2 = {"f": "f_res (Hz): 16.5 31 42.5 81 161.5 249.5 268 311.5 367 408.5 458",
+       "xi": "xi (%): 2.65 1.79 NA 0.28 0.41 2.2 0.41 NA 1.91 NA 7.41"}
+_T3 = {"experimental": "Experimental attenuation (modes 1 2 4 5 7 9 11): 3 17.4 23.9 15.9 "
+       "10.3 10.3 6.2",
+       "numerical": "Numerical attenuation (modes 1 2 4 5 7 9 11): 8 17.1 15.4 11.8 12.1 9.7 5.8"}
+
+
+def _row(text: str) -> list[str]:
+    """A table row's entries as printed (after its label)."""
+    return text.split(": ", 1)[1].split()
+
+
+def _table1() -> list[PaperFigure]:
+    """Table 1 (parameters of the coupled system): inputs of ours, stated beside."""
+    rows = [("beam.length_m", "beam length L", "1 m", "L = 1 m"),
+            ("beam.width_m", "width b", "20 mm", "b = 20 mm"),
+            ("beam.thickness_m", "beam thickness h0", "6 mm", "h0 = 6 mm"),
+            ("abh.exponent", "wedge exponent m", "2", "m = 2, x0 = 10 mm"),
+            ("abh.truncation_m", "wedge truncation x0", "10 mm", "m = 2, x0 = 10 mm"),
+            ("abh.length_m", "wedge length L_ABH", "1 m", "L_ABH = 1 m"),
+            ("layer.thickness_m", "damping layer thickness h_d", "0.8 mm", "h_d = 0.8 mm"),
+            ("beam.youngs_modulus_pa", "beam Young's modulus E_b", "210 GPa", "E_b = 210 GPa"),
+            ("abh.youngs_modulus_pa", "wedge Young's modulus E_ABH", "210 GPa",
+             "E_ABH = 210 GPa"),
+            ("layer.youngs_modulus_pa", "layer Young's modulus E_d", "5 GPa", "E_d = 5 GPa"),
+            ("beam.density_kg_m3", "beam density rho_b", "7800 kg/m^3", "rho_b = 7800 kg/m^3"),
+            ("abh.density_kg_m3", "wedge density rho_ABH", "7800 kg/m^3",
+             "rho_ABH = 7800 kg/m^3"),
+            ("layer.density_kg_m3", "layer density rho_d", "920 kg/m^3", "rho_d = 920 kg/m^3"),
+            ("beam.damping_ratio", "beam modal damping xi_b", "0.05 %", "xi_b = 0.05 %"),
+            ("layer.damping_ratio", "layer modal damping xi_d", "3 %", "xi_d = 3 %")]
+    return [PaperFigure(f"input:{k}", f"Table 1: {n} (an input of ours)", p, "Table 1", q)
+            for k, n, p, q in rows]
+
+
+def _tables23() -> list[PaperFigure]:
+    """Table 2 (the plant's resonances and damping), Table 3 (attenuation per mode)."""
+    out = []
+    for i, (f, xi) in enumerate(zip(_row(_T2["f"]), _row(_T2["xi"]), strict=True)):
+        out.append(PaperFigure(f"plant_mode_hz:{i + 1}", f"Table 2: plant mode {i + 1}, "
+                               "resonance frequency", f"{f} Hz", "Table 2", _T2["f"]))
+        if xi != "NA":
+            out.append(PaperFigure(f"plant_xi_pct:{i + 1}", f"Table 2: plant mode {i + 1}, "
+                                   "damping (an input of ours: plant.identified_damping)",
+                                   f"{xi} %", "Table 2", _T2["xi"]))
+    for kind, text in _T3.items():
+        for k, (m, v) in enumerate(zip(TABLE3_MODES, _row(text), strict=True)):
+            out.append(PaperFigure(f"attenuation_db:{k}", f"Table 3: mode {m}, {kind} "
+                                   "attenuation (ours: the model, one sample of delay)",
+                                   f"{v} dB", "Table 3", text))
+    return out
+
+
+def _section3() -> list[PaperFigure]:
+    both = ("full ABH", "VABH")
+    return [
+        PaperFigure("tip_thickness_m", "tip thickness h0 (x0 / L_ABH)^m", "0.6 µm",
+                    "Section 3.1", "the residual thickness at the tip of the tapered wedge beam "
+                    "is very small, i.e., 0.6 µm"),
+        PaperFigure("f_cut_hz", "cut-on frequency f_cut of the nominal ABH", "9 Hz",
+                    "Section 3.1", "f_cut = h0 / (2 pi L_ABH^2) sqrt(40 E_ABH / (12 rho_ABH)) "
+                    "= 9 Hz"),
+        PaperFigure("no_abh_xi_mean_pct", "uniform beam + layer: modal damping (ours: mean of "
+                    "the modes below 1 kHz)", "0.06 %", "Section 3.3", "For the uniform beam "
+                    "upon which a damping layer is attached, the overall damping is around "
+                    "0.06 %"),
+        *(PaperFigure(f"first_mode_hz:{s}", f"{s}: first mode frequency", "3 Hz",
+                      "Section 3.3", "The first mode of both the full ABH and VABH has a "
+                      "frequency around 3 Hz") for s in both),
+        *(PaperFigure(f"first_mode_xi_pct:{s}", f"{s}: first mode damping", "0.03 %",
+                      "Section 3.3", "it exhibits a lower damping ratio around 0.03 %")
+          for s in both),
+        *(PaperFigure(f"higher_xi_mean_pct:{s}", f"{s}: higher modes' damping (ours: mean "
+                      "below 1 kHz)", "0.6 %", "Section 3.3", "the damping ratio increases "
+                      "substantially and fluctuates around a value of 0.6 %") for s in both)]
+
+
+def _section4() -> list[PaperFigure]:
+    inputs = [("loop.sample_rate_hz", "sampling frequency", "100 kHz",
+               "with a sampling frequency of 100 kHz"),
+              ("excitation.f_min_hz", "multisine, lowest frequency", "0.1 Hz",
+               "a multi-sine function in the [0.1 Hz, 500 Hz] frequency interval"),
+              ("excitation.f_max_hz", "multisine, highest frequency", "500 Hz",
+               "a multi-sine function in the [0.1 Hz, 500 Hz] frequency interval"),
+              ("excitation.amplitude_v", "multisine amplitude", "0.01 V",
+               "with an amplitude of 0.01 V"),
+              ("plant.force_gain_n_per_v", "shaker force gain", "160 N/V",
+               "The gain between the command in volt and the applied force is 160 N/V"),
+              ("plant.head_mass_kg", "impedance head mass", "60 g",
+               "A metallic cap with an impedance head of 60 g"),
+              ("plant.attach_offset_m", "shaker position from the free tip", "20 mm",
+               "at 20 mm of the free tip"),
+              ("plant.shaker_mass_kg", "shaker moving mass", "150 g",
+               "the effective moving mass (magnetic coil+accelerometer) is equal to 150 g"),
+              ("f_lp_hz", "low-pass frequency f_LP", "800 Hz",
+               "The low-pass frequency was set to 800 Hz"),
+              ("plant.k_ground_n_m", "shaker suspension k_vg", "6.5e3 N/m", "k_vg = 6.5e3 N/m"),
+              ("plant.k_stinger_n_m", "stinger stiffness k_vs", "4e5 N/m",
+               "The value of the stiffness k_vs, 4e5 N/m"),
+              ("n_cb", "Craig-Bampton modes N_CB", "20",
+               "N_CB = 20 was the maximum value allowed by the RTC")]
+    where = {"plant.k_ground_n_m": "Section 4.2", "plant.k_stinger_n_m": "Section 4.2",
+             "n_cb": "Section 4.4"}
+    return [*(PaperFigure(f"input:{k}", f"{n} (an input of ours)", p, where.get(k, "Section 4.1"),
+                          q) for k, n, p, q in inputs),
+            *_tables23(),
+            PaperFigure("shaker_hz", "shaker bandwidth", "6 kHz", "Section 4.3",
+                        "Beyond the shaker bandwidth around 6 kHz, the modes of the shaker are "
+                        "visible"),
+            PaperFigure("gain_margin_db", "nominal gain margin (ours: one sample of delay)",
+                        "7.2 dB", "Section 4.3", "the gain margin of 7.2 dB at 10 Hz"),
+            PaperFigure("gain_margin_hz", "frequency of that gain margin (ours: one sample of "
+                        "delay)", "10 Hz", "Section 4.3", "the gain margin of 7.2 dB at 10 Hz")]
+
+
+def _section5() -> list[PaperFigure]:
+    first = "first-mode attenuation (ours: the model, one sample of delay)"
+    return [
+        PaperFigure("greatest_attenuation_db", "nominal, greatest attenuation (experimental; "
+                    "ours: the model, one sample of delay)", "23.9 dB", "Section 5.1",
+                    "the greatest attenuation amounting to 23.9 dB"),
+        PaperFigure("study_first_db:abh.damping_ratio=0.5", f"xi_ABH = 50 %: {first}", "10 dB",
+                    "Section 5.2", "A 10 dB attenuation is now obtained for the first resonance "
+                    "peak of the plant"),
+        *(PaperFigure(f"f_cut_hz:{mm}", f"f_cut, L_ABH = {mm} mm", p, "Section 5.2",
+                      "It is equal to 86 kHz, 8.6 Hz and 2.15 Hz, respectively")
+          for mm, p in ((10, "86 kHz"), (1000, "8.6 Hz"), (2000, "2.15 Hz"))),
+        PaperFigure("study_first_db:abh.length_m=2.0", f"L_ABH = 2000 mm: {first}", "9 dB",
+                    "Section 5.2", "This is especially true for the first mode whose "
+                    "attenuation amounts to 9 dB"),
+        PaperFigure("study_first_db:abh.youngs_modulus_pa=21000000000000.0",
+                    f"E_ABH = 21 TPa: {first}", "11 dB", "Section 5.2",
+                    "In this case, the first mode is attenuated by 11 dB"),
+        PaperFigure("study_min_db:abh.youngs_modulus_pa=21000000000000.0", "E_ABH = 21 TPa: "
+                    "least attenuation of any mode (ours: the model, one sample of delay)",
+                    "11 dB", "Conclusion", "all the considered resonance peaks of the cantilever "
+                    "beam including the one below 20 Hz were attenuated by at least 11 dB")]
+
+
+#: every number the paper's text and tables state (Sections 3-5 and the conclusion)
+PAPER: tuple[PaperFigure, ...] = (*_section3()[:2], *_table1(), *_section3()[2:],
+                                  *_section4(), *_section5())
 
 
 def _damping_stats(m: dict, f_max_hz: float = 1000.0) -> tuple[float, float, float]:
@@ -162,56 +335,70 @@ def _damping_stats(m: dict, f_max_hz: float = 1000.0) -> tuple[float, float, flo
     return float(xi.min()), float(xi.max()), float(xi.mean())
 
 
-def quantities(cfg: Config, r: dict) -> list[dict]:
-    """Every quantity the paper's text states, ours beside the paper's (or [withheld]).
-
-    Each row: ``name``, ``ours`` (number or text), ``unit``, ``paper`` (the printed
-    value, or ``[withheld]``), ``difference`` (ours − paper where both are numbers).
-    """
-    rows: list[dict] = []
-
-    def add(name: str, ours: Any, unit: str = "", key: str | None = None) -> None:
-        paper: Any = PAPER_PRINTED.get(key, WITHHELD) if key else WITHHELD
-        diff = ours - paper if isinstance(paper, float) and isinstance(ours, float) else None
-        rows.append({"name": name, "ours": ours, "unit": unit, "paper": paper,
-                     "difference": diff})
-
+def ours(cfg: Config, r: dict) -> dict[str, Any]:
+    """Our figure for each :data:`PAPER` key (a number, or the reason there is none)."""
     a = cfg.controller.abh
-    add("tip thickness h0 (x0 / L_ABH)^m", cfg.beam.thickness_m * (a.x0_m / a.length_m)
-        ** a.exponent, "m", "tip_thickness_m")
-    lo, hi, mean = _damping_stats(r["systems"]["no ABH"])
-    add("uniform beam + layer: modal damping, modes below 1 kHz (min / max / mean)",
-        f"{100 * lo:.3f} / {100 * hi:.3f} / {100 * mean:.3f} %")
-    for name in ("full ABH", "VABH"):
-        m = r["systems"][name]
-        add(f"{name}: first mode frequency (f_cut = {r['cut_on_hz']:.2f} Hz)",
-            float(m["frequency_hz"][0]), "Hz")
-        add(f"{name}: first mode damping", float(100 * m["damping_ratio"][0]), "%")
-        rest = {"frequency_hz": m["frequency_hz"][1:], "damping_ratio": m["damping_ratio"][1:]}
-        lo, hi, mean = _damping_stats(rest)
-        add(f"{name}: higher modes below 1 kHz, damping (min / max / mean)",
-            f"{100 * lo:.2f} / {100 * hi:.2f} / {100 * mean:.2f} %")
+    o: dict[str, Any] = {"tip_thickness_m": cfg.beam.thickness_m * (a.x0_m / a.length_m)
+                         ** a.exponent, "f_cut_hz": r["cut_on_hz"]}
+    flat = {**cfg.raw.get("/**", {}), **cfg.raw.get("vabh_controller", {})}
+    for name, v in flat.items():
+        o[f"input:{name}"] = 100 * float(v) if name.endswith("damping_ratio") else v
+    for name, v in cfg.raw.get("excitation_generator", {}).items():
+        o[f"input:excitation.{name}"] = v
+    o["no_abh_xi_mean_pct"] = 100 * _damping_stats(r["systems"]["no ABH"])[2]
+    for s in ("full ABH", "VABH"):
+        m = r["systems"][s]
+        o[f"first_mode_hz:{s}"] = float(m["frequency_hz"][0])
+        o[f"first_mode_xi_pct:{s}"] = 100 * float(m["damping_ratio"][0])
+        o[f"higher_xi_mean_pct:{s}"] = 100 * _damping_stats(
+            {"frequency_hz": m["frequency_hz"][1:], "damping_ratio": m["damping_ratio"][1:]})[2]
+    short = r["design_short_delay"]
+    modes = short["plant_damping"]
+    for k, mode in enumerate(TABLE3_MODES):
+        if k < len(modes):
+            o[f"plant_mode_hz:{mode}"] = modes[k]["fe_frequency_hz"]
+            o[f"plant_xi_pct:{mode}"] = 100 * modes[k]["damping_ratio"]
+    for mode in set(range(1, 12)) - set(TABLE3_MODES):
+        o[f"plant_mode_hz:{mode}"] = o[f"plant_xi_pct:{mode}"] = (
+            "no mode of ours: the FE model has no stinger or torsional mode (the paper: not "
+            "obtained with the FE model)")
+    att = short["attenuation"]
+    for k, row in enumerate(att):
+        o[f"attenuation_db:{k}"] = row["attenuation_db"]
+    o["greatest_attenuation_db"] = max(x["attenuation_db"] for x in att)
+    o["shaker_hz"] = ("not modelled: the plant's shaker is its moving mass on the stinger "
+                      "and suspension (one DOF), without the shaker's own modes")
+    c = short["controller"]
+    o["gain_margin_db"], o["gain_margin_hz"] = c["gain_margin_db"], c["gain_margin_hz"]
     for e in r["studies"]["bench"]["abh.length_m"]["values"]:
-        add(f"f_cut, L_ABH = {e['value'] * 1000:g} mm", float(e["cut_on_hz"]), "Hz")
-    for label, key in (("one sample", "design_short_delay"), ("the bench's one block",
-                                                              "design")):
-        c = r[key]["controller"]
-        add(f"nominal gain margin, loop delay {label}", c["gain_margin_db"], "dB")
-        add(f"nominal gain margin frequency, loop delay {label}", c["gain_margin_hz"], "Hz")
-        att = r[key]["attenuation"]
-        add(f"nominal attenuation per plant mode, delay {label}",
-            ", ".join(f"{x['frequency_hz']:.0f} Hz: {x['attenuation_db']:.1f}" for x in att),
-            "dB")
-        add(f"nominal greatest attenuation, delay {label}",
-            max(x["attenuation_db"] for x in att), "dB")
-    for delay in ("short", "bench"):
-        s = r["studies"][delay]
-        xi50 = next(e for e in s["abh.damping_ratio"]["values"] if e["value"] == 0.5)
-        l2 = next(e for e in s["abh.length_m"]["values"] if e["value"] == 2.0)
-        for label, e in (("xi_ABH = 50 %", xi50), ("L_ABH = 2000 mm", l2)):
-            add(f"{label}: first-mode attenuation, {delay} delay",
-                e["attenuation"][0]["attenuation_db"] if e["stable"]
-                else f"unstable ({e['reason']})", "dB")
+        o[f"f_cut_hz:{e['value'] * 1000:g}"] = float(e["cut_on_hz"])
+    for param, s in r["studies"]["short"].items():
+        for e in s["values"]:
+            key = f"{param}={float(e['value'])!r}"
+            if e["stable"]:
+                o[f"study_first_db:{key}"] = e["attenuation"][0]["attenuation_db"]
+                o[f"study_min_db:{key}"] = min(x["attenuation_db"] for x in e["attenuation"])
+            else:
+                o[f"study_first_db:{key}"] = o[f"study_min_db:{key}"] = \
+                    f"unstable ({e['reason']})"
+    return o
+
+
+def quantities(cfg: Config, r: dict) -> list[dict]:
+    """Every figure the paper states (:data:`PAPER`), ours beside it, and the difference.
+
+    Each row: ``name``, ``where`` (section or table), ``paper`` (the printed number, in SI
+    units), ``printed`` (as the paper prints it), ``ours`` (a number, or why there is none),
+    ``unit``, ``difference`` (ours − paper, where ours is a number).
+    """
+    mine = ours(cfg, r)
+    rows = []
+    for p in PAPER:
+        v = mine.get(p.key, "not computed")
+        num = isinstance(v, int | float) and not isinstance(v, bool)
+        rows.append({"name": p.name, "where": p.where, "paper": p.value, "printed": p.printed,
+                     "ours": float(v) if num else v, "unit": p.unit,
+                     "difference": float(v) - p.value if num else None})
     return rows
 
 
@@ -237,12 +424,16 @@ def report(r: dict) -> str:
                           zip(m["frequency_hz"][:8], m["damping_ratio"][:8], strict=True))
         lines.append(f"- **{name}**: {pairs}")
     lines += ["", "## What the paper states, ours beside it", "",
-              "Where the paper prints a number, the difference is ours − paper; "
-              "`[withheld]` marks numbers the paper's text leaves for the reader to compute. "
-              "Nothing was tuned to match.", "",
-              "| quantity | ours | unit | paper | difference |", "|---|---|---|---|---|"]
-    lines += [f"| {q['name']} | {_fmt(q['ours'])} | {q['unit']} | {_fmt(q['paper'])} | "
-              f"{_fmt(q['difference'])} |" for q in r["quantities"]]
+              "Every figure the paper's text and tables state (Sections 3-5, the conclusion), "
+              "as printed, then in SI units beside ours; the difference is ours − paper. "
+              "The paper's figures set none of ours: the model's parameters do (the inputs "
+              "are marked), and nothing was tuned to match. Our attenuations are the model's "
+              "at one sample of delay (the paper's real-time controller).", "",
+              "| quantity | where | paper | paper (SI) | ours | unit | ours − paper |",
+              "|---|---|---|---|---|---|---|"]
+    lines += [f"| {q['name']} | {q['where']} | {q['printed']} | {_fmt(q['paper'])} | "
+              f"{_fmt(q['ours'])} | {q['unit']} | {_fmt(q['difference'])} |"
+              for q in r["quantities"]]
     lines += ["", "## Nominal VABH — Sections 4-5", ""]
     for label, key in (("one sample of delay", "design_short_delay"),
                        ("one block of delay (the bench)", "design")):
