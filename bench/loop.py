@@ -80,7 +80,7 @@ def main() -> None:
                 s = lockstep(args.seconds, composed, record, tmp)
                 bps = s.get("blocks_per_s", float("nan"))
                 print(f"{mode} lockstep{' + recorder' if record else '           '}   "
-                      f"{bps:8.0f} blocks/s = {s.get('loop_real_time_factor', 0):.2f}x real time,"
+                      f"{bps:8.0f} blocks/s = {s.get('loop_real_time_factor') or 0:.2f}x real time,"
                       f" {bps / pp:.2f} of ping-pong")
     n = int(cfg.sample_rate_hz * 10)
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)

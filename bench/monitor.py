@@ -49,7 +49,7 @@ def main() -> None:
             for live in (False, True):
                 r = bench.run(p, schedule_file=s, out=tmp / f"{loop}-{live}", progress=False,
                               loop=loop, live=live)
-                rtf[live] = r.get("loop_real_time_factor") or r["real_time_factor"]
+                rtf[live] = r.get("loop_real_time_factor") or r["wall_real_time_factor"]
                 if live:
                     m = r.get("monitor", {})
                     st = m.get("stats") or {}

@@ -3,8 +3,12 @@
 1. The C loop alone (plant twin, free pace, nominal VABH): samples per second and
    the multiple of real time at the sample rate.
 2. ``vabh bench --loop rt`` (vabh_rt and the recorder in separate processes, free
-   pace) against ``vabh bench`` (the block loop) on the same one-segment run: the
-   loop's real-time factor of each, and their ratio.
+   pace) against ``vabh bench`` (the block loop) on one-segment runs: the loop's
+   real-time factor over ROS of each (``loop_real_time_factor``: from its first to its
+   last step seen on /clock, start-up excluded), and their ratio. The hard loop runs
+   ``--rt-bench-s`` (default 20 s: twice its 2^20-sample ring, so that its steady pace
+   is measured, not one burst out of the ring; a 2 s run was one burst, its loop pace
+   not seen, and the whole bench's 0.30x with start-up was printed instead).
 3. The realtime pace for ``--realtime-s`` seconds: the share of samples more than
    one period late, the lateness figures (cyclictest's: min, mean, p99, max,
    overflow), compute time per sample, ring drops.
@@ -62,28 +66,35 @@ def realtime(cfg: params.Config, seconds: float) -> dict:
     return {**loop.stats(), "drained": drained, "warnings": warnings}
 
 
-def benches(seconds: float, out: Path) -> dict:
+def benches(seconds: dict[str, float], out: Path) -> dict:
+    """``vabh bench`` of each loop (``seconds``: loop -> simulated seconds), no analysis."""
     from vabh_ros import bench
 
     doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
     doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
     pf = out / "p.yaml"
     pf.write_text(yaml.safe_dump(doc, sort_keys=False))
-    sched = out / "s.yaml"
-    sched.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True},
-                                      "settle_s": 0.0, "periods": int(seconds / 0.1)}]))
     res = {}
-    for loop in ("block", "rt"):
-        s = bench.run(pf, schedule_file=sched, out=out / loop, progress=False, analyze=False,
-                      loop=loop)
-        res[loop] = s
+    for loop, sim_s in seconds.items():
+        sched = out / f"s_{loop}.yaml"
+        sched.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True},
+                                          "settle_s": 0.0, "periods": int(sim_s / 0.1)}]))
+        res[loop] = bench.run(pf, schedule_file=sched, out=out / loop, progress=False,
+                              analyze=False, loop=loop)
     return res
+
+
+def _x(v: float | None) -> str:
+    return "not seen (run too short)" if v is None else f"{v:.2f}x"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=2_000_000, help="part 1: samples")
-    ap.add_argument("--bench-s", type=float, default=2.0, help="part 2: simulated seconds")
+    ap.add_argument("--bench-s", type=float, default=2.0,
+                    help="part 2: simulated seconds of the block loop")
+    ap.add_argument("--rt-bench-s", type=float, default=20.0,
+                    help="part 2: simulated seconds of the hard loop (beyond its ring)")
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
     args = ap.parse_args()
     cfg = params.load(ROOT / "params" / "nominal.yaml")
@@ -94,15 +105,21 @@ def main() -> int:
           f"{a['compute_median_ns']:.0f} ns, max {a['compute_max_ns'] / 1e3:.1f} us "
           "(timed one sample in 64)")
     with tempfile.TemporaryDirectory() as d:
-        b = benches(args.bench_s, Path(d))
-    rtf = {k: v.get("loop_real_time_factor") or v["real_time_factor"] for k, v in b.items()}
+        b = benches({"block": args.bench_s, "rt": args.rt_bench_s}, Path(d))
+    rtf = {k: v["loop_real_time_factor"] for k, v in b.items()}
     for k, v in b.items():
+        c_loop = (v.get("loop_stats") or {}).get("c_loop_real_time_factor")
         print(f"2. vabh bench --loop {k}: {v['status']}, {v['simulated_s']:.2f} s simulated, "
-              f"loop at {rtf[k]:.2f}x real time ({v['wall_s']:.1f} s wall with start-up)")
-    print(f"   ratio rt / block: {rtf['rt'] / rtf['block']:.1f}")
+              f"loop over ROS at {_x(rtf[k])} real time; the whole bench "
+              f"{v['wall_real_time_factor']:.2f}x ({v['wall_s']:.1f} s wall, start-up and "
+              "stop included)" + (f"; the C loop's thread alone {c_loop:.1f}x" if c_loop
+                                  else ""))
+    if rtf["rt"] and rtf["block"]:
+        print(f"   ratio of the loops over ROS, rt / block: {rtf['rt'] / rtf['block']:.1f}")
     r = realtime(cfg, args.realtime_s)
-    late = r.get("late_share", 0.0)
-    print(f"3. realtime pace, {args.realtime_s:g} s: {r['samples']} samples, "
+    late = r["late_share"]
+    kept = "kept" if r["late"] == 0 and r["ring_drops"] == 0 else "NOT kept on this machine"
+    print(f"3. realtime pace ({kept}), {args.realtime_s:g} s: {r['samples']} samples, "
           f"{100 * late:.3f} % more than one period late ({r['late']}); lateness min "
           f"{r['late_min_us']:.2f} / mean {r['late_mean_us']:.2f} / p99 {r['late_p99_us']} / "
           f"max {r['late_max_us']:.0f} us, overflow (>= 1 ms) {r['late_overflow']}; compute "

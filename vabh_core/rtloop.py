@@ -215,6 +215,7 @@ def summarize(st: dict, sample_rate_hz: float) -> dict:
     else:
         for k in ("late_min_us", "late_max_us"):
             out[k] = None
+    out["late_share"] = st["late"] / max(1, st["samples"])  # more than one period late
     out.pop("late_sum_us", None)
     n_comp = int(comp.sum() + st["compute_overflow"])
     if n_comp:

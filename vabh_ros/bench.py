@@ -304,19 +304,71 @@ def failure_reason(events: dict, failed: dict[str, int], reached_s: float,
     return None
 
 
+RTF_MEANINGS = {
+    "wall_real_time_factor": "simulated seconds over the bench's wall seconds, start-up, "
+                             "discovery and stop included",
+    "loop_real_time_factor": "the pace at which the loop's samples reached ROS: simulated "
+                             "seconds over wall seconds from the first to the last step "
+                             "seen on /clock (the block loop's lockstep pace; the hard "
+                             "loop's publishing, which its ring lets trail the C loop); "
+                             "None when the run was too short to see two",
+    "loop_stats.c_loop_real_time_factor": "--loop rt: the C loop's thread alone, samples "
+                                          "over its own running time (waits on a full ring "
+                                          "included)"}
+
+
+def pace_kept(stats: dict) -> bool:
+    """Realtime pace: kept only when no sample started more than a period late and the
+    ring dropped none (a late sample is a deadline missed, whatever the machine)."""
+    return stats.get("late") == 0 and stats.get("ring_drops") == 0
+
+
+def pace_line(s: dict) -> str | None:
+    """The realtime pace's truth in one line: late share, p99, max, drops (None in free
+    pace or without the loop's figures)."""
+    st = s.get("loop_stats") or {}
+    if s.get("pace") != "realtime" or "late" not in st:
+        return None
+    late = (f"{100 * (st.get('late_share') or 0.0):.3g} % of samples more than one period "
+            f"late ({st['late']} of {st['samples']}), lateness p99 "
+            f"{_us(st.get('late_p99_us'))}, max {_us(st.get('late_max_us'))}, "
+            f"ring drops {st.get('ring_drops')}")
+    if s.get("pace_kept"):
+        return f"  realtime pace kept: {late}"
+    return f"  this machine did NOT keep the realtime pace: {late}"
+
+
+def _us(v: float | None) -> str:
+    if v is None:
+        return "- (beyond the 1 ms histogram)"
+    return f"{v / 1e3:.3g} ms" if v >= 1000 else f"{v:.3g} µs"
+
+
+def _rtf_text(s: dict) -> str:
+    """The run's real-time factors, each named (RTF_MEANINGS)."""
+    loop = s.get("loop_real_time_factor")
+    c_loop = (s.get("loop_stats") or {}).get("c_loop_real_time_factor")
+    text = f"loop over ROS {loop:.2f}x real time" if loop else "loop pace not seen"
+    if c_loop:
+        text += f", the C loop itself {c_loop:.2f}x"
+    return text + f", {s['wall_real_time_factor']:.2f}x with start-up and stop"
+
+
 def summary_line(s: dict) -> str:
-    """One line: what ran (and what was planned when it differs), how fast, where."""
+    """One line: what ran (and what was planned when it differs), how fast, where; in
+    realtime pace a second line with the lateness and drops."""
     mode = "composed" if s["composed"] else "separate processes"
     if s.get("loop") == "rt":
         mode = f"hard loop, {s.get('pace', 'free')} pace, one sample of delay"
     line = (f"bench: {s['simulated_s']:.2f} s simulated in {s['wall_s']:.1f} s wall "
-            f"({s['real_time_factor']:.2f}x real time, {mode}); bag {s['bag']}")
+            f"({_rtf_text(s)}; {mode}); bag {s['bag']}")
     if s["status"] != "completed":
         line = (f"bench {s['status']}: {s['simulated_s']:.2f} of {s['planned']['simulated_s']:.2f}"
                 f" s simulated ({s['samples']} of {s['planned']['samples']} samples) in "
-                f"{s['wall_s']:.1f} s wall ({s['real_time_factor']:.2f}x real time of what ran, "
+                f"{s['wall_s']:.1f} s wall ({_rtf_text(s)}, of what ran; "
                 f"{mode}); bag {s['bag']}\n  reason: {s['reason']}")
-    return line
+    pace = pace_line(s)
+    return line + ("\n" + pace if pace else "")
 
 
 def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
@@ -413,22 +465,57 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
             else:
                 os.environ[k] = v
     wall = time.monotonic() - t0
+    # Ctrl-C from here (reading the bag, the analysis): stop that, write what ran
+    prev = signal.signal(signal.SIGINT, _raise_once)
+    try:
+        return _report(out, cfg, events, codes, procs, wall=wall, n=n, composed=composed,
+                       record=record, loop=loop, pace=pace, analyze=analyze, live=live,
+                       progress=progress)
+    finally:
+        signal.signal(signal.SIGINT, prev)
+
+
+def _raise_once(*_: object) -> None:
+    """SIGINT: KeyboardInterrupt once, then ignored, so a second Ctrl-C does not cut the
+    report of what ran."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
+def _report(out: Path, cfg: vp.Config, events: dict, codes: dict[str, int],
+            procs: list[Proc], *, wall: float, n: int, composed: bool, record: bool,
+            loop: str, pace: str, analyze: bool, live: bool, progress: bool) -> dict:
+    """The run's summary (and its analysis), written to ``bench.json``; a Ctrl-C while
+    the bag is read or analysed ends that part and keeps the rest."""
     fs = cfg.sample_rate_hz
-    reached, source, run = reached_samples(out / "bag" if record else None, events)
+    try:
+        reached, source, run = reached_samples(out / "bag" if record else None, events)
+    except KeyboardInterrupt:
+        reached, source, run = int(events.get("end_sample", 0)), "clock", None
+        events["interrupted"] = True
+        analyze = False
     summary = {"bag": str(out / "bag"), "status": "completed",
                # what ran: from the bag when there is one, else the last /clock seen
                "samples": reached, "simulated_s": reached / fs, "wall_s": wall,
-               "real_time_factor": reached / fs / wall, "reached_from": source,
+               # the whole bench, start-up and stop included (RTF_MEANINGS)
+               "wall_real_time_factor": reached / fs / wall, "reached_from": source,
                "planned": {"samples": n, "simulated_s": n / fs},
                "events": events, "exit_codes": codes, "composed": composed,
                "recorded": record, "loop": loop,
                "loop_delay_samples": 1 if loop == "rt" else cfg.block_size}
-    if loop == "rt":
-        summary["pace"] = pace
-        summary["loop_stats"] = events.get("loop_stats", {})
+    summary["loop_real_time_factor"] = None  # the loop's own pace over ROS: RTF_MEANINGS
     if events.get("loop_wall_s"):
         summary["blocks_per_s"] = events["loop_samples"] / cfg.block_size / events["loop_wall_s"]
         summary["loop_real_time_factor"] = (events["loop_samples"] / fs / events["loop_wall_s"])
+    if loop == "rt":
+        summary["pace"] = pace
+        stats = dict(events.get("loop_stats", {}))
+        if "real_time_factor" in stats:  # the C loop's thread alone: named as such
+            stats["c_loop_real_time_factor"] = stats.pop("real_time_factor")
+        summary["loop_stats"] = stats
+        if pace == "realtime":
+            summary["pace_kept"] = pace_kept(stats)
+    summary["real_time_factors"] = RTF_MEANINGS
     failed = {k: v for k, v in codes.items() if v not in (0, -signal.SIGINT)}
     reason = failure_reason(events, failed, reached / fs, {p.name: p.log for p in procs})
     if reason:
@@ -442,8 +529,16 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         from vabh_core.bags import SIGNAL_TOPICS
 
         whole = run is not None and all(t in run.signals for t in SIGNAL_TOPICS)
-        summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
-                                          run=run if whole else None)
+        if progress:
+            print("bench: analysing the bag (Ctrl-C stops the analysis, keeps the run)",
+                  file=sys.stderr, flush=True)
+        try:
+            summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
+                                              run=run if whole else None)
+        except KeyboardInterrupt:
+            summary["status"] = "interrupted"
+            summary["reason"] = (f"interrupted (SIGINT) during the analysis; the run is in "
+                                 f"the bag ({reached} samples): vabh analyze {out / 'bag'}")
     if live:
         an = summary.get("analysis")
         summary["monitor"] = _monitor_summary(out, an if isinstance(an, dict) else None)

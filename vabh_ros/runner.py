@@ -31,6 +31,22 @@ def _typed(name: str, value):
     return spec.check(name, value) if spec else value
 
 
+def numbers(figures: dict[str, str]) -> dict:
+    """Diagnostics values (strings on the wire) as what they are: int, float, bool, None."""
+    out: dict = {}
+    for k, v in figures.items():
+        if v in ("None", "True", "False"):
+            out[k] = {"None": None, "True": True, "False": False}[v]
+            continue
+        for cast in (int, float):
+            try:
+                out[k] = cast(v)
+                break
+            except ValueError:
+                out[k] = v
+    return out
+
+
 def exited(procs) -> dict[str, int]:
     """The nodes of ``procs`` whose process has exited, with their exit codes."""
     return {p.name: p.popen.returncode for p in procs if p.popen.poll() is not None}
@@ -228,7 +244,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         events["end_sample"] = d.now
         if loop == "rt":  # the supervisor's last word on its loop (diagnostics at 1 Hz)
             d.spin_until(lambda: d.loop_figures.get("samples") == str(d.now), 3.0)
-            events["loop_stats"] = dict(d.loop_figures)
+            events["loop_stats"] = numbers(d.loop_figures)
         if first is not None:  # loop speed from the first to the last clock seen
             events["loop_wall_s"] = last_progress - first[0]
             events["loop_samples"] = d.now - first[1]

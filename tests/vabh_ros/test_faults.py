@@ -211,7 +211,7 @@ def _check_reported_against_bag(s, run, params_file, status):
     n = len(run.signals["acceleration"].data)
     assert s["status"] == status and s["samples"] == n and s["reached_from"] == "bag"
     assert s["simulated_s"] == n / fs and s["planned"]["samples"] > n
-    assert abs(s["real_time_factor"] - s["simulated_s"] / s["wall_s"]) < 1e-12  # one division
+    assert abs(s["wall_real_time_factor"] - s["simulated_s"] / s["wall_s"]) < 1e-12  # one division
     assert f"at {s['simulated_s']:.3f} s simulated" in s["reason"]
 
 
