@@ -5,7 +5,7 @@
 ``vabh study --param NAME --values V1,V2,... [--params FILE] [--delay-s S] [--out DIR] [--json]``
 ``vabh optimize [--params FILE] [--free NAME[=LO:HI[:log]] ...] [--objective ...] --out DIR``
 ``vabh robust --params FILE [--samples N] [--seed S] [--scheduler ADDRESS] [--out DIR]``
-``vabh export --params FILE --format c|json --out DIR [--float32]``
+``vabh export --params FILE --format c|json --out DIR [--float32] [--target T [--precision P]]``
 ``vabh bench [--params FILE] [--schedule FILE] [--out DIR] [--composed] [--loop block|rt]``
 ``vabh simulate [--params FILE] [--schedule FILE] [--out DIR] [--loop block|rt]``
 ``vabh analyze BAG [--out DIR] [--json]``
@@ -65,9 +65,16 @@ JSON_HELP = "print one JSON object on stdout instead of the text summary"
 
 def cmd_design(args: argparse.Namespace) -> int:
     from vabh_core import design as vd
+    from vabh_core.errors import UnstableLoopError
 
     cfg = _load(args.params)
-    d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s))
+    try:
+        d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s),
+                      bounds=_bounds(args, cfg))
+    except UnstableLoopError as exc:  # the margins it has and the largest stable delay too
+        if isinstance(exc.design, vd.Design):
+            print(json.dumps(vd.to_json(exc.design)) if args.json else vd.summary(exc.design))
+        raise
     if args.out:
         from vabh_core.figures import design_figures
 
@@ -84,6 +91,9 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(vd.summary(d))
         if args.out:
             print(f"  wrote {args.out}/controller.json, design.json and figures")
+    if d.verdict is not None and not d.verdict.accepted:
+        print(f"vabh: refused by the controllers' bounds: {d.verdict.reason()}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -104,7 +114,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     ex = executor(args.scheduler, args.workers)
     try:
         result = study.run(cfg, args.param, values, Path(args.out),
-                           progress=not args.json, delay_s=args.delay_s, executor=ex)
+                           progress=not args.json, delay_s=args.delay_s, executor=ex,
+                           bounds=_bounds(args, cfg))
     finally:
         if hasattr(ex, "close"):
             ex.close()
@@ -188,7 +199,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
     where = ex.describe()  # asked while the client is open (a closed one cannot answer)
     try:
         res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
-                     progress=not args.json)
+                     progress=not args.json, bounds=_bounds(args, cfg))
     finally:
         if hasattr(ex, "close"):
             ex.close()
@@ -204,13 +215,8 @@ def cmd_robust(args: argparse.Namespace) -> int:
           f"delay {s['delay_range_samples'][0]}-{s['delay_range_samples'][1]} samples")
     print(f"  unstable: {s['unstable']} of {s['samples']}, probability "
           f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})")
-    for m, q in s["margins"].items():
-        if q:
-            print(f"  {m:18s} 5 % {q['q05']:10.4g}  median {q['q50']:10.4g}  95 % "
-                  f"{q['q95']:10.4g}")
-    for a in s["attenuation_db"]:
-        print(f"  resonance {a['mode']}: attenuation 5 % {a['q05']:6.2f}  median "
-              f"{a['q50']:6.2f}  95 % {a['q95']:6.2f} dB")
+    for line in rb.text_lines(s):
+        print(line)
     print(f"  worst sample {s['worst']['sample']} ({s['why_worst']}): {out / 'worst.yaml'}")
     print(f"wrote {out}/robust.json, robust.md, margins.png, attenuation.png, worst.yaml")
     return 0
@@ -222,6 +228,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     cfg = _load(args.params)
     q = synthesize(cfg)
+    if args.target or args.precision:
+        return _export_target(args, cfg, q)
     paths = ex.export(cfg, q, Path(args.out), fmt=args.format, float32=args.float32)
     for p in paths:
         print(f"wrote {p}")
@@ -232,6 +240,25 @@ def cmd_export(args: argparse.Namespace) -> int:
             print(f"vabh: warning: float32 error {err:.2e} exceeds {ex.FLOAT32_BOUND:g}: the "
                   f"poles sit close to z = 1 at {cfg.sample_rate_hz:g} Hz; prefer double",
                   file=sys.stderr)
+    return 0
+
+
+def _export_target(args: argparse.Namespace, cfg: Any, q: Any) -> int:
+    """``vabh export --target``: C for a microcontroller, its as-built loop checked."""
+    from vabh_core import export as ex
+
+    if not args.target:
+        raise VabhError("--precision goes with --target (cortex-m7, cortex-m4f, cortex-m3)")
+    if args.float32 or args.format != "c":
+        raise VabhError("--target exports C in the target's arithmetic: drop --float32 and "
+                        "--format json (use --precision float32)")
+    te = ex.export_target(cfg, q, Path(args.out), target=args.target, precision=args.precision)
+    for p in te.paths:
+        print(f"wrote {p}")
+    for line in ex.target_summary(te):
+        print(line)
+    for w in te.warnings:
+        print(f"vabh: warning: {w}", file=sys.stderr)
     return 0
 
 
@@ -381,8 +408,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
               f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
               f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
               f"{m['stable_orders']:>4}")
-    print(f"  fit error per line: median {r['fit_error_median']:.2g}, max "
-          f"{r['fit_error_max']:.2g}")
+    from vabh_core.identify_bag import MAX_FIT_ERROR
+
+    print(f"  fit error per line |H_fit - H| / |H|: median {r['fit_error_median']:.2g} (at "
+          f"most {MAX_FIT_ERROR:g}), max {r['fit_error_max']:.2g}")
+    for n in r["resolution"]["notes"]:
+        print(f"  {n}")
     print(f"wrote {out / 'plant.yaml'} (vabh design --params {out / 'plant.yaml'}), "
           "identify.json, identify.md, stabilization.png, frf_fit.png")
     return 0
@@ -457,6 +488,27 @@ SCHEDULER_HELP = ("a Dask scheduler's address (tcp://host:port): evaluate there 
                   "in-process over the cores)")
 
 
+def _bounds_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--min-gain-margin-db", type=_num(0.0), dest="min_gain_margin_db",
+                   help="refuse below this gain margin, as the controllers do (dB; 0: no "
+                   "bound; default: the params' vabh_controller min_gain_margin_db, 6)")
+    p.add_argument("--min-delay-margin-s", type=_num(0.0), dest="min_delay_margin_s",
+                   help="refuse below this delay margin, as the controllers do (s; 0: no "
+                   "bound; default: the params' vabh_controller min_delay_margin_s, 1e-4)")
+
+
+def _bounds(args: argparse.Namespace, cfg: _params.Config) -> Any:
+    """The margin bounds of the params file, with the command line's over them."""
+    from vabh_core.design import bounds_of
+    from vabh_core.loop import Bounds
+
+    b = bounds_of(cfg)
+    return Bounds(b.min_gain_margin_db if args.min_gain_margin_db is None
+                  else args.min_gain_margin_db,
+                  b.min_delay_margin_s if args.min_delay_margin_s is None
+                  else args.min_delay_margin_s)
+
+
 def _spread_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
                    dest="frequency_spread", help="plant samples: each mode's frequency scaled "
@@ -498,6 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
     d.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the design (default: one block of the params)")
+    _bounds_options(d)
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
     pp.add_argument("--out", required=True, help="folder for the figures and report.md")
@@ -514,6 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the study (default: one block of the params)")
+    _bounds_options(s)
     s.add_argument("--scheduler", help=SCHEDULER_HELP)
     s.add_argument("--workers", type=_num(1, integer=True),
                    help="in-process worker processes (default: every core)")
@@ -636,6 +690,7 @@ def build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--identified", help="vabh identify's identify.json: each mode's spreads "
                      "from its standard errors (±3 of them; --params its plant.yaml), instead "
                      "of the --*-spread options")
+    _bounds_options(rob)
     rob.add_argument("--scheduler", help=SCHEDULER_HELP)
     rob.add_argument("--workers", type=_num(1, integer=True),
                      help="in-process worker processes (default: every core)")
@@ -733,6 +788,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="c: vabh_controller.h/.c (C99); json: the sections")
     e.add_argument("--out", required=True, help="folder for the exported files")
     e.add_argument("--float32", action="store_true", help="single-precision coefficients")
+    e.add_argument("--target", help="C for a microcontroller: cortex-m7 (double), cortex-m4f "
+                   "(float32) or cortex-m3 (q31), its as-built loop checked")
+    e.add_argument("--precision", choices=("float64", "float32", "q31"),
+                   help="with --target: another arithmetic than the target's own")
     e.set_defaults(func=cmd_export)
     return p
 

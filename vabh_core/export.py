@@ -17,6 +17,15 @@ with one-sample blocks, sample for sample (the tests run both). The header
 carries the design's parameters as macros, not the ROS-only ones (who waits
 for whom, the watchdog).
 
+Build (the header says it too): ``cc -std=c99 -O2 -o main main.c vabh_controller.c
+-lm``; the guard calls ``sqrt`` and ``fabs`` from libm.
+
+:func:`export_target` writes the controller for a microcontroller instead
+(``vabh export --target cortex-m7|cortex-m4f|cortex-m3``): the coupled form of
+:mod:`vabh_core.realization` in the target's arithmetic, C from
+:mod:`vabh_core.targets`, refused when the loop with the controller as stored
+is unstable or loses more than 0.1 dB at a resonance.
+
 Single precision (``float32``) is offered for targets without a double FPU,
 but at 100 kHz the poles sit within ~1e-3 of z = 1, where float coefficients
 move them by ~1e-7 / 1e-3 relative: :func:`float32_error` measures the damage
@@ -27,16 +36,22 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from . import realization as rz
+from . import targets as tg
 from .controller import DiscreteVabh
 from .design import controller_doc, controller_parameters
+from .errors import DesignError
 from .params import Config
 
 FLOAT32_BOUND = 1e-3
+BUILD_LINE = "cc -std=c99 -O2 -o main main.c vabh_controller.c -lm"
+TARGET_ERROR_SAMPLES = 20000
 
 _HEADER = """\
 /* vabh_controller.h -- discrete virtual acoustic black hole (VABH) controller.
@@ -48,6 +63,8 @@ _HEADER = """\
  * The coefficients are data (vabh_coeffs): vabh_step runs the exported design,
  * vabh_step_with any other set of at most VABH_MAX_SECTIONS sections (compile with
  * -DVABH_MAX_SECTIONS=N to make room for larger ones).
+ * Build: {build}
+ *   (libm: the guard calls sqrt and fabs)
  * Parameters:
 {params}
  */
@@ -284,7 +301,7 @@ def c_sources(q: DiscreteVabh, parameters: dict, *, float32: bool = False,
     params_txt = "\n".join(f" *   {k} = {v}" for k, v in parameters.items())
     header = _HEADER.format(version=__version__, date=date, n=q.n_sections,
                             fs=float(q.sample_rate_hz), macros="\n".join(macros), real=real,
-                            params=params_txt)
+                            params=params_txt, build=BUILD_LINE)
     arr = lambda a: ", ".join(_lit(x, real) for x in cast(a))  # noqa: E731
     source = _SOURCE.format(version=__version__, date=date, d=_lit(float(cast([q.d])[0]), real),
                             b1=arr(q.b1), b2=arr(q.b2), a1=arr(q.a1), a2=arr(q.a2))
@@ -335,3 +352,105 @@ def export(cfg: Config, q: DiscreteVabh, out: Path, *, fmt: str = "c",
     paths[0].write_text(header)
     paths[1].write_text(source)
     return paths
+
+
+# ----------------------------------------------------------------------------- targets
+@dataclass(frozen=True)
+class TargetExport:
+    """What :func:`export_target` wrote and measured."""
+
+    paths: list[Path]
+    target: tg.Target
+    realization: rz.Realization
+    prediction: rz.ErrorPrediction
+    measured: float
+    loop: rz.LoopCheck
+    warnings: list[str] = field(default_factory=list)
+
+
+def export_target(cfg: Config, q: DiscreteVabh, out: Path, *, target: str,
+                  precision: str | None = None) -> TargetExport:
+    """Write the controller for ``target`` (C in its arithmetic) into ``out``.
+
+    The error against the float64 design is predicted and measured on the host
+    model (a white acceleration, :func:`vabh_core.realization.white_input`);
+    the loop with the controller as stored is checked against the design's.
+
+    Raises
+    ------
+    DesignError
+        Unknown target or precision, a q31 scaling that cannot hold the input
+        range, or an as-built loop that is unstable or loses more than
+        :data:`~vabh_core.realization.ATTENUATION_LOSS_DB` at a resonance;
+        nothing is written then.
+    """
+    t = tg.target(target)
+    p = precision or t.precision
+    if p not in rz.PRECISIONS:
+        raise DesignError(f"unknown precision {p!r} (one of {', '.join(rz.PRECISIONS)})")
+    warnings = [w for w in (tg.precision_warning(t, p),) if w]
+    params = controller_parameters(cfg)
+    lim = float(params["acceleration_limit_m_s2"])
+    r = rz.realize(q, p, acceleration_limit_m_s2=lim, force_limit_n=float(params["force_limit_n"]))
+    a, rms = rz.white_input(p, TARGET_ERROR_SAMPLES, acceleration_limit_m_s2=lim)
+    measured = rz.measure(r, a, reference_step(q, a))
+    pred = rz.predict(r, rms)
+    if p != "float64" and max(measured, pred.relative) > rz.BOUND:
+        warnings.append(f"{p} relative RMS error {max(measured, pred.relative):.2e} "
+                        f"(measured {measured:.2e}, predicted {pred.relative:.2e}) exceeds "
+                        f"{rz.BOUND:g}")
+    loop = rz.loop_check(cfg, q, r.as_built().direct_form())
+    if loop.problems:
+        raise DesignError(f"{t.name} {p}: refused, nothing written: " + "; ".join(loop.problems))
+    opt = "" if p == t.precision else f" --precision {p}"
+    paths = tg.write(r, t, params, out, precision_opt=opt)
+    te = TargetExport(paths, t, r, pred, measured, loop, warnings)
+    report = out / "vabh_export.json"
+    report.write_text(json.dumps(target_report(te), indent=2))
+    return TargetExport([*paths, report], t, r, pred, measured, loop, warnings)
+
+
+def target_report(te: TargetExport) -> dict:
+    """The figures of a target export (``vabh_export.json``)."""
+    pr, lp = te.prediction, te.loop
+    margins = lambda m: None if m is None else {  # noqa: E731
+        "gain_margin_db": m.gain_margin_db, "phase_margin_deg": m.phase_margin_deg,
+        "delay_margin_s": m.delay_margin_s}
+    return {
+        "target": te.target.name, "precision": te.realization.precision,
+        "realization": "coupled form relative to 1, parallel sections",
+        "build": tg.build_line(te.target), "qemu_machine": te.target.machine,
+        "error": {"input_rms_m_s2": pr.input_rms_m_s2, "output_rms_n": pr.output_rms_n,
+                  "predicted_coefficient_n": pr.coefficient_n,
+                  "predicted_rounding_n": pr.rounding_n,
+                  "predicted_relative": pr.relative, "measured_relative": te.measured},
+        "loop": {"design_max_pole_magnitude": lp.design_max_pole,
+                 "built_max_pole_magnitude": lp.built_max_pole,
+                 "design_margins": margins(lp.design_margins),
+                 "built_margins": margins(lp.built_margins),
+                 "attenuation": [{"mode": m, "frequency_hz": f, "design_db": a0, "built_db": a1}
+                                 for m, f, a0, a1 in lp.attenuation]},
+        "warnings": te.warnings,
+    }
+
+
+def target_summary(te: TargetExport) -> list[str]:
+    """The lines ``vabh export --target`` prints."""
+    pr, lp, r = te.prediction, te.loop, te.realization
+    gm = lambda m: "inf" if m is None or m.gain_margin_db is None \
+        else f"{m.gain_margin_db:.4g} dB"  # noqa: E731
+    lines = [
+        f"{te.target.name}: {r.precision}, coupled form relative to 1, {r.n_sections} sections",
+        f"  error against the float64 design on a white acceleration of "
+        f"{pr.input_rms_m_s2:g} m/s^2 RMS: measured {te.measured:.2e}, predicted "
+        f"{pr.relative:.2e} relative RMS (coefficients {pr.coefficient_n:.2e} N, rounding "
+        f"{pr.rounding_n:.2e} N of {pr.output_rms_n:.3g} N)",
+        f"  as-built loop: stable, max |z| {lp.built_max_pole:.10f} (design "
+        f"{lp.design_max_pole:.10f}); gain margin {gm(lp.built_margins)} (design "
+        f"{gm(lp.design_margins)})",
+        "    mode  f (Hz)  design (dB)  as built (dB)",
+    ]
+    lines += [f"    {m:>4}  {f:6.1f}  {a0:11.4f}  {a1:13.4f}" for m, f, a0, a1 in lp.attenuation
+              if a1 is not None]
+    lines.append(f"  build: {tg.build_line(te.target)}")
+    return lines

@@ -482,3 +482,59 @@ def white_input(r: Realization | str, n: int, *, seed: int = 0,
         return x, 1.0
     rms = acceleration_limit_m_s2 / 5
     return np.clip(x * rms, -acceleration_limit_m_s2, acceleration_limit_m_s2), rms
+
+
+# ----------------------------------------------------------------------------- closed loop
+ATTENUATION_LOSS_DB = 0.1  # the as-built loop may lose at most this at any resonance
+
+
+@dataclass(frozen=True)
+class LoopCheck:
+    """The closed loop with the as-built controller beside the float64 design.
+
+    ``attenuation`` lists (mode, frequency_hz, design dB, as-built dB or None when
+    unstable); ``problems`` says why the as-built controller is refused (empty: fine).
+    """
+
+    design_max_pole: float
+    built_max_pole: float
+    design_margins: Any
+    built_margins: Any
+    attenuation: list[tuple[int, float, float, float | None]]
+    problems: list[str]
+
+    @property
+    def worst_loss_db(self) -> float:
+        losses = [a - b for _, _, a, b in self.attenuation if b is not None]
+        return max(losses) if losses else float("inf")
+
+
+def loop_check(cfg: Any, q: DiscreteVabh, built: DiscreteVabh, *,
+               max_loss_db: float = ATTENUATION_LOSS_DB, reference: Any = None) -> LoopCheck:
+    """Stability, margins and attenuation per resonance of the loop with ``built`` (the
+    controller as stored) beside ``q`` (the float64 design), with the params' loop delay
+    (:func:`vabh_core.design.design`; ``reference``: that design of ``q``, to reuse)."""
+    from .design import design
+    from .errors import UnstableLoopError
+    from .loop import max_pole_magnitude
+
+    d = design(cfg, controller=q, delay_search=False) if reference is None else reference
+    problems: list[str] = []
+    try:
+        b = design(cfg, plant=d.plant, plant_d=d.plant_d, controller=built, delay_search=False)
+    except UnstableLoopError as exc:
+        r = max_pole_magnitude(d.plant_d, built, d.delay_samples)
+        att: list[tuple[int, float, float, float | None]] = [
+            (a.mode, a.frequency_hz, a.attenuation_db, None) for a in d.attenuation]
+        return LoopCheck(d.max_pole_magnitude, r, d.margins, None, att,
+                         [f"the as-built loop is unstable: {exc}"])
+    att = [(a.mode, a.frequency_hz, a.attenuation_db, x.attenuation_db)
+           for a, x in zip(d.attenuation, b.attenuation, strict=True)]
+    for mode, f, a0, a1 in att:
+        assert a1 is not None
+        if a0 - a1 > max_loss_db:
+            problems.append(f"resonance {mode} ({f:.1f} Hz): attenuation {a1:.3f} dB as built "
+                            f"against {a0:.3f} dB designed, {a0 - a1:.3f} dB lost "
+                            f"(more than {max_loss_db:g} dB)")
+    return LoopCheck(d.max_pole_magnitude, b.max_pole_magnitude, d.margins, b.margins, att,
+                     problems)
