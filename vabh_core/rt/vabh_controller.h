@@ -7,6 +7,8 @@
  * The coefficients are data (vabh_coeffs): vabh_step runs the exported design,
  * vabh_step_with any other set of at most VABH_MAX_SECTIONS sections (compile with
  * -DVABH_MAX_SECTIONS=N to make room for larger ones).
+ * Build: cc -std=c99 -O2 -o main main.c vabh_controller.c -lm
+ *   (libm: the guard calls sqrt and fabs)
  * Parameters:
  *   abh.length_m = 1.0
  *   abh.exponent = 2.0
