@@ -21,7 +21,11 @@ attenuations of the identified plant against the true plant's.
 
 Nothing is written when the data cannot support a model: too few whole
 periods, a force that is not the multisine given, too little coherence, no
-stable mode.
+stable mode, or a fit whose median error per line ``|H_fit - H| / |H|`` is above
+:data:`MAX_FIT_ERROR`. The lines' spacing bounds what can be resolved: a mode
+whose half-power bandwidth ``2 xi f`` is narrower than the spacing falls between
+lines; the output names each identified mode that narrow and each resonance of
+the measured FRF that no identified mode accounts for (:func:`resolution`).
 """
 
 from __future__ import annotations
@@ -43,7 +47,9 @@ from .params import Config, with_modal_plant
 
 Array = np.ndarray
 MIN_PERIODS = 2  # the noise estimate needs the spread of two periods at least
-MAX_REL_ERR = 0.1  # median standard error of a line, relative (multisine)
+MAX_REL_ERR = 0.1  # median standard error of a line, relative to |H| (multisine)
+MAX_FIT_ERROR = 0.1  # median fit error per line, |H_fit - H| / |H|, of a plant that is written
+PEAK_PROMINENCE_DB = 3.0  # a resonance of the measured FRF (as vabh analyze finds them)
 MIN_COHERENCE = 0.5  # median coherence in the band (H1)
 MIN_LINE_POWER = 0.5  # share of the force's power at the multisine's lines
 
@@ -250,9 +256,55 @@ def identify_bag(bag: str | Path, cfg: Config, *, params_text: str | None = None
                      zoh_hz=fs if zoh else None)
     result = to_json(ident, frf, bag=str(bag), hold="zoh" if zoh else "none",
                      warnings=run.warnings)
+    result["resolution"] = resolution(frf.f_hz, frf.H, ident)
+    check_fit(result)
     if out is not None:
         write(Path(out), result, ident, frf, plant_yaml(ident, params_text, bag=str(bag)))
     return result
+
+
+def check_fit(result: dict) -> None:
+    """Refuse a fit whose median error per line exceeds :data:`MAX_FIT_ERROR`."""
+    fit = result["fit_error_median"]
+    if fit > MAX_FIT_ERROR:
+        closed = any("identified in closed loop" in n for n in result["notes"])
+        raise IdentificationError(
+            f"the fit does not pass: its median error per line |H_fit - H| / |H| is "
+            f"{fit:.2g} (at most {MAX_FIT_ERROR:g}) with {len(result['modes'])} mode(s); "
+            + ("the run has no configuration with the VABH off: record one; "
+               if closed else "")
+            + "a narrower --band, a higher --max-order or no --modes may fit better; "
+            "nothing written")
+
+
+def resolution(f_hz: Array, H: Array, ident: Identification) -> dict:
+    """What the lines' spacing cannot resolve: each identified mode whose half-power
+    bandwidth ``2 xi f`` is narrower than the spacing, and each resonance of the measured
+    FRF (a peak of :data:`PEAK_PROMINENCE_DB`) that no identified mode accounts for (none
+    within two lines or the mode's own bandwidth), with the least damping ratio a mode
+    there needs to be resolved, ``df / (2 f)``."""
+    import scipy.signal as sig
+
+    df = float(np.median(np.diff(f_hz))) if len(f_hz) > 1 else float("nan")
+    narrow = [{"frequency_hz": m.frequency_hz, "bandwidth_hz": 2 * m.damping_ratio
+               * m.frequency_hz} for m in ident.modes
+              if 2 * m.damping_ratio * m.frequency_hz < df]
+    idx, _ = sig.find_peaks(20 * np.log10(np.abs(H)), prominence=PEAK_PROMINENCE_DB)
+    f_id = np.array([m.frequency_hz for m in ident.modes])
+    reach = np.maximum(2 * df, [2 * m.damping_ratio * m.frequency_hz for m in ident.modes])
+    missed = [{"frequency_hz": float(f_hz[i]), "least_damping_ratio": df / (2 * f_hz[i])}
+              for i in idx if not np.any(np.abs(f_id - f_hz[i]) <= reach)]
+    notes = [f"lines {df:.3g} Hz apart: a mode at f is resolved only when its half-power "
+             f"bandwidth 2 xi f is at least {df:.3g} Hz"] if narrow or missed else []
+    notes += [f"identified mode at {m['frequency_hz']:.4g} Hz: bandwidth "
+              f"{m['bandwidth_hz']:.3g} Hz, narrower than the lines (no line inside its "
+              "half-power band): its damping rests on the peak's skirts" for m in narrow]
+    notes += [f"resonance near {m['frequency_hz']:.4g} Hz (a peak of the measured FRF) not "
+              f"identified: the lines resolve a mode there only with damping >= "
+              f"{100 * m['least_damping_ratio']:.2g} %; finer lines (a longer period_s) or a "
+              "--band around it" for m in missed]
+    return {"line_spacing_hz": df, "narrow_modes": narrow, "unidentified_peaks": missed,
+            "notes": notes}
 
 
 def to_json(ident: Identification, frf: FRF, *, bag: str, hold: str, warnings: list[str]
@@ -311,8 +363,11 @@ def write(out: Path, result: dict, ident: Identification, frf: FRF, plant_text: 
              for i, m in enumerate(ident.modes)]
     rows += ["", f"residuals (fitted, not in the plant model): R_lo = {ident.residual_lo:.3g} "
              f"1/kg, R_hi = {ident.residual_hi:.3g} s²/kg", "",
-             f"fit error |H_fit - H| / |H|: median {result['fit_error_median']:.2g}, "
-             f"max {result['fit_error_max']:.2g}"]
+             f"fit error per line |H_fit - H| / |H|: median {result['fit_error_median']:.2g} "
+             f"(at most {MAX_FIT_ERROR:g}), max {result['fit_error_max']:.2g}"]
+    res = result.get("resolution", {}).get("notes", [])
+    rows += (["", "## What the lines cannot resolve", ""] + [f"- {n}" for n in res]) if res \
+        else []
     (out / "identify.md").write_text("\n".join(rows) + "\n")
 
     fig, ax = plt.subplots(figsize=(9, 5))
