@@ -21,6 +21,14 @@ netfilter:
 	      nftables iptables iproute2 tmux >/dev/null; \
 	  else echo "note: nftables/iproute2/tmux missing and not root: two-host and tmux tests will skip"; fi; \
 	fi
+	@# the microcontroller exports' test cross-compiles and runs them on Cortex-M under QEMU
+	@if ! command -v arm-none-eabi-gcc >/dev/null || ! command -v qemu-system-arm >/dev/null \
+	    || ! [ -d /usr/lib/arm-none-eabi/newlib ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+	      gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm >/dev/null; \
+	  else echo "note: arm-none-eabi-gcc/newlib/qemu-system-arm missing and not root: the Cortex-M tests will skip"; fi; \
+	fi
 
 MSGS := $(wildcard msg_defs/vabh_msgs/msg/*.msg) msg_defs/vabh_msgs/CMakeLists.txt
 

@@ -591,6 +591,11 @@ class GuardModel:
 def toolchain_missing() -> str | None:
     """Why the cross toolchain or QEMU cannot run here (None: both are installed)."""
     missing = [p for p in (CC, "qemu-system-arm") if shutil.which(p) is None]
+    if not missing:
+        specs = subprocess.run([CC, "-print-file-name=rdimon.specs"], capture_output=True,
+                               text=True).stdout.strip()
+        if not Path(specs).is_file():
+            missing.append("newlib (rdimon.specs)")
     if missing:
         return (f"{' and '.join(missing)} not installed (make setup installs "
                 "gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm as root)")
