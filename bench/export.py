@@ -45,8 +45,9 @@ def ns_per_step(cfg, q, *, float32: bool) -> float:
         d = Path(tmp)
         ex.export(cfg, q, d, float32=float32)
         (d / "bench.c").write_text(DRIVER)
+        # the header's build line: libm for the guard's sqrt and fabs
         subprocess.run([cc, "-std=c99", "-O2", "-o", str(d / "bench"), str(d / "bench.c"),
-                        str(d / "vabh_controller.c")], check=True)
+                        str(d / "vabh_controller.c"), "-lm"], check=True)
         return float(subprocess.run([str(d / "bench")], capture_output=True, text=True,
                                     check=True).stdout)
 

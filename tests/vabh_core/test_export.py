@@ -179,3 +179,28 @@ def test_header_has_no_ros_keys_and_a_cpp_guard(tmp_path, cfg):
                                           "  vabh_state s; vabh_reset(&s); return 0; }\n")
         subprocess.run(["g++", "-Wall", "-Werror", "-c", str(tmp_path / "use.cpp"), "-o",
                         str(tmp_path / "use.o")], check=True, cwd=tmp_path)
+
+
+def test_a_users_main_links_with_the_headers_build_line(tmp_path, cfg):
+    """The header's Build line (libm included: the guard calls sqrt) compiles and links a
+    user's main.c, as written; the program's force is vabh_core's."""
+    import shlex
+    q = ct.synthesize(cfg)
+    ex.export(cfg, q, tmp_path, fmt="c")
+    line = next(ln for ln in (tmp_path / "vabh_controller.h").read_text().splitlines()
+                if ln.startswith(" * Build: "))[len(" * Build: "):]
+    assert line == ex.BUILD_LINE and line.endswith("-lm")
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "vabh_controller.h"\n'
+        "int main(void) {\n  vabh_state s; vabh_guard g; int i;\n"
+        "  vabh_reset(&s); vabh_guard_init(&g);\n"
+        "  for (i = 0; i < 200; ++i)\n"
+        "    printf(\"%.17g\\n\", vabh_step_guarded(&g, &s, i % 7 - 3.0));\n"
+        "  return 0;\n}\n")
+    words = shlex.split(line)
+    assert words[0] == "cc"
+    subprocess.run([CC, *words[1:]], cwd=tmp_path, check=True)
+    out = subprocess.run([str(tmp_path / "main")], capture_output=True, text=True, check=True)
+    y = np.array([float(v) for v in out.stdout.split()])
+    x = np.arange(200) % 7 - 3.0
+    assert np.max(np.abs(y - ex.reference_step(q, x))) <= 1e-12 * np.max(np.abs(y))
