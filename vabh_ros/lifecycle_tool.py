@@ -2,13 +2,18 @@
 transitions through its standard services, shaped like ``ros2 lifecycle`` (which
 PyPI lacks): ``get`` prints the state, ``list`` the transitions available from
 it, ``set`` makes one (``configure``, ``activate``, ``deactivate``, ``cleanup``,
-``shutdown``) and prints the new state, or why it failed (exit 1).
+``shutdown``) and prints the new state, or why it failed (exit 1). A node that
+publishes its own status on ``/diagnostics`` (vabh_rt) has it added to the state
+when it is not plain ok: ``active [3], waiting for 1 subscriber (0 matched) on
+/acceleration``.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 
@@ -19,6 +24,47 @@ TRANSITIONS = {"configure": Transition.TRANSITION_CONFIGURE,
                "activate": Transition.TRANSITION_ACTIVATE,
                "deactivate": Transition.TRANSITION_DEACTIVATE}
 TIMEOUT_S = 10.0
+DIAG_S = 10.0  # longest wait for the node's own diagnostics (it publishes them each second)
+
+
+class _Status:
+    """The node's own statuses on ``/diagnostics`` (named as the node), as they come."""
+
+    def __init__(self, node, name: str) -> None:
+        self.name = name.lstrip("/")
+        self.got: list[tuple[float, str, bytes]] = []  # (arrival, message, level)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._cb, 10)
+
+    def _cb(self, m: DiagnosticArray) -> None:
+        for st in m.status:
+            if st.name == self.name:
+                self.got.append((time.monotonic(), st.message, st.level))
+
+    def detail(self, node, ex, since: float) -> str:
+        """The node's status message first heard after ``since`` (``""`` when it is ok,
+        when the node publishes no diagnostics, or none came within DIAG_S)."""
+        end = time.monotonic() + DIAG_S
+        while time.monotonic() < end:
+            new = [msg for t, msg, _ in self.got if t >= since]
+            if new:
+                return "" if new[-1] == "ok" else new[-1]
+            if time.monotonic() - since > 1.5 and not self._publishes(node):
+                return ""  # a node without diagnostics of its own: the state alone
+            ex.spin_once(timeout_sec=0.05)
+        return ""
+
+    def _publishes(self, node) -> bool:
+        """The graph shows the node publishing /diagnostics (True while it is not known)."""
+        try:
+            topics = node.get_publisher_names_and_types_by_node(self.name, "/")
+        except Exception:  # NodeNameNonExistentError: not in this node's graph yet
+            return True
+        return "/diagnostics" in {t for t, _ in topics}
+
+
+def _with_detail(label: str, detail: str) -> str:
+    """``active, waiting for ...`` said once: the detail without its own state word."""
+    return detail.removeprefix(label).lstrip(",: ") if detail else ""
 
 
 def _call(node, ex, srv_type, name: str, request, *, read: bool = True):
@@ -45,9 +91,13 @@ def main(action: str, node_name: str, transition: str | None) -> int:
 
 
 def _run(node, ex, action: str, target: str, transition: str | None) -> int:
+    status = _Status(node, target)
+    t0 = time.monotonic()
     if action == "get":
         st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-        print(f"{st.current_state.label} [{st.current_state.id}]")
+        label = st.current_state.label
+        more = _with_detail(label, status.detail(node, ex, t0))
+        print(f"{label} [{st.current_state.id}]" + (f", {more}" if more else ""))
         return 0
     if action == "list":
         r = _call(node, ex, GetAvailableTransitions, f"{target}/get_available_transitions",
@@ -75,11 +125,15 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
         print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
               "shutdown)", file=sys.stderr)
         return 2
+    t_set = time.monotonic()
     ok = _call(node, ex, ChangeState, f"{target}/change_state", req, read=False).success
     st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
     if not ok:
         print(f"refused: {transition} from {st.current_state.label} (the node's log says "
               "why)")
         return 1
-    print(f"{transition}: now {st.current_state.label}")
+    label = st.current_state.label
+    more = _with_detail(label, status.detail(node, ex, t_set)) \
+        if label in ("active", "inactive") else ""
+    print(f"{transition}: now {label}" + (f", {more}" if more else ""))
     return 0

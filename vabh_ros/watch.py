@@ -18,10 +18,14 @@ a user's own nodes publishing ``SignalBlock`` and ``ControllerState``.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import math
+import os
+import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +45,9 @@ LATCHED = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPoli
                      depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LEVELS = {DiagnosticStatus.OK: "ok", DiagnosticStatus.WARN: "WARN",
           DiagnosticStatus.ERROR: "ERROR", DiagnosticStatus.STALE: "stale"}
+# A node that publishes its status each second (vabh_rt, vabh_controller, a monitor) and
+# has not for this long is shown gone: killed, hung, or its host cut off.
+GONE_S = 5.0
 
 
 class View(Node):
@@ -54,6 +61,8 @@ class View(Node):
         self.att: dict[int, Any] = {}       # config -> last Attenuation
         self.frf: Any = None
         self.diag: dict[str, DiagnosticStatus] = {}
+        self.heard: dict[str, list[float]] = {}  # status name -> its last two arrivals
+        self.log: Path | None = None  # where the nodes' log lines go (run)
         self.notes: collections.deque = collections.deque(maxlen=6)
         self.plot = plot
         self.plot_wake = threading.Event()
@@ -85,6 +94,7 @@ class View(Node):
             for st in m.status:
                 prev = self.diag.get(st.name)
                 self.diag[st.name] = st
+                self.heard[st.name] = [*self.heard.get(st.name, [])[-1:], time.monotonic()]
                 if st.level != DiagnosticStatus.OK and (prev is None or prev.message
                                                         != st.message):
                     self.notes.append(f"{st.name}: {st.message}")
@@ -113,6 +123,7 @@ class View(Node):
             states = dict(self.states)
             att = dict(self.att)
             diag = dict(self.diag)
+            heard = {k: list(v) for k, v in self.heard.items()}
             frf = self.frf
             notes = list(self.notes)
         mon = diag.get(self.monitor)
@@ -133,7 +144,9 @@ class View(Node):
             parts.append(self._history(states, att))
         if mon is not None:
             parts.append(Text(f"monitor: {mon.message}"))
-        parts.append(self._diagnostics(diag, notes))
+        parts.append(self._diagnostics(diag, notes, heard))
+        if self.log is not None:
+            parts.append(Text(f"node logs: {self.log}", style="dim"))
         return Group(*parts)
 
     def _config(self, states: dict, cid: int) -> list[Any]:
@@ -184,17 +197,37 @@ class View(Node):
                       *[f"{v:.2f}" for v in a.measured_db])
         return Group(Text("history: each configuration's last estimate (dB)"), t)
 
-    def _diagnostics(self, diag: dict, notes: list[str]) -> Any:
+    def _diagnostics(self, diag: dict, notes: list[str],
+                     heard: dict[str, list[float]] | None = None) -> Any:
         t = Table(box=box.SIMPLE, show_header=False)
         t.add_column("node")
         t.add_column("level")
         t.add_column("message", overflow="fold")
+        heard = heard or {}
         for name in sorted(diag):
             st = diag[name]
+            age = silent_s(name, heard)
+            if age is not None:
+                t.add_row(name, "GONE", f"no diagnostics for {age:.0f} s (last: "
+                          f"{LEVELS.get(st.level, str(st.level))}, {st.message})"[:160],
+                          style="bold red")
+                continue
             t.add_row(name, LEVELS.get(st.level, str(st.level)), st.message[:160])
         for n in notes:
             t.add_row("note", "", n[:160])
         return Group(Text("diagnostics", style="bold"), t)
+
+
+def silent_s(name: str, heard: dict[str, list[float]]) -> float | None:
+    """How long a node that publishes its status periodically has been silent, when that
+    is beyond GONE_S (else None). Periodic: heard at least twice. A node's event statuses
+    (``NODE: qos ...``) go with their node's own."""
+    own = name.split(":")[0]
+    times = heard.get(own, [])
+    if len(times) < 2:
+        return None
+    age = time.monotonic() - times[-1]
+    return age if age > GONE_S else None
 
 
 def _num(v: float, unit: str = "") -> str:
@@ -206,17 +239,60 @@ def _num(v: float, unit: str = "") -> str:
 def run(*, params_file: Path | None, attach: str | None, plot: Path | None,
         overrides: dict[str, Any], refresh_hz: float = 4.0, duration_s: float = 0.0,
         console: Console | None = None) -> int:
-    """The watch until Ctrl-C (or ``duration_s``): its own monitor unless ``attach``."""
+    """The watch until Ctrl-C (or ``duration_s``): its own monitor unless ``attach``. On a
+    terminal, the nodes' log lines go to a file (named below the view and at the end)."""
+    from .common import init
+
+    stopper = init()
+    nodes: list[Node] = []
+    log = log_file() if os.isatty(2) else None  # a terminal's log lines would cut the view
+    with _stderr_to(log):
+        code = _watch(stopper, nodes, params_file=params_file, attach=attach, plot=plot,
+                      overrides=overrides, refresh_hz=refresh_hz, duration_s=duration_s,
+                      console=console, log=log)
+    if log is not None:
+        print(f"vabh watch: the nodes' log lines are in {log}")
+    return code
+
+
+def log_file() -> Path:
+    """Where the watch's nodes log while the view is on the terminal (ROS_LOG_DIR, as ROS
+    puts its own logs, else ~/.ros/log)."""
+    base = Path(os.environ.get("ROS_LOG_DIR") or Path.home() / ".ros" / "log")
+    return base / f"vabh_watch_{os.getpid()}.log"
+
+
+@contextlib.contextmanager
+def _stderr_to(path: Path | None) -> Iterator[None]:
+    """File descriptor 2 into ``path`` (rclpy's and DDS's log lines are written there
+    from C, below Python) while the view is drawn; as it was afterwards."""
+    if path is None:
+        yield
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(path, "a") as fh:
+        os.dup2(fh.fileno(), 2)
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def _watch(stopper: Any, nodes: list[Node], *, params_file: Path | None, attach: str | None,
+           plot: Path | None, overrides: dict[str, Any], refresh_hz: float, duration_s: float,
+           console: Console | None, log: Path | None) -> int:
     import rclpy
     from rclpy.parameter import Parameter
 
     from vabh_core import params as vp
 
-    from .common import StartupError, init, spin
+    from .common import StartupError, spin
     from .vabh_monitor import VabhMonitor
 
-    stopper = init()
-    nodes: list[Node] = []
     monitor = None
     try:
         if attach is None:
@@ -236,11 +312,14 @@ def run(*, params_file: Path | None, attach: str | None, plot: Path | None,
                 return 2
             nodes.append(monitor)
         view = View(attach or "vabh_watch", plot=plot)
+        view.log = log
         nodes.append(view)
         console = console or Console()
         end = time.monotonic() + duration_s if duration_s else math.inf
         # drawn only here, at refresh_hz (no refresh thread of rich's own beside it)
-        with Live(view.render(), console=console, auto_refresh=False, screen=False) as live:
+        # stderr not redirected into the view: it goes to the log file (run), not above
+        with Live(view.render(), console=console, auto_refresh=False, screen=False,
+                  redirect_stderr=False) as live:
             t = threading.Thread(target=spin, args=(nodes, stopper), daemon=True)
             t.start()
             while not stopper.stop and time.monotonic() < end:
