@@ -61,7 +61,7 @@ TARGETS = {
 }
 CC = "arm-none-eabi-gcc"
 COMMON_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic")
-SQUARE_BITS = 40      # float32 guard: the acceleration limit squared is 2^40 in the window sum
+SQUARE_BITS = 30      # float32 guard: the acceleration limit squared is 2^30 (an int32)
 Q31_SQUARE_SHIFT = 12  # q31 guard: samples >> 12 squared (2^38 at most) in the window sum
 MAX_WINDOW = 2**22    # samples of the divergence window the integer sums hold
 
@@ -144,7 +144,8 @@ static inline vabh_real vabh_from_si(double x)
 
 
 def square_scale(acceleration_limit_m_s2: float) -> float:
-    """float32 guard: the power of two that maps the limit squared to at most 2^40."""
+    """float32 guard: the power of two that maps the limit squared to at most 2^30, so a
+    square converts to an int32 in one instruction (the sum is an int64, exact)."""
     return 2.0 ** math.floor(SQUARE_BITS - math.log2(acceleration_limit_m_s2**2))
 
 
@@ -287,9 +288,9 @@ vabh_real vabh_step(vabh_state *s, vabh_real u)
 _SQUARE = {
     "float64": ("sq = u * u;", "(g->ss > 0.0 ? g->ss : 0.0) > (double)g->n * "
                 "(g->divergence_rms * g->divergence_rms)"),
-    "float32": ("sq = (int64_t)(u * u * VABH_SQUARE_SCALE);",
+    "float32": ("sq = (int32_t)(u * u * VABH_SQUARE_SCALE);",
                 "g->ss > (int64_t)g->n * (g->divergence_rms < g->acceleration_limit ? "
-                "(int64_t)(g->divergence_rms * g->divergence_rms * VABH_SQUARE_SCALE) "
+                "(int32_t)(g->divergence_rms * g->divergence_rms * VABH_SQUARE_SCALE) "
                 ": VABH_SQUARE_MAX)"),
     "q31": ("sq = (int64_t)(u >> VABH_SQUARE_SHIFT) * (u >> VABH_SQUARE_SHIFT);",
             "g->ss > (int64_t)g->n * ((int64_t)(g->divergence_rms >> VABH_SQUARE_SHIFT) "
