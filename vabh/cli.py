@@ -65,16 +65,9 @@ JSON_HELP = "print one JSON object on stdout instead of the text summary"
 
 def cmd_design(args: argparse.Namespace) -> int:
     from vabh_core import design as vd
-    from vabh_core.errors import UnstableLoopError
 
     cfg = _load(args.params)
-    try:
-        d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s),
-                      bounds=_bounds(args, cfg))
-    except UnstableLoopError as exc:  # the margins it has and the largest stable delay too
-        if isinstance(exc.design, vd.Design):
-            print(json.dumps(vd.to_json(exc.design)) if args.json else vd.summary(exc.design))
-        raise
+    d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s))
     if args.out:
         from vabh_core.figures import design_figures
 
@@ -91,9 +84,6 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(vd.summary(d))
         if args.out:
             print(f"  wrote {args.out}/controller.json, design.json and figures")
-    if d.verdict is not None and not d.verdict.accepted:
-        print(f"vabh: refused by the controllers' bounds: {d.verdict.reason()}", file=sys.stderr)
-        return 1
     return 0
 
 
@@ -114,8 +104,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     ex = executor(args.scheduler, args.workers)
     try:
         result = study.run(cfg, args.param, values, Path(args.out),
-                           progress=not args.json, delay_s=args.delay_s, executor=ex,
-                           bounds=_bounds(args, cfg))
+                           progress=not args.json, delay_s=args.delay_s, executor=ex)
     finally:
         if hasattr(ex, "close"):
             ex.close()
@@ -199,7 +188,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
     where = ex.describe()  # asked while the client is open (a closed one cannot answer)
     try:
         res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
-                     progress=not args.json, bounds=_bounds(args, cfg))
+                     progress=not args.json)
     finally:
         if hasattr(ex, "close"):
             ex.close()
@@ -215,8 +204,13 @@ def cmd_robust(args: argparse.Namespace) -> int:
           f"delay {s['delay_range_samples'][0]}-{s['delay_range_samples'][1]} samples")
     print(f"  unstable: {s['unstable']} of {s['samples']}, probability "
           f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})")
-    for line in rb.text_lines(s):
-        print(line)
+    for m, q in s["margins"].items():
+        if q:
+            print(f"  {m:18s} 5 % {q['q05']:10.4g}  median {q['q50']:10.4g}  95 % "
+                  f"{q['q95']:10.4g}")
+    for a in s["attenuation_db"]:
+        print(f"  resonance {a['mode']}: attenuation 5 % {a['q05']:6.2f}  median "
+              f"{a['q50']:6.2f}  95 % {a['q95']:6.2f} dB")
     print(f"  worst sample {s['worst']['sample']} ({s['why_worst']}): {out / 'worst.yaml'}")
     print(f"wrote {out}/robust.json, robust.md, margins.png, attenuation.png, worst.yaml")
     return 0
@@ -408,12 +402,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
               f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
               f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
               f"{m['stable_orders']:>4}")
-    from vabh_core.identify_bag import MAX_FIT_ERROR
-
-    print(f"  fit error per line |H_fit - H| / |H|: median {r['fit_error_median']:.2g} (at "
-          f"most {MAX_FIT_ERROR:g}), max {r['fit_error_max']:.2g}")
-    for n in r["resolution"]["notes"]:
-        print(f"  {n}")
+    print(f"  fit error per line: median {r['fit_error_median']:.2g}, max "
+          f"{r['fit_error_max']:.2g}")
     print(f"wrote {out / 'plant.yaml'} (vabh design --params {out / 'plant.yaml'}), "
           "identify.json, identify.md, stabilization.png, frf_fit.png")
     return 0
@@ -488,27 +478,6 @@ SCHEDULER_HELP = ("a Dask scheduler's address (tcp://host:port): evaluate there 
                   "in-process over the cores)")
 
 
-def _bounds_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--min-gain-margin-db", type=_num(0.0), dest="min_gain_margin_db",
-                   help="refuse below this gain margin, as the controllers do (dB; 0: no "
-                   "bound; default: the params' vabh_controller min_gain_margin_db, 6)")
-    p.add_argument("--min-delay-margin-s", type=_num(0.0), dest="min_delay_margin_s",
-                   help="refuse below this delay margin, as the controllers do (s; 0: no "
-                   "bound; default: the params' vabh_controller min_delay_margin_s, 1e-4)")
-
-
-def _bounds(args: argparse.Namespace, cfg: _params.Config) -> Any:
-    """The margin bounds of the params file, with the command line's over them."""
-    from vabh_core.design import bounds_of
-    from vabh_core.loop import Bounds
-
-    b = bounds_of(cfg)
-    return Bounds(b.min_gain_margin_db if args.min_gain_margin_db is None
-                  else args.min_gain_margin_db,
-                  b.min_delay_margin_s if args.min_delay_margin_s is None
-                  else args.min_delay_margin_s)
-
-
 def _spread_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
                    dest="frequency_spread", help="plant samples: each mode's frequency scaled "
@@ -550,7 +519,6 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
     d.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the design (default: one block of the params)")
-    _bounds_options(d)
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
     pp.add_argument("--out", required=True, help="folder for the figures and report.md")
@@ -567,7 +535,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the study (default: one block of the params)")
-    _bounds_options(s)
     s.add_argument("--scheduler", help=SCHEDULER_HELP)
     s.add_argument("--workers", type=_num(1, integer=True),
                    help="in-process worker processes (default: every core)")
@@ -690,7 +657,6 @@ def build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--identified", help="vabh identify's identify.json: each mode's spreads "
                      "from its standard errors (±3 of them; --params its plant.yaml), instead "
                      "of the --*-spread options")
-    _bounds_options(rob)
     rob.add_argument("--scheduler", help=SCHEDULER_HELP)
     rob.add_argument("--workers", type=_num(1, integer=True),
                      help="in-process worker processes (default: every core)")
