@@ -705,6 +705,16 @@ int main(void)
     }
     printf("guard %ld %ld %d %d %ld\\n", g.input_faults, g.saturated, g.diverged, g.enabled,
            s.saturated);
+    printf("si\\n");
+    for (i = 0; i < N_SI; ++i) {
+        double x, back;
+        uint64_t b;
+        memcpy(&x, &si_in[i], sizeof x);
+        put(VABH_FROM_SI(x));
+        back = VABH_TO_SI(VABH_FROM_SI(x));
+        memcpy(&b, &back, sizeof b);
+        printf("%08lx%08lx\\n", (unsigned long)(b >> 32), (unsigned long)(b & 0xffffffffu));
+    }
     return 0;
 }
 """
@@ -730,7 +740,8 @@ def _from_bits(r: Realization, words: list[int]) -> Array:
 @dataclass(frozen=True)
 class QemuRun:
     """What the target printed: force samples of the plain and the guarded runs, the
-    counters, and instructions per call (SysTick at 40 instructions a tick)."""
+    counters, instructions per call (SysTick at 40 instructions a tick), and
+    ``VABH_FROM_SI`` of the SI values asked for with ``VABH_TO_SI`` of each."""
 
     plain: Array
     guarded: Array
@@ -741,19 +752,25 @@ class QemuRun:
     enabled: bool
     instructions_step: float
     instructions_guarded: float
+    from_si: Array
+    to_si: Array
 
 
 def qemu_run(export_dir: Path, r: Realization, t: Target, plain: Array, guarded: Array, *,
-             n_timed: int = 500, timeout_s: float = 120.0) -> QemuRun:
+             si: Array | None = None, n_timed: int = 500, timeout_s: float = 120.0) -> QemuRun:
     """Cross-compile the export in ``export_dir`` with a driver that steps ``plain`` and,
-    guarded, ``guarded`` (samples of the target's type), run it under QEMU, parse it."""
+    guarded, ``guarded`` (samples of the target's type) and converts ``si`` (m/s², default
+    a zero), run it under QEMU, parse it."""
+    si = np.zeros(1) if si is None else np.asarray(si, float)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         ctype, pw = _bits(r, plain)
         _, gw = _bits(r, guarded)
+        sw = [f"0x{int(v):016x}u" for v in np.asarray(si, np.float64).view(np.uint64)]
         (d / "vabh_input.h").write_text(
             f"typedef {ctype} vabh_bits;\n#define N_PLAIN {len(pw)}\n#define N_GUARD {len(gw)}\n"
-            f"#define N_TIMED {n_timed}\n"
+            f"#define N_TIMED {n_timed}\n#define N_SI {len(si)}\n"
+            f"static const uint64_t si_in[] = {{{', '.join(sw)}}};\n"
             f"static const vabh_bits plain_in[] = {{{', '.join(pw)}}};\n"
             f"static const vabh_bits guard_in[] = {{{', '.join(gw)}}};\n")
         (d / "driver.c").write_text(_DRIVER)
@@ -772,10 +789,10 @@ def qemu_run(export_dir: Path, r: Realization, t: Target, plain: Array, guarded:
                               "-semihosting-config", "enable=on,target=native", "-kernel",
                               str(elf)], capture_output=True, text=True, timeout=timeout_s,
                              check=True)
-    return _parse(r, run.stdout, len(plain), len(guarded))
+    return _parse(r, run.stdout, len(plain), len(guarded), len(si))
 
 
-def _parse(r: Realization, text: str, n_plain: int, n_guard: int) -> QemuRun:
+def _parse(r: Realization, text: str, n_plain: int, n_guard: int, n_si: int) -> QemuRun:
     lines = text.split()
     i = lines.index("ticks")
     t_base, t_step, t_guard, n = (int(v) for v in lines[i + 1:i + 5])
@@ -789,9 +806,13 @@ def _parse(r: Realization, text: str, n_plain: int, n_guard: int) -> QemuRun:
     j += n_guard
     assert lines[j] == "guard"
     faults, clipped, diverged, enabled, _ = (int(v) for v in lines[j + 1:j + 6])
+    j += 6
+    assert lines[j] == "si"
+    words = [int(w, 16) for w in lines[j + 1:j + 1 + 2 * n_si]]
     per = 40.0 / n
     return QemuRun(plain, guarded, sat, faults, clipped, bool(diverged), bool(enabled),
-                   (t_step - t_base) * per, (t_guard - t_base) * per)
+                   (t_step - t_base) * per, (t_guard - t_base) * per,
+                   _from_bits(r, words[0::2]), np.array(words[1::2], np.uint64).view(np.float64))
 
 
 def object_symbols(obj: Path) -> list[str]:

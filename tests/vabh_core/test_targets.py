@@ -73,7 +73,15 @@ def test_target_under_qemu_is_its_host_model(tmp_path, q, par, name):
 
     a, rms = rz.white_input(r, 2000, acceleration_limit_m_s2=par["acceleration_limit_m_s2"])
     g = _guard_input(par)
-    run = tg.qemu_run(tmp_path, r, t, rz.from_si(r, a), rz.from_si(r, g))
+    lim = par["acceleration_limit_m_s2"]
+    si = np.array([np.nan, np.inf, -np.inf, 0.0, 1.0, -0.3, 1e-9, lim, -lim, 3 * lim,
+                   1234.5678, 0.5 * 2 * lim / 2**31, -1.5 * 2 * lim / 2**31, 2 * lim])
+    run = tg.qemu_run(tmp_path, r, t, rz.from_si(r, a), rz.from_si(r, g), si=si)
+    # VABH_FROM_SI / VABH_TO_SI of the target are the host's (NaN to NaN, or the q31
+    # sample the guard refuses), rounding and saturation included
+    assert np.array_equal(run.from_si, rz.from_si(r, si).astype(run.from_si.dtype),
+                          equal_nan=True)
+    assert np.array_equal(run.to_si, rz.to_si(r, rz.from_si(r, si)), equal_nan=True)
     # the same arithmetic: bit for bit
     y, sat = rz.step_model(r, rz.from_si(r, a))
     assert np.array_equal(run.plain, y.astype(run.plain.dtype)) and run.state_saturated == sat == 0
