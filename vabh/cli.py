@@ -65,9 +65,16 @@ JSON_HELP = "print one JSON object on stdout instead of the text summary"
 
 def cmd_design(args: argparse.Namespace) -> int:
     from vabh_core import design as vd
+    from vabh_core.errors import UnstableLoopError
 
     cfg = _load(args.params)
-    d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s))
+    try:
+        d = vd.design(cfg, delay_samples=vd.delay_samples_of(cfg, args.delay_s),
+                      bounds=_bounds(args, cfg))
+    except UnstableLoopError as exc:  # the margins it has and the largest stable delay too
+        if isinstance(exc.design, vd.Design):
+            print(json.dumps(vd.to_json(exc.design)) if args.json else vd.summary(exc.design))
+        raise
     if args.out:
         from vabh_core.figures import design_figures
 
@@ -84,6 +91,9 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(vd.summary(d))
         if args.out:
             print(f"  wrote {args.out}/controller.json, design.json and figures")
+    if d.verdict is not None and not d.verdict.accepted:
+        print(f"vabh: refused by the controllers' bounds: {d.verdict.reason()}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -104,15 +114,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     ex = executor(args.scheduler, args.workers)
     try:
         result = study.run(cfg, args.param, values, Path(args.out),
-                           progress=not args.json, delay_s=args.delay_s, executor=ex)
+                           progress=not args.json, delay_s=args.delay_s, executor=ex,
+                           bounds=_bounds(args, cfg))
     finally:
         if hasattr(ex, "close"):
             ex.close()
+    (Path(args.out) / "study.json").write_text(json.dumps(result, indent=2))  # as --help says
     if args.json:
         print(json.dumps(result))
     else:
         print(study.summary(result))
-        print(f"  wrote {result['figure']}")
+        print(f"  wrote {result['figure']}, {Path(args.out) / 'study.json'}")
     return 0
 
 
@@ -188,7 +200,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
     where = ex.describe()  # asked while the client is open (a closed one cannot answer)
     try:
         res = rb.run(cfg, n=args.samples, seed=args.seed, spread=spread, executor=ex,
-                     progress=not args.json)
+                     progress=not args.json, bounds=_bounds(args, cfg))
     finally:
         if hasattr(ex, "close"):
             ex.close()
@@ -204,13 +216,8 @@ def cmd_robust(args: argparse.Namespace) -> int:
           f"delay {s['delay_range_samples'][0]}-{s['delay_range_samples'][1]} samples")
     print(f"  unstable: {s['unstable']} of {s['samples']}, probability "
           f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})")
-    for m, q in s["margins"].items():
-        if q:
-            print(f"  {m:18s} 5 % {q['q05']:10.4g}  median {q['q50']:10.4g}  95 % "
-                  f"{q['q95']:10.4g}")
-    for a in s["attenuation_db"]:
-        print(f"  resonance {a['mode']}: attenuation 5 % {a['q05']:6.2f}  median "
-              f"{a['q50']:6.2f}  95 % {a['q95']:6.2f} dB")
+    for line in rb.text_lines(s):
+        print(line)
     print(f"  worst sample {s['worst']['sample']} ({s['why_worst']}): {out / 'worst.yaml'}")
     print(f"wrote {out}/robust.json, robust.md, margins.png, attenuation.png, worst.yaml")
     return 0
@@ -313,8 +320,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         print(bench.summary_line(s))
         _print_sets(s["events"].get("sets", []))
-        if "analysis" in s:
-            print(table(s["analysis"]))
+        if "analysis" in s:  # the delay before the table, what it lacks and where after
+            before, after = bench.analysis_lines(s)
+            print("\n".join([*before, table(s["analysis"]), *after]))
         if "monitor" in s:
             print(bench.monitor_line(s["monitor"]))
     if "error" in s:
@@ -358,9 +366,11 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from vabh_core.analysis import analyze_bag, table
 
     r = analyze_bag(Path(args.bag), out=Path(args.out) if args.out else None,
-                    cfg=_load(args.params), settle_s=args.settle_s, method=args.method,
-                    nperseg=args.nperseg, window=args.window)
+                    cfg=_load(args.params) if args.params else None, settle_s=args.settle_s,
+                    method=args.method, nperseg=args.nperseg, window=args.window,
+                    baseline=args.baseline, params_source=f"--params {args.params}")
     if not args.json:
+        print(f"params: {r['params_from']}")
         settle = r["settle_s"] if isinstance(r["settle_s"], list) else [r["settle_s"]]
         print(f"settling dropped per configuration: {', '.join(f'{v:g}' for v in settle)} s "
               f"({r['settle_from']})")
@@ -373,9 +383,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_identify(args: argparse.Namespace) -> int:
     from vabh_core.identify_bag import identify_bag
 
-    cfg = _load(args.params)
-    text = Path(args.params or DEFAULT_PARAMS).read_text() \
-        if Path(args.params or DEFAULT_PARAMS).exists() else None
+    cfg = _load(args.params) if args.params else None  # default: the run's own (the bag's)
+    text = Path(args.params).read_text() if args.params else None
     out = Path(args.out)
     r = identify_bag(Path(args.bag), cfg, params_text=text, out=out, band_hz=args.band,
                      max_order=args.max_order, n_modes=args.modes, method=args.method,
@@ -402,8 +411,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
               f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
               f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
               f"{m['stable_orders']:>4}")
-    print(f"  fit error per line: median {r['fit_error_median']:.2g}, max "
-          f"{r['fit_error_max']:.2g}")
+    from vabh_core.identify_bag import MAX_FIT_ERROR
+
+    print(f"  fit error per line |H_fit - H| / |H|: median {r['fit_error_median']:.2g} (at "
+          f"most {MAX_FIT_ERROR:g}), max {r['fit_error_max']:.2g}")
+    for n in r["resolution"]["notes"]:
+        print(f"  {n}")
     print(f"wrote {out / 'plant.yaml'} (vabh design --params {out / 'plant.yaml'}), "
           "identify.json, identify.md, stabilization.png, frf_fit.png")
     return 0
@@ -478,6 +491,27 @@ SCHEDULER_HELP = ("a Dask scheduler's address (tcp://host:port): evaluate there 
                   "in-process over the cores)")
 
 
+def _bounds_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--min-gain-margin-db", type=_num(0.0), dest="min_gain_margin_db",
+                   help="refuse below this gain margin, as the controllers do (dB; 0: no "
+                   "bound; default: the params' vabh_controller min_gain_margin_db, 6)")
+    p.add_argument("--min-delay-margin-s", type=_num(0.0), dest="min_delay_margin_s",
+                   help="refuse below this delay margin, as the controllers do (s; 0: no "
+                   "bound; default: the params' vabh_controller min_delay_margin_s, 1e-4)")
+
+
+def _bounds(args: argparse.Namespace, cfg: _params.Config) -> Any:
+    """The margin bounds of the params file, with the command line's over them."""
+    from vabh_core.design import bounds_of
+    from vabh_core.loop import Bounds
+
+    b = bounds_of(cfg)
+    return Bounds(b.min_gain_margin_db if args.min_gain_margin_db is None
+                  else args.min_gain_margin_db,
+                  b.min_delay_margin_s if args.min_delay_margin_s is None
+                  else args.min_delay_margin_s)
+
+
 def _spread_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frequency-spread", type=_num(0.0), default=0.02,
                    dest="frequency_spread", help="plant samples: each mode's frequency scaled "
@@ -519,6 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
     d.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the design (default: one block of the params)")
+    _bounds_options(d)
     d.set_defaults(func=cmd_design)
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
     pp.add_argument("--out", required=True, help="folder for the figures and report.md")
@@ -535,6 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=_num(0.0),
                    help="loop delay of the study (default: one block of the params)")
+    _bounds_options(s)
     s.add_argument("--scheduler", help=SCHEDULER_HELP)
     s.add_argument("--workers", type=_num(1, integer=True),
                    help="in-process worker processes (default: every core)")
@@ -632,7 +668,12 @@ def build_parser() -> argparse.ArgumentParser:
     sm.set_defaults(func=cmd_simulate)
     an = sub.add_parser("analyze", help="FRFs and attenuation per segment of a bag")
     an.add_argument("bag", help="rosbag2 folder (or .mcap file) of a run")
-    an.add_argument("--params", help="params of the run (excitation period, plant)")
+    an.add_argument("--params", help="params of the run (default: the run's own, recorded in "
+                    "the bag; given, their plant is the prediction's and a disagreement with "
+                    "the run's excitation is named)")
+    an.add_argument("--baseline", choices=("auto", "run", "model"), default="auto",
+                    help="run: the first configuration with the VABH off; model: the params' "
+                    "plant, open loop; auto (default): the run's, else the model's")
     an.add_argument("--out", help="folder for report.md, analysis.json and figures")
     an.add_argument("--settle-s", type=_num(0.0), dest="settle_s",
                     help="settling dropped at the start of each configuration (s; default: "
@@ -657,6 +698,7 @@ def build_parser() -> argparse.ArgumentParser:
     rob.add_argument("--identified", help="vabh identify's identify.json: each mode's spreads "
                      "from its standard errors (±3 of them; --params its plant.yaml), instead "
                      "of the --*-spread options")
+    _bounds_options(rob)
     rob.add_argument("--scheduler", help=SCHEDULER_HELP)
     rob.add_argument("--workers", type=_num(1, integer=True),
                      help="in-process worker processes (default: every core)")
@@ -668,8 +710,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "LSCF poles, LSFD constants, a params file")
     idf.add_argument("bag", help="rosbag2 folder (or .mcap file) of an identification run")
     idf.add_argument("--params", help="params of the run (its multisine, sample rate); "
-                     "plant.yaml is this file with the identified plant (default: "
-                     "params/nominal.yaml)")
+                     "plant.yaml is this file with the identified plant (default: the run's "
+                     "own, recorded in the bag; a DAQ bag: params/nominal.yaml)")
     idf.add_argument("--out", default="out/identify",
                      help="folder for plant.yaml, identify.json, identify.md and figures "
                      "(default out/identify)")

@@ -279,6 +279,7 @@ def test_every_command_s_text_mode_on_a_real_cluster_equals_its_in_process_run(t
     assert rj["dask"]["samples"] == rj["local"]["samples"]
     sj = {w: json.loads((tmp_path / f"study_{w}" / "study.json").read_text())
           for w in ("dask", "local")}
+    assert sj["dask"].pop("figure") != sj["local"].pop("figure")  # each in its own --out
     assert sj["dask"] == sj["local"]
     oj = {w: json.loads((tmp_path / f"optimize_{w}" / "optimize.json").read_text())
           for w in ("dask", "local")}
