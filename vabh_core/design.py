@@ -1,8 +1,13 @@
 """One VABH design: plant, controller, discrete loop, margins, predicted attenuation.
 
-This is what ``vabh design`` prints and what the controller node synthesizes
-on a parameter change; it raises :class:`~vabh_core.errors.UnstableLoopError`
-when the discrete loop with its delay is unstable.
+This is what ``vabh design`` prints and what the controller nodes synthesize
+on a parameter change. :func:`check` is the one configuration path (synthesis,
+stability, margins against their bounds, verdict) of both controllers,
+``vabh simulate`` and the schedule checks; :func:`design` adds the
+attenuation and the largest stable delay to the same verdict, and raises
+:class:`~vabh_core.errors.UnstableLoopError` (with the design it could make
+as ``.design``: its margins and largest stable delay) when the loop with its
+delay is unstable.
 """
 
 from __future__ import annotations
@@ -15,18 +20,19 @@ import numpy as np
 
 from . import __version__
 from .controller import DiscreteVabh, synthesize
-from .errors import ParamsError
+from .errors import ParamsError, UnstableLoopError
 from .indicators import f_cut
 from .loop import (
     GM_NEAR_DB,
     PM_NEAR_DEG,
+    Bounds,
     DiscretePlant,
     Margins,
-    check_stable,
+    Verdict,
     discretize_plant,
-    margins,
     max_pole_magnitude,
     max_stable_delay,
+    verdict,
 )
 from .params import Config
 from .structures import PlantModal, experimental_plant
@@ -56,6 +62,7 @@ class Design:
     attenuation: list[ModeAttenuation]
     max_stable_delay_samples: int | None = None  # None: not searched
     delay_limit_samples: int = DELAY_LIMIT
+    verdict: Verdict | None = None  # None only for a Design made by hand
 
     @property
     def max_stable_delay_s(self) -> float | None:
@@ -123,14 +130,46 @@ def delay_samples_of(cfg: Config, delay_s: float | None) -> int:
     return k
 
 
+def bounds_of(cfg: Config) -> Bounds:
+    """The margin bounds of ``cfg``'s ``vabh_controller`` section (``min_gain_margin_db``,
+    ``min_delay_margin_s``), which both controllers take."""
+    return Bounds.of(cfg.raw.get("vabh_controller", {}))
+
+
+def check(cfg: Config, plant_d: DiscretePlant, *, delay_samples: int | None = None,
+          bounds: Bounds | None = None, controller: DiscreteVabh | None = None
+          ) -> tuple[DiscreteVabh, Verdict]:
+    """Synthesis, stability, margins against their bounds: the VABH of ``cfg`` and its
+    verdict at ``delay_samples`` (default one block) against ``bounds`` (default
+    :func:`bounds_of`). Raises only what cannot be synthesized (ParamsError, DesignError);
+    a refusal is the verdict's (``verdict.raise_if_refused()``).
+
+    Examples
+    --------
+    >>> from vabh_core import params
+    >>> from vabh_core.loop import discretize_plant
+    >>> from vabh_core.structures import experimental_plant
+    >>> cfg = params.defaults().with_controller(**{"abh.length_m": 2.0})
+    >>> pd = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    >>> check(cfg, pd)[1].violated
+    ('gain_margin', 'delay_margin')
+    """
+    q = synthesize(cfg) if controller is None else controller
+    delay = cfg.block_size if delay_samples is None else delay_samples
+    return q, verdict(plant_d, q, delay, bounds_of(cfg) if bounds is None else bounds)
+
+
 def design(cfg: Config, *, plant: PlantModal | None = None,
            plant_d: DiscretePlant | None = None, delay_samples: int | None = None,
-           delay_search: bool = True, controller: DiscreteVabh | None = None) -> Design:
+           delay_search: bool = True, controller: DiscreteVabh | None = None,
+           bounds: Bounds | None = None) -> Design:
     """Synthesize and check the VABH of ``cfg`` (plant models may be passed in to reuse).
 
     ``delay_samples``: the loop delay (default: one block, as the bench runs it).
     ``delay_search``: also find the largest stable delay (:func:`max_stable_delay`).
     ``controller``: the already synthesized VABH of ``cfg``, to reuse.
+    ``bounds``: the margins the verdict holds it to (default :func:`bounds_of`); a stable
+    design below them is returned with its refusal in ``verdict``, an unstable one raised.
 
     Examples
     --------
@@ -141,14 +180,20 @@ def design(cfg: Config, *, plant: PlantModal | None = None,
     """
     plant = experimental_plant(cfg) if plant is None else plant
     plant_d = discretize_plant(plant, cfg.sample_rate_hz) if plant_d is None else plant_d
-    ctrl = synthesize(cfg) if controller is None else controller
-    delay = cfg.block_size if delay_samples is None else delay_samples
-    r = check_stable(plant_d, ctrl, delay)
-    m = margins(plant_d, ctrl, delay)
-    att = attenuation(plant_d, plant, ctrl, delay)
+    ctrl, v = check(cfg, plant_d, delay_samples=delay_samples, bounds=bounds,
+                    controller=controller)
+    delay = v.delay_samples
+    att = attenuation(plant_d, plant, ctrl, delay) if v.stable else []
     k_max = max_stable_delay(plant_d, ctrl, start=delay, limit=DELAY_LIMIT) \
-        if delay_search else None
-    return Design(cfg, plant, plant_d, ctrl, delay, r, m, att, k_max)
+        if delay_search or not v.stable else None  # unstable: always said
+    d = Design(cfg, plant, plant_d, ctrl, delay, v.max_pole_magnitude, v.margins, att, k_max,
+               verdict=v)
+    if not v.stable:
+        exc = v.error()
+        assert isinstance(exc, UnstableLoopError)
+        exc.design = d  # what a report can still show: its margins, largest stable delay
+        raise exc
+    return d
 
 
 def delay_sweep(d: Design, delays_s: Array, *, f_max_hz: float = 500.0,
@@ -179,7 +224,8 @@ def to_json(d: Design) -> dict:
                             for f, z in zip(d.plant.frequency_hz, d.plant.xi, strict=True)
                             if f <= 2000.0]},
         "controller": {
-            "order": d.controller.order, "stable": True,
+            "order": d.controller.order,
+            "stable": d.verdict.stable if d.verdict else True,
             "sample_rate_hz": c.sample_rate_hz,
             "loop_delay_s": d.delay_samples / c.sample_rate_hz,
             "max_stable_delay_s": d.max_stable_delay_s,
@@ -197,6 +243,7 @@ def to_json(d: Design) -> dict:
                                 for p, f in d.margins.phase_crossings],
             "wedge_mass_kg": _wedge_mass_kg(d),
         },
+        "verdict": d.verdict.to_json() if d.verdict else None,
         "attenuation": [asdict(a) for a in d.attenuation],
         "plant_damping": d.plant.damping.rows(f_max_hz=500.0) if d.plant.damping else [],
     }
@@ -244,12 +291,15 @@ def summary(d: Design) -> str:
         f"static gain {d.controller.dc_gain():.6g} kg (wedge mass "
         f"{_wedge_mass_kg(d):.6g} kg)",
         f"  loop         fs = {c.sample_rate_hz:g} Hz, delay "
-        f"{samples(d.delay_samples, c.sample_rate_hz)}, stable "
-        f"(max |z| = {d.max_pole_magnitude:.8f}){_max_delay_text(d)}",
+        f"{samples(d.delay_samples, c.sample_rate_hz)}, {_stability_text(d)}",
         *margin_lines(m),
-        "  predicted attenuation of the plant resonances:",
-        "    mode  f (Hz)   attenuation (dB)",
+        *verdict_lines(d.verdict),
     ]
+    if not d.attenuation:
+        lines.append("  predicted attenuation: none (the closed loop is unstable)")
+    else:
+        lines += ["  predicted attenuation of the plant resonances:",
+                  "    mode  f (Hz)   attenuation (dB)"]
     lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
               for x in d.attenuation]
     if d.plant.damping is not None:
@@ -263,6 +313,23 @@ def summary(d: Design) -> str:
         lines.append(f"    modes above 500 Hz: xi = {100 * c.plant.modal_damping_rest:g} % "
                      "unless identified")
     return "\n".join(lines)
+
+
+def _stability_text(d: Design) -> str:
+    stable = d.verdict is None or d.verdict.stable
+    head = f"{'stable' if stable else 'UNSTABLE'} (max |z| = {d.max_pole_magnitude:.8f})"
+    if not stable and d.max_stable_delay_samples is None:
+        return f"{head}; unstable at any delay, even one sample"
+    return head + _max_delay_text(d)
+
+
+def verdict_lines(v: Verdict | None) -> list[str]:
+    """The verdict the controllers would give, against their bounds."""
+    if v is None:
+        return []
+    head = f"  verdict      {'accepted' if v.accepted else 'refused'} by the controllers' " \
+        f"bounds ({v.bounds.text()})"
+    return [head] + [f"    refused: {r}" for r in v.reasons]
 
 
 def _max_delay_text(d: Design) -> str:

@@ -18,6 +18,7 @@ class UnstableLoopError(VabhError):
         super().__init__(reason)
         self.reason = reason
         self.max_pole_magnitude = max_pole_magnitude
+        self.design: object | None = None  # vabh_core.design.Design, where one was made
 
 
 class DesignError(VabhError):
@@ -26,3 +27,12 @@ class DesignError(VabhError):
 
 class IdentificationError(VabhError):
     """A recorded run cannot support a modal model (topics, periods, gaps, coherence, fit)."""
+
+
+class MarginError(VabhError):
+    """The discrete closed loop is stable, but a margin falls below its configured bound."""
+
+    def __init__(self, reason: str, *, violated: tuple[str, ...]) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.violated = violated

@@ -20,17 +20,19 @@ wedge asks of the structure; the *control force* applied to the structure
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
 from .controller import DiscreteVabh
-from .errors import UnstableLoopError
+from .errors import MarginError, UnstableLoopError
+from .params import MARGIN_SPECS
 from .structures import PlantModal
-from .text import samples
+from .text import duration, samples
 
 Array = np.ndarray
 
@@ -260,6 +262,131 @@ def check_stable(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int) -> float:
             f"{samples(delay, plant.sample_rate_hz)}",
             max_pole_magnitude=r)
     return r
+
+
+# ----------------------------------------------------------------------------- verdict
+@dataclass(frozen=True)
+class Bounds:
+    """The least margins a configuration must keep to be accepted; 0 turns a bound off.
+
+    The words of a bound and of a margin that misses it are the same everywhere: the
+    controllers' refusals, ``vabh simulate``, ``vabh design`` / ``study`` / ``robust`` and
+    ``vabh optimize``'s constraints (:meth:`text`, :meth:`violations`).
+    """
+
+    min_gain_margin_db: float = MARGIN_SPECS["min_gain_margin_db"].default
+    min_delay_margin_s: float = MARGIN_SPECS["min_delay_margin_s"].default
+
+    @classmethod
+    def of(cls, values: Mapping[str, Any]) -> Bounds:
+        """From a node's parameters (``min_gain_margin_db``, ``min_delay_margin_s``; the
+        specs' defaults for what is missing), each checked as a params file is."""
+        return cls(*(MARGIN_SPECS[k].check(k, values.get(k, MARGIN_SPECS[k].default))
+                     for k in ("min_gain_margin_db", "min_delay_margin_s")))
+
+    def text(self) -> str:
+        """``gain margin >= 6 dB, delay margin >= 100 µs`` (a bound of 0: ``no bound``)."""
+        gm = f"gain margin >= {self.min_gain_margin_db:g} dB" if self.min_gain_margin_db > 0 \
+            else "gain margin: no bound"
+        dm = f"delay margin >= {duration(self.min_delay_margin_s)}" \
+            if self.min_delay_margin_s > 0 else "delay margin: no bound"
+        return f"{gm}, {dm}"
+
+    def violations(self, gain_margin_db: float | None, delay_margin_s: float | None, *,
+                   gain_margin_hz: float | None = None, delay_margin_hz: float | None = None
+                   ) -> list[tuple[str, str]]:
+        """``(name, words)`` of each margin below its bound (``None``: infinite, never
+        below), e.g. ``gain margin 0.836 dB at 955.4 Hz, below the bound 6 dB
+        (min_gain_margin_db)``."""
+        at = lambda hz: "" if hz is None else f" at {hz:.4g} Hz"  # noqa: E731
+        out = []
+        g, b = gain_margin_db, self.min_gain_margin_db
+        if b > 0 and g is not None and g < b:
+            out.append(("gain_margin", f"gain margin {g:.3g} dB{at(gain_margin_hz)}, below "
+                        f"the bound {b:g} dB (min_gain_margin_db)"))
+        t, b = delay_margin_s, self.min_delay_margin_s
+        if b > 0 and t is not None and t < b:
+            out.append(("delay_margin", f"delay margin {duration(t)}{at(delay_margin_hz)}, "
+                        f"below the bound {duration(b)} (min_delay_margin_s)"))
+        return out
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """Whether a configuration is accepted at a loop delay, and why not: unstable (the
+    largest closed-loop pole), else each margin below its bound."""
+
+    delay_samples: int
+    sample_rate_hz: float
+    max_pole_magnitude: float
+    margins: Margins
+    bounds: Bounds
+    reasons: tuple[str, ...] = ()
+    violated: tuple[str, ...] = ()  # "unstable", "gain_margin", "delay_margin"
+
+    @property
+    def stable(self) -> bool:
+        return self.max_pole_magnitude < 1.0
+
+    @property
+    def accepted(self) -> bool:
+        return not self.reasons
+
+    def reason(self) -> str:
+        """One line: accepted, or every reason it is refused."""
+        return "accepted" if self.accepted else "; ".join(self.reasons)
+
+    def with_bounds(self, bounds: Bounds) -> Verdict:
+        """The same loop judged against other bounds (nothing recomputed)."""
+        return judge(self.max_pole_magnitude, self.margins, bounds, self.delay_samples,
+                     self.sample_rate_hz)
+
+    def error(self) -> UnstableLoopError | MarginError | None:
+        """The exception a refusal raises (None when accepted)."""
+        if not self.stable:
+            return UnstableLoopError(self.reasons[0], max_pole_magnitude=self.max_pole_magnitude)
+        if self.reasons:
+            return MarginError(self.reasons[0], violated=self.violated)
+        return None
+
+    def raise_if_refused(self) -> None:
+        exc = self.error()
+        if exc is not None:
+            raise exc
+
+    def to_json(self) -> dict:
+        return {"accepted": self.accepted, "stable": self.stable, "reasons": list(self.reasons),
+                "violated": list(self.violated), "bounds": {
+                    "min_gain_margin_db": self.bounds.min_gain_margin_db,
+                    "min_delay_margin_s": self.bounds.min_delay_margin_s},
+                "loop_delay_samples": self.delay_samples}
+
+
+def judge(max_pole: float, m: Margins, bounds: Bounds, delay: int,
+          sample_rate_hz: float) -> Verdict:
+    """The verdict of a loop whose largest pole and margins are known."""
+    where = samples(delay, sample_rate_hz)
+    if max_pole >= 1.0:
+        return Verdict(delay, sample_rate_hz, max_pole, m, bounds,
+                       (f"closed loop unstable: a pole has |z| = {max_pole:.6f} >= 1 with a "
+                        f"loop delay of {where}",), ("unstable",))
+    v = bounds.violations(m.gain_margin_db, m.delay_margin_s, gain_margin_hz=m.gain_margin_hz,
+                          delay_margin_hz=m.delay_margin_hz)
+    if not v:
+        return Verdict(delay, sample_rate_hz, max_pole, m, bounds)
+    return Verdict(delay, sample_rate_hz, max_pole, m, bounds,
+                   (f"margins below their bounds at a loop delay of {where}: "
+                    + "; ".join(t for _, t in v),), tuple(k for k, _ in v))
+
+
+def verdict(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, bounds: Bounds,
+            **margins_kw: Any) -> Verdict:
+    """Stability (closed-loop eigenvalues), margins and their bounds at ``delay``: the one
+    judgement every configuration passes (the margins are computed for an unstable loop
+    too: a report shows them). ``margins_kw`` go to :func:`margins`."""
+    return judge(max_pole_magnitude(plant, ctrl, delay), margins(plant, ctrl, delay,
+                                                                 **margins_kw),
+                 bounds, delay, plant.sample_rate_hz)
 
 
 def closed_loop_response(plant: DiscretePlant, ctrl: DiscreteVabh | None, delay: int,

@@ -49,7 +49,7 @@ from .controller import DiscreteVabh, synthesize
 from .design import Design, attenuation, design
 from .errors import ParamsError, VabhError
 from .excitation import multisine_lines, multisine_period
-from .loop import discretize_plant, margin_grid, margins, max_pole_magnitude
+from .loop import Bounds, discretize_plant, margin_grid, margins, max_pole_magnitude
 from .params import CONTROLLER_SPECS, SAFETY_SPECS, Config, controller_values
 from .structures import experimental_plant
 
@@ -142,6 +142,12 @@ class Constraints:
     min_gain_margin_db: float
     min_delay_margin_s: float
     max_force_n: float
+
+    @property
+    def bounds(self) -> Bounds:
+        """The margin constraints as the controllers' bounds: the same words (and the same
+        verdict) in a refusal and here."""
+        return Bounds(self.min_gain_margin_db, self.min_delay_margin_s)
 
 
 @dataclass
@@ -299,6 +305,9 @@ class Problem:
             ev.violations["delay_margin"] = (c.min_delay_margin_s - dm) / c.min_delay_margin_s
         if ev.peak_force_n > c.max_force_n:
             ev.violations["peak_force"] = (ev.peak_force_n - c.max_force_n) / c.max_force_n
+        ev.reason = "; ".join(t for _, t in c.bounds.violations(
+            m.gain_margin_db, m.delay_margin_s, gain_margin_hz=m.gain_margin_hz,
+            delay_margin_hz=m.delay_margin_hz))
         if self.samples:
             self._robust_violations(ev, q)
         return ev
@@ -511,7 +520,11 @@ def _check_at_full_resolution(result: Result) -> None:
             result.optimum, result.checked = ev, d
             return
         result.rejected.append({"values": ev.values, "gain_margin_db": m.gain_margin_db,
-                                "delay_margin_s": m.delay_margin_s})
+                                "delay_margin_s": m.delay_margin_s, "reason": "; ".join(
+                                    t for _, t in c.bounds.violations(
+                                        m.gain_margin_db, m.delay_margin_s,
+                                        gain_margin_hz=m.gain_margin_hz,
+                                        delay_margin_hz=m.delay_margin_hz))})
     result.optimum = None
 
 
@@ -582,9 +595,9 @@ def summary(j: dict) -> str:
     lines = [f"vabh optimize: {j['n_evaluations']} designs in {j['elapsed_s']:.0f} s"
              + (" (interrupted: best so far)" if j["interrupted"] else "")]
     c = j["problem"]["constraints"]
-    lines.append(f"  constraints: stable at {j['problem']['loop_delay_s'] * 1e6:.0f} µs, gain "
-                 f"margin >= {c['min_gain_margin_db']:g} dB, delay margin >= "
-                 f"{c['min_delay_margin_s'] * 1e6:.0f} µs, peak force <= {c['max_force_n']:g} N")
+    bounds = Bounds(c["min_gain_margin_db"], c["min_delay_margin_s"])
+    lines.append(f"  constraints: stable at {j['problem']['loop_delay_s'] * 1e6:.0f} µs, "
+                 f"{bounds.text()}, peak force <= {c['max_force_n']:g} N")
     rb = j["problem"].get("robust")
     if rb:
         lines.append(f"  held over {rb['samples']} plant samples (seed {rb['seed']}) at quantile "

@@ -196,7 +196,19 @@ SAFETY_SPECS: dict[str, Spec] = {
     "watchdog_s": Spec(1.0, "no acceleration for this long is a fault (0: off)", "s", 0.0, 1e4),
 }
 
-CONTROLLER_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS,
+# The least margins a configuration keeps to be accepted, at the loop's own delay (both
+# controllers, vabh simulate and the schedule checks; vabh design, study and robust report
+# against them). 6 dB: the loop gain may double; 100 µs: ten samples at 100 kHz, half the
+# bench's block, of delay nobody modelled. The nominal VABH keeps 7.41 dB / 908 µs at one
+# block and 31.7 dB / 1.1 ms at one sample; L_ABH = 2 m with E_ABH = 21 TPa keeps 0.84 dB.
+MARGIN_SPECS: dict[str, Spec] = {
+    "min_gain_margin_db": Spec(6.0, "refuse a configuration whose gain margin is below this "
+                               "(0: no bound)", "dB", 0.0, 200.0),
+    "min_delay_margin_s": Spec(1e-4, "refuse a configuration whose delay margin is below "
+                               "this (0: no bound)", "s", 0.0, 10.0),
+}
+
+CONTROLLER_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **MARGIN_SPECS,
                                           "wait_for_subscribers": WAIT_SPEC}
 
 EXCITATION_NODE_SPECS: dict[str, Spec] = {
@@ -297,8 +309,8 @@ RT_SPECS: dict[str, Spec] = {
                               "acceleration (the C loop's own generator)", "m/s^2", 0.0, 1e6),
     "noise_seed": Spec(1, "plant twin: seed of its sensor noise", "", 0, 2**63 - 1),
 }
-RT_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **EXCITATION_SPECS,
-                                  **RT_SPECS}
+RT_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **MARGIN_SPECS,
+                                  **EXCITATION_SPECS, **RT_SPECS}
 
 # Keys of rclpy itself that a params file may hold for any node; not part of a Config.
 USE_SIM_TIME = Spec(False, "follow /clock (simulated time)")

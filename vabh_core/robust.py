@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +31,9 @@ import yaml
 from scipy.stats import binomtest
 
 from .controller import DiscreteVabh, synthesize
-from .design import resonance_bands
+from .design import bounds_of, check, resonance_bands
 from .errors import ParamsError
-from .loop import discretize_plant, margin_grid, margins, max_pole_magnitude
+from .loop import Bounds, discretize_plant, judge, margin_grid, margins, max_pole_magnitude
 from .params import SHARED, Config, with_modal_plant
 from .structures import PlantModal, experimental_plant
 
@@ -151,8 +151,10 @@ class Evaluator:
     """One sample's stability, margins and attenuations; the controller's responses on
     the margin and attenuation grids are computed once, here."""
 
-    def __init__(self, ctrl: DiscreteVabh, nominal: PlantModal, fs: float) -> None:
+    def __init__(self, ctrl: DiscreteVabh, nominal: PlantModal, fs: float,
+                 bounds: Bounds | None = None) -> None:
         self.ctrl, self.nominal, self.fs = ctrl, nominal, fs
+        self.bounds = Bounds() if bounds is None else bounds
         self.grid = margin_grid(fs)
         self.Q_grid = ctrl.freqresp(self.grid)
         self.z_grid = np.exp(2j * np.pi * self.grid / fs)[:, None]
@@ -168,10 +170,12 @@ class Evaluator:
         r = max_pole_magnitude(pd, self.ctrl, d)
         P = pole_residue_response(pd, plant, self.z_grid)
         m = margins(pd, self.ctrl, d, P_on_grid=P, Q_on_grid=self.Q_grid)
+        v = judge(r, m, self.bounds, d, self.fs)  # the controllers' verdict on this sample
         out: dict[str, Any] = {"sample": i, "delay_samples": d, "max_pole_magnitude": r,
                "stable": r < 1.0,
                "gain_margin_db": m.gain_margin_db, "phase_margin_deg": m.phase_margin_deg,
-               "delay_margin_s": m.delay_margin_s, "attenuation_db": None}
+               "delay_margin_s": m.delay_margin_s, "attenuation_db": None,
+               "accepted": v.accepted, "violated": list(v.violated)}
         if r < 1.0:
             out["attenuation_db"] = self._attenuation(pd, plant, d)
         return out
@@ -222,6 +226,7 @@ class RobustResult:
     delay_range: tuple[int, int]
     rows: list[dict[str, Any]]
     nominal: dict[str, Any] = field(default_factory=dict)
+    bounds: Bounds = field(default_factory=Bounds)
 
     @property
     def unstable(self) -> int:
@@ -229,19 +234,25 @@ class RobustResult:
 
 
 def run(cfg: Config, *, n: int = 1000, seed: int = 0, spread: Spread = Spread(),
-        executor: Any = None, chunk: int = 25, progress: bool = True) -> RobustResult:
+        executor: Any = None, chunk: int = 25, progress: bool = True,
+        bounds: Bounds | None = None) -> RobustResult:
     """Evaluate ``n`` plant samples around ``cfg``'s with its controller (see module doc).
 
     ``executor``: :mod:`vabh_core.executor`'s (default: in-process pool over the cores).
+    ``bounds``: each sample's verdict is the controllers' against these margins (default:
+    the params', :func:`~vabh_core.design.bounds_of`). The result's spread records the
+    delay range drawn from, given or the default (the same draws, the same record).
     """
     from .executor import local
 
     nominal = experimental_plant(cfg)
     fs = cfg.sample_rate_hz
     spread.check(nominal, fs)
+    spread = replace(spread, delay_samples=delay_range(spread, cfg.block_size))
+    bounds = bounds_of(cfg) if bounds is None else bounds
     ctrl = synthesize(cfg)
     samples = draw(nominal, spread, n, seed=seed, block=cfg.block_size)
-    ev = Evaluator(ctrl, nominal, fs)
+    ev = Evaluator(ctrl, nominal, fs, bounds)
     jobs = [(ev, samples, list(range(i, min(n, i + chunk)))) for i in range(0, n, chunk)]
     ex = executor or local()
     try:
@@ -252,8 +263,11 @@ def run(cfg: Config, *, n: int = 1000, seed: int = 0, spread: Spread = Spread(),
             ex.close()
     nom = Samples(np.ones((1, len(nominal.omega))), np.ones((1, len(nominal.omega))),
                   np.ones((1, len(nominal.omega))), np.array([cfg.block_size]))
-    return RobustResult(n, seed, spread, delay_range(spread, cfg.block_size), rows,
-                        evaluate_chunk((ev, nom, [0]))[0])
+    nom_row = evaluate_chunk((ev, nom, [0]))[0]
+    # the nominal plant's verdict is vabh design's, computed the same way
+    nom_row["refused"] = list(check(cfg, discretize_plant(nominal, fs), controller=ctrl,
+                                    bounds=bounds)[1].reasons)
+    return RobustResult(n, seed, spread, spread.delay_samples, rows, nom_row, bounds)
 
 
 # ----------------------------------------------------------------------------- report
@@ -264,13 +278,15 @@ def _q(values: list[float], qs: tuple[float, ...] = (0.05, 0.5, 0.95)) -> dict[s
 
 def summary(res: RobustResult) -> dict[str, Any]:
     """Probability of instability with its 95 % Clopper-Pearson interval, quantiles of each
-    margin (over the stable samples) and of each resonance's attenuation, the worst sample."""
+    margin (over the stable samples) and of each resonance's attenuation, the worst sample,
+    and how many samples the controllers would refuse (unstable or below the bounds)."""
     k, n = res.unstable, res.n
     ci = binomtest(k, n).proportion_ci(0.95, method="exact")
     stable = [r for r in res.rows if r["stable"]]
     worst = max(res.rows, key=lambda r: r["max_pole_magnitude"]) if k else \
         min(stable, key=lambda r: math.inf if r["gain_margin_db"] is None else r["gain_margin_db"])
     att = np.array([r["attenuation_db"] for r in stable], float) if stable else np.zeros((0, 0))
+    refused = sum(not r.get("accepted", r["stable"]) for r in res.rows)
     return {
         "samples": n, "seed": res.seed, "spread": asdict(res.spread),
         "delay_range_samples": list(res.delay_range), "unstable": k,
@@ -283,7 +299,33 @@ def summary(res: RobustResult) -> dict[str, Any]:
         if att.size else [],
         "worst": worst, "why_worst": "largest closed-loop pole" if k else
         "smallest gain margin", "nominal": res.nominal,
+        "bounds": {**asdict(res.bounds), "text": res.bounds.text()},
+        "refused": refused, "probability_refused": refused / n,
     }
+
+
+def _nominal(v: float | None, unit: str = "") -> str:
+    return "-" if v is None else f"{v:.4g}{unit}"
+
+
+def text_lines(s: dict[str, Any]) -> list[str]:
+    """The quantiles beside the nominal plant's values, and the controllers' verdict (the
+    text summary of ``vabh robust``)."""
+    nom = s["nominal"]
+    lines = [f"  {m:18s} 5 % {q['q05']:10.4g}  median {q['q50']:10.4g}  95 % "
+             f"{q['q95']:10.4g}  nominal {_nominal(nom[m]):>10}"
+             for m, q in s["margins"].items() if q]
+    nom_att = nom.get("attenuation_db") or []
+    for a, n_a in zip(s["attenuation_db"], nom_att + [None] * len(s["attenuation_db"]),
+                      strict=False):
+        lines.append(f"  resonance {a['mode']}: attenuation 5 % {a['q05']:6.2f}  median "
+                     f"{a['q50']:6.2f}  95 % {a['q95']:6.2f}  nominal "
+                     f"{'-' if n_a is None else format(n_a, '6.2f')} dB")
+    b = s["bounds"]
+    lines.append(f"  refused by the controllers' bounds ({b['text']}): {s['refused']} of "
+                 f"{s['samples']} samples (unstable or below a bound); the nominal plant: "
+                 + ("; ".join(nom.get("refused") or []) or "accepted"))
+    return lines
 
 
 def worst_params(cfg_text: str, res: RobustResult, row: dict[str, Any], cfg: Config) -> str:
@@ -327,12 +369,15 @@ def write(out: Path, s: dict[str, Any], res: RobustResult, worst_text: str) -> N
     for m, q in s["margins"].items():
         if q:
             rows.append(f"| {m} | {q['q05']:.4g} | {q['q50']:.4g} | {q['q95']:.4g} | "
-                        f"{s['nominal'][m] if s['nominal'][m] is not None else '-'} |")
+                        f"{_nominal(s['nominal'][m])} |")
     rows += ["", "| resonance | 5 % (dB) | median | 95 % | nominal |", "|---|---|---|---|---|"]
     nom_att = s["nominal"]["attenuation_db"] or []
     for a, n_a in zip(s["attenuation_db"], nom_att, strict=False):
         rows.append(f"| {a['mode']} | {a['q05']:.2f} | {a['q50']:.2f} | {a['q95']:.2f} | "
                     f"{n_a:.2f} |")
+    rows += ["", f"Refused by the controllers' bounds ({s['bounds']['text']}): "
+             f"{s['refused']} of {s['samples']} samples; the nominal plant: "
+             + ("; ".join(s["nominal"].get("refused") or []) or "accepted") + "."]
     rows += ["", f"Worst sample ({s['why_worst']}): {s['worst']['sample']}, written as "
              "`worst.yaml` (`vabh design --params worst.yaml` shows its figures)."]
     (out / "robust.md").write_text("\n".join(rows) + "\n")

@@ -80,6 +80,10 @@ def _segment(path: str | Path, i: int, item: object) -> Segment:
     if not isinstance(sets, dict):
         raise vp.ParamsError(f"{where}: set: a mapping of controller parameters to values")
     for k, v in sets.items():
+        if k in vp.MARGIN_SPECS:
+            raise vp.ParamsError(f"{where}: set: {k} is the run's bound, not a "
+                                 "configuration: give it in the params file's "
+                                 "vabh_controller section")
         if k not in vp.CONTROLLER_SPECS:
             raise vp.ParamsError(f"{where}: unknown controller parameter {k!r}")
         try:

@@ -16,10 +16,11 @@ import numpy as np
 from tqdm import tqdm
 
 from .bags import FORCE_TOPIC, BagWriter, ControllerState
-from .controller import DiscreteVabh, synthesize
-from .errors import UnstableLoopError, VabhError
+from .controller import DiscreteVabh
+from .design import bounds_of, check
+from .errors import MarginError, UnstableLoopError, VabhError
 from .excitation import excitation_force
-from .loop import DiscretePlant, check_stable, discretize_plant, loop_model_doc, margins, simulate
+from .loop import Bounds, DiscretePlant, discretize_plant, loop_model_doc, simulate
 from .params import CONTROLLER_SPECS, Config, settings_text
 from .schedule import Segment, segment_samples
 from .sensors import acceleration_noise, measured_force
@@ -27,11 +28,14 @@ from .structures import experimental_plant
 
 
 def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = None, *,
-         delay: int | None = None
+         delay: int | None = None, bounds: Bounds | None = None
          ) -> tuple[list[ControllerState], list[DiscreteVabh | None], list[dict]]:
     """Configurations of the schedule: states, controllers and the result of each set,
-    checked at the loop's ``delay`` (samples; default one block)."""
+    checked as the controllers check them (:func:`vabh_core.design.check`) at the loop's
+    ``delay`` (samples; default one block) against the margin ``bounds`` (default the
+    params' :func:`~vabh_core.design.bounds_of`, as the nodes take them)."""
     delay = cfg.block_size if delay is None else delay
+    bounds = bounds_of(cfg) if bounds is None else bounds
     if plant_d is None:
         plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     flat = {k: v for k, v in cfg.raw["vabh_controller"].items() if k in CONTROLLER_SPECS}
@@ -42,12 +46,12 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
     for i, seg in enumerate(schedule):
         trial = {**flat, **{k: CONTROLLER_SPECS[k].check(k, v) for k, v in seg.set.items()}}
         try:
-            c = cfg.with_controller(**trial)
-            q = synthesize(c)
-            check_stable(plant_d, q, delay)
-            m = margins(plant_d, q, delay)
+            q, v = check(cfg.with_controller(**trial), plant_d, delay_samples=delay,
+                         bounds=bounds)
+            v.raise_if_refused()
+            m = v.margins
             accepted, reason = True, ""
-        except UnstableLoopError as exc:
+        except (UnstableLoopError, MarginError) as exc:
             if i == 0:
                 raise
             accepted, reason = False, f"{exc} {settings_text(trial, seg.set)}"
@@ -79,8 +83,11 @@ def planned_segments(cfg: Config, schedule: list[Segment]) -> list[dict]:
 
 def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
         publish_samples: int = 1000, model_file: Path | None = None,
-        loop: str = "block") -> dict:
+        loop: str = "block", bounds: Bounds | None = None) -> dict:
     """Simulate the schedule and write the bag; returns a summary.
+
+    ``bounds``: the margins each set is held to, as the controllers hold it (default: the
+    params' ``min_gain_margin_db`` and ``min_delay_margin_s``).
 
     ``loop``: ``block`` (the lockstep block loop, one block of delay) or ``rt`` (the hard
     loop in C on its plant twin, one sample of delay, free pace). ``model_file``: also
@@ -94,7 +101,7 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     n = sum(segment_samples(s, cfg) for s in schedule)
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, fs)
-    states, ctrls, events = plan(cfg, schedule, plant_d, delay=delay)
+    states, ctrls, events = plan(cfg, schedule, plant_d, delay=delay, bounds=bounds)
     sched = [(s.effective_from_sample, q) for s, q in zip(states, ctrls, strict=True)]
     if model_file is not None:
         model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched,

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from .controller import synthesize
-from .design import DELAY_LIMIT, delay_samples_of, design
+from .design import DELAY_LIMIT, bounds_of, delay_samples_of, design
 from .errors import UnstableLoopError, VabhError
 from .indicators import f_cut
-from .loop import closed_loop_response, discretize_plant, max_stable_delay
+from .loop import Bounds, closed_loop_response, discretize_plant, max_stable_delay
 from .params import CONTROLLER_SPECS, Config, ParamsError
 from .structures import experimental_plant
 
@@ -46,7 +46,7 @@ def length_rule(cfg: Config) -> tuple[Config, str | None]:
 
 def _case(shared: tuple, v: float) -> tuple[dict, Any]:
     """One value of the study: its entry, and its closed-loop FRF (None if refused)."""
-    base, param, plant, plant_d, delay, f = shared
+    base, param, plant, plant_d, delay, f, bounds = shared
     fs = plant_d.sample_rate_hz
     entry: dict = {"value": v}
     curve = None
@@ -60,21 +60,27 @@ def _case(shared: tuple, v: float) -> tuple[dict, Any]:
         entry["max_stable_delay_s"] = None if k_max is None else k_max / fs
         entry["max_stable_delay_capped"] = k_max == DELAY_LIMIT
         d = design(c, plant=plant, plant_d=plant_d, delay_samples=delay,
-                   delay_search=False, controller=q)
+                   delay_search=False, controller=q, bounds=bounds)
+        assert d.verdict is not None
         entry.update(stable=True, attenuation=[x.__dict__ for x in d.attenuation],
                      delay_margin_s=d.margins.delay_margin_s,
-                     gain_margin_db=d.margins.gain_margin_db)
+                     gain_margin_db=d.margins.gain_margin_db,
+                     accepted=d.verdict.accepted, refused=list(d.verdict.reasons))
         curve = np.abs(closed_loop_response(plant_d, d.controller, d.delay_samples, f))
     except UnstableLoopError as exc:  # unstable at this delay: why, and up to what delay
-        entry.update(stable=False, reason=exc.reason)
+        entry.update(stable=False, reason=exc.reason, accepted=False, refused=[exc.reason])
     except VabhError as exc:  # an impossible case: reported, not fatal
-        entry.update(stable=False, reason=str(exc))
+        entry.update(stable=False, reason=str(exc), accepted=False, refused=[str(exc)])
     return entry, curve
 
 
 def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *,
-        progress: bool = True, delay_s: float | None = None, executor: Any = None) -> dict:
+        progress: bool = True, delay_s: float | None = None, executor: Any = None,
+        bounds: Bounds | None = None) -> dict:
     """Sweep ``param`` over ``values`` (default: the paper's three); figure in ``out``.
+
+    Each case has the controllers' verdict at the study's delay (``accepted``, and what
+    ``refused`` it) against ``bounds`` (default: the params', :func:`bounds_of`).
 
     ``delay_s``: the loop delay of the study (default: the params' one block).
     Every case reports ``max_stable_delay_s``, also a case refused at ``delay_s``.
@@ -99,16 +105,20 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     delay = delay_samples_of(cfg, delay_s)
     base, rule = length_rule(cfg) if param == "abh.length_m" else (cfg, None)
     f = np.linspace(1.0, 500.0, 4000)
+    bounds = bounds_of(cfg) if bounds is None else bounds
     ex = executor or Local()
     try:
-        cases = ex.map(_case, values, shared=(base, param, plant, plant_d, delay, f),
+        cases = ex.map(_case, values, shared=(base, param, plant, plant_d, delay, f, bounds),
                        desc=f"study {param}", progress=progress)
     finally:
         if executor is None:
             ex.close()
     rows = [e for e, _ in cases]
     curves = [(e["value"], c) for e, c in cases if c is not None]
-    result = {"param": param, "delay_s": delay / fs, "values": rows}
+    result = {"param": param, "delay_s": delay / fs, "values": rows,
+              "bounds": {"min_gain_margin_db": bounds.min_gain_margin_db,
+                         "min_delay_margin_s": bounds.min_delay_margin_s,
+                         "text": bounds.text()}}
     if rule:
         result["rule"] = rule
     if out is not None:
@@ -142,6 +152,8 @@ def _us(t: float | None) -> str:
 def summary(result: dict) -> str:
     lines = [f"study of {result['param']} at a loop delay of {result['delay_s'] * 1e6:.0f} µs"
              + (f"; {result['rule']}" if result.get("rule") else "")]
+    if "bounds" in result:
+        lines.append(f"  verdict against the controllers' bounds: {result['bounds']['text']}")
     for e in result["values"]:
         head = f"  {e['value']:>10g}:"
         cut = f" f_cut {e['cut_on_hz']:.3g} Hz," if "cut_on_hz" in e else ""
@@ -151,6 +163,10 @@ def summary(result: dict) -> str:
         if not e["stable"]:
             lines.append(f"{head}{cut} refused: {e['reason']};{up_to}")
             continue
-        att = ", ".join(f"{a['attenuation_db']:.1f}" for a in e["attenuation"])
-        lines.append(f"{head}{cut}{up_to}; attenuation per mode (dB) {att}")
+        verdict = "accepted" if e.get("accepted", True) else \
+            "refused: " + "; ".join(e.get("refused", []))
+        lines.append(f"{head}{cut}{up_to}; {verdict}")
+        lines.append("      attenuation " + ", ".join(
+            f"{a['attenuation_db']:.1f} dB at {a['frequency_hz']:.1f} Hz"
+            for a in e["attenuation"]))
     return "\n".join(lines)

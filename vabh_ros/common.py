@@ -414,10 +414,10 @@ def refused(node: Node, exc: Exception, flat: dict, changes: dict) -> Any:
     loop names the settings it was computed with."""
     from rcl_interfaces.msg import SetParametersResult
 
-    from vabh_core.errors import UnstableLoopError
+    from vabh_core.errors import MarginError, UnstableLoopError
 
     reason = str(exc)
-    if isinstance(exc, UnstableLoopError):
+    if isinstance(exc, UnstableLoopError | MarginError):
         reason = f"{exc} {vp.settings_text(flat, changes)}"
     node.get_logger().warn(f"parameter change refused: {reason}")
     return SetParametersResult(successful=False, reason=reason)

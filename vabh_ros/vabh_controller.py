@@ -37,10 +37,11 @@ from rclpy.parameter import Parameter
 from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
-from vabh_core.controller import DiscreteVabh, synthesize
+from vabh_core.controller import DiscreteVabh
+from vabh_core.design import check
 from vabh_core.errors import VabhError
 from vabh_core.guard import Guard
-from vabh_core.loop import BlockFilter, check_stable, controller_filter, discretize_plant, margins
+from vabh_core.loop import BlockFilter, Bounds, Verdict, controller_filter, discretize_plant
 from vabh_core.structures import experimental_plant
 
 from .common import (
@@ -67,6 +68,7 @@ class Config:
     controller: DiscreteVabh | None
     filter: BlockFilter | None
     margins: tuple[float | None, float | None, float | None]
+    verdict: Verdict | None = None
 
 
 class VabhController(Node):
@@ -78,6 +80,7 @@ class VabhController(Node):
         flat = declare(self, vp.CONTROLLER_SPECS)
         self.n_subs = declare(self, {"wait_for_subscribers": vp.WAIT_SPEC})["wait_for_subscribers"]
         safety = declare(self, vp.SAFETY_SPECS)
+        self.bounds = Bounds.of(declare(self, vp.MARGIN_SPECS))
         check_overrides(self, set(vp.SHARED_SPECS) | set(vp.CONTROLLER_NODE_SPECS))
         self.cfg = vp.config_from_nodes({vp.SHARED: shared, "vabh_controller": flat})
         self.fs = self.cfg.sample_rate_hz
@@ -111,17 +114,17 @@ class VabhController(Node):
         self.publish_state()
 
     # ------------------------------------------------------------------ configuration
-    def _make(self, config_id: int, flat: dict) -> Config:
-        """Synthesize and check a configuration (raises VabhError with the reason)."""
-        cfg = self.cfg.with_controller(**flat)
-        q = synthesize(cfg)
-        delay = cfg.block_size
-        check_stable(self.plant_d, q, delay)
-        m = margins(self.plant_d, q, delay)
+    def _make(self, config_id: int, flat: dict, bounds: Bounds | None = None) -> Config:
+        """Synthesize and check a configuration at one block against the margin bounds
+        (vabh_core.design.check; raises VabhError with the reason)."""
+        q, v = check(self.cfg.with_controller(**flat), self.plant_d,
+                     bounds=self.bounds if bounds is None else bounds)
+        v.raise_if_refused()
+        m = v.margins
         ctrl = q if flat["enabled"] else None
         return Config(config_id, dict(flat), q,
                       controller_filter(ctrl) if ctrl is not None else None,
-                      (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s))
+                      (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s), v)
 
     def on_set(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
@@ -134,24 +137,29 @@ class VabhController(Node):
             safety = {k: vp.SAFETY_SPECS[k].check(k, v) for k, v in safety.items()}
         except vp.ParamsError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        changes = {k: v for k, v in changes.items() if k not in vp.SAFETY_SPECS}
-        if not changes:
-            self._apply_safety(safety)
-            return SetParametersResult(successful=True)
+        marg = {k: v for k, v in changes.items() if k in vp.MARGIN_SPECS}
+        changes = {k: v for k, v in changes.items()
+                   if k not in vp.SAFETY_SPECS and k not in vp.MARGIN_SPECS}
         with self._lock:
             base = (self._pending or self.active)
             flat = dict(base.flat)
         try:
+            bounds = Bounds.of({**self.bounds.__dict__, **marg})
             for name, value in changes.items():
                 spec = vp.CONTROLLER_SPECS.get(name)
                 if spec is None:
                     raise vp.ParamsError(f"unknown parameter {name!r}")
                 flat[name] = spec.check(name, value)
-            new = self._make(base.config_id + 1, flat)
+            new = self._make(base.config_id + 1, flat, bounds) if changes else None
+            if new is None and marg and base.verdict is not None:
+                # new bounds alone: the configuration that runs must keep them
+                base.verdict.with_bounds(bounds).raise_if_refused()
         except VabhError as exc:
-            return refused(self, exc, flat, changes)
+            return refused(self, exc, {**flat, **marg}, {**changes, **marg})
         with self._lock:
-            self._pending = new
+            if new is not None:
+                self._pending = new
+            self.bounds = bounds
         self._apply_safety(safety)
         return SetParametersResult(successful=True)
 
@@ -232,7 +240,8 @@ class VabhController(Node):
         with self._lock:
             c = self.active
             flat = {**c.flat, "enabled": False}
-            self.active = Config(c.config_id + 1, flat, c.controller, None, c.margins)
+            self.active = Config(c.config_id + 1, flat, c.controller, None, c.margins,
+                                 c.verdict)
             self._effective = first
         self.status = reason
         self.get_logger().error(reason)

@@ -46,9 +46,9 @@ from vabh_msgs.msg import ControllerState
 from vabh_core import params as vp
 from vabh_core import rtloop
 from vabh_core.bags import SIGNAL_TOPICS
-from vabh_core.controller import synthesize
+from vabh_core.design import check
 from vabh_core.errors import VabhError
-from vabh_core.loop import check_stable, discretize_plant, margins
+from vabh_core.loop import Bounds, discretize_plant
 from vabh_core.structures import experimental_plant
 
 from .common import (
@@ -121,14 +121,16 @@ class VabhRt(LifecycleNode):
             self.trigger_activate()
 
     # ------------------------------------------------------------------ configurations
-    def _make(self, flat: dict) -> dict:
-        """Synthesize and check a configuration at the loop's delay (raises VabhError)."""
+    def _make(self, flat: dict, bounds: Bounds | None = None) -> dict:
+        """Synthesize and check a configuration at the loop's delay against the margin
+        bounds (vabh_core.design.check; raises VabhError with the reason)."""
         cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
                                           if k in vp.CONTROLLER_SPECS})
-        q = synthesize(cfg)
-        check_stable(self.plant_d, q, LOOP_DELAY)
-        m = margins(self.plant_d, q, LOOP_DELAY)
-        return {"flat": dict(flat), "q": q, "order": q.order,
+        q, v = check(cfg, self.plant_d, delay_samples=LOOP_DELAY,
+                     bounds=Bounds.of(self.values) if bounds is None else bounds)
+        v.raise_if_refused()
+        m = v.margins
+        return {"flat": dict(flat), "q": q, "order": q.order, "verdict": v,
                 "margins": (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s)}
 
     def _tuple(self, config_id: int, c: dict, apply_from: int = -1) -> tuple:
@@ -311,9 +313,16 @@ class VabhRt(LifecycleNode):
             loop.end(int(round(changes["duration_s"] * self.fs)))
         flat = {**self._flat(), **{k: v for k, v in changes.items()
                                    if k in vp.CONTROLLER_SPECS or k in vp.SAFETY_SPECS}}
+        bounds = Bounds.of({**self.values, **changes})
+        if any(k in vp.MARGIN_SPECS for k in changes) and not any(
+                k in vp.CONTROLLER_SPECS for k in changes):
+            try:  # new bounds alone: the newest configuration must keep them
+                self.configs[self.next_id - 1]["verdict"].with_bounds(bounds).raise_if_refused()
+            except VabhError as exc:
+                return refused(self, exc, {**flat, **changes}, changes)
         if any(k in vp.CONTROLLER_SPECS for k in changes):
             try:
-                c = self._make(flat)
+                c = self._make(flat, bounds)
                 cid = self.next_id
                 loop.publish(self._tuple(cid, c))
             except VabhError as exc:

@@ -64,7 +64,8 @@ SCHEDULE = [
     # 21 TPa is unstable with the nominal wedge and 200 µs of delay: refused
     {"name": "too stiff", "set": {"abh.youngs_modulus_pa": 2.1e13}, "settle_s": 0.0,
      "periods": 1},
-    {"name": "longer", "set": {"abh.length_m": 2.0}, "settle_s": 0.1, "periods": 2},
+    # 0.8 m: 10.1 dB / 612 µs of margin at one block (2 m keeps 0.23 dB: refused)
+    {"name": "shorter", "set": {"abh.length_m": 0.8}, "settle_s": 0.1, "periods": 2},
     {"name": "more modes", "set": {"n_cb": 30}, "settle_s": 0.1, "periods": 2},
 ]
 

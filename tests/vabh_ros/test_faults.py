@@ -18,7 +18,9 @@ from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import bags, params
 from vabh_core.controller import synthesize
-from vabh_core.loop import controller_filter
+from vabh_core.design import check
+from vabh_core.loop import controller_filter, discretize_plant
+from vabh_core.structures import experimental_plant
 from vabh_ros.common import BLOCK_QOS, BLOCK_SUB_QOS, STATE_QOS, block, parameters_answer
 
 from .conftest import ROOT, started
@@ -108,6 +110,34 @@ def test_input_faults_zero_force_reset_latch_and_recover(controller):
     probe.send(200, a[5], answered=False)
     assert not probe.spin_until(lambda: 200 in probe.forces, timeout=1.0)
     assert all(np.all(np.isfinite(f)) for f in probe.forces.values())
+
+
+def test_a_set_is_held_to_the_margin_bounds_and_0_turns_a_bound_off(controller):
+    """The README's sets over the parameter service: L_ABH = 2 m is refused by its margins
+    (the reason is vabh_core's verdict: each margin, its value, bound and crossing), the
+    stiff wedge as unstable, and the running controller is untouched; 0 turns a bound off,
+    and a bound the running configuration misses is refused."""
+    probe, cfg = controller
+    pd = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    long = {"abh.length_m": 2.0}
+    v = check(cfg.with_controller(**long), pd)[1]
+    assert v.stable and v.violated == ("gain_margin", "delay_margin")
+    r = probe.set(**long)
+    assert not r.successful and r.reason.startswith(v.reason() + " (asked: abh.length_m=2;")
+    r = probe.set(**{"abh.youngs_modulus_pa": 2.1e13})
+    assert not r.successful and "closed loop unstable" in r.reason
+    a = np.random.default_rng(1).standard_normal(20)
+    assert np.array_equal(probe.send(0, a), -controller_filter(synthesize(cfg)).step(a))
+    assert probe.set(min_gain_margin_db=0.0).successful
+    r = probe.set(**long)  # the delay margin's bound alone now
+    assert not r.successful and "min_delay_margin_s" in r.reason
+    assert "min_gain_margin_db" not in r.reason
+    assert probe.set(min_delay_margin_s=0.0).successful and probe.set(**long).successful
+    r = probe.set(min_gain_margin_db=6.0)  # the wedge that runs keeps 0.23 dB
+    assert not r.successful and "gain margin 0.233 dB" in r.reason, r.reason
+    probe.send(20, a)
+    assert probe.spin_until(lambda: any(s.config_id == 1 and json.loads(s.parameters)[
+        "abh.length_m"] == 2.0 for s in probe.states))
 
 
 def test_force_limit_saturates(controller):

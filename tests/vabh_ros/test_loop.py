@@ -28,7 +28,7 @@ def test_bag_equals_offline_simulation(separate_run, small_params):
     starts = [c[1] for c in confs]
     assert starts[0] == 0 and all(s % cfg.block_size == 0 for s in starts)
     assert [c[2]["enabled"] for c in confs] == [False, True, True, True]
-    assert confs[2][2]["abh.length_m"] == 2.0
+    assert confs[2][2]["abh.length_m"] == 0.8
     assert confs[3][2]["n_cb"] == 30
 
 

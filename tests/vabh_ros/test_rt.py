@@ -148,6 +148,31 @@ def test_lifecycle_by_its_services_and_a_default_subscriber(small_params, tmp_pa
     assert "configured: realtime pace" in log
 
 
+def test_a_set_on_vabh_rt_is_held_to_the_margin_bounds_at_one_sample(small_params, tmp_path):
+    """Through vabh_rt's parameter service (`vabh param`): gain 25 is stable at one sample
+    but leaves 3.8 dB and 5.5 µs; refused with vabh_core's verdict at one sample, accepted
+    once both bounds are 0. The node waits for a subscriber: configured, never started."""
+    from vabh_core.design import check
+    from vabh_core.loop import discretize_plant
+
+    cfg = params.load(small_params)
+    pd = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    v = check(cfg.with_controller(gain=25.0), pd, delay_samples=1)[1]
+    assert v.stable and v.violated == ("gain_margin", "delay_margin")
+    with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(small_params)],
+                 tmp_path / "rt.log"):
+        _wait(lambda: "configured:" in (tmp_path / "rt.log").read_text())
+        _wait(lambda: run_cli("param", "get", "vabh_rt", "gain").returncode == 0)
+        r = run_cli("param", "set", "vabh_rt", "gain", "25.0")
+        assert r.returncode == 1 and f"refused: {v.reason()} (asked: gain=25;" in r.stdout, \
+            r.stdout + r.stderr
+        for name in ("min_gain_margin_db", "min_delay_margin_s"):
+            r = run_cli("param", "set", "vabh_rt", name, "0.0")
+            assert r.returncode == 0, r.stdout + r.stderr
+        r = run_cli("param", "set", "vabh_rt", "gain", "25.0")
+        assert r.returncode == 0, r.stdout + r.stderr
+
+
 def test_supervisor_killed_stops_the_loop_and_the_bench_says_what_ran(small_params, tmp_path):
     sched = tmp_path / "s.yaml"
     sched.write_text(yaml.safe_dump([{"name": "on", "set": {"enabled": True}, "settle_s": 0.0,
