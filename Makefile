@@ -43,9 +43,17 @@ $(STAMP): requirements.txt pyproject.toml $(MSGS) $(RT_SRC) tools/build_msgs.sh
 	tools/build_msgs.sh $(VENV)
 	touch $(STAMP)
 
+# The design at the hard loop's own delay (one sample), then the hard loop over ROS
+# measured against its prediction at that same delay: the two tables agree.
+DEMO_PARAMS := params/nominal.yaml
 demo: setup
-	$(VENV)/bin/vabh design --params params/nominal.yaml --out $(OUT)/design
-	$(VENV)/bin/vabh bench --loop rt --params params/nominal.yaml --out $(OUT)/bench-$$(date +%Y%m%d-%H%M%S)
+	@set -e; fs=$$($(PY) -c "from vabh_core import params; print(params.load('$(DEMO_PARAMS)').sample_rate_hz)"); \
+	  run=$(OUT)/bench-$$(date +%Y%m%d-%H%M%S); \
+	  echo "== 1. vabh design at the hard loop's delay: one sample at $$fs Hz =="; \
+	  $(VENV)/bin/vabh design --params $(DEMO_PARAMS) --delay-s $$($(PY) -c "print(1 / $$fs)") --out $(OUT)/design; \
+	  echo "== 2. vabh bench --loop rt: the hard loop over ROS, one sample of delay, measured =="; \
+	  $(VENV)/bin/vabh bench --loop rt --params $(DEMO_PARAMS) --out $$run; \
+	  echo "demo: done. The design's figures: $(OUT)/design; the run's report: $$run/analysis/report.md, its figures beside it, its bag: $$run/bag"
 
 # pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
 # (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay

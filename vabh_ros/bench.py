@@ -533,17 +533,46 @@ def _report(out: Path, cfg: vp.Config, events: dict, codes: dict[str, int],
             print("bench: analysing the bag (Ctrl-C stops the analysis, keeps the run)",
                   file=sys.stderr, flush=True)
         try:
-            summary["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
-                                              run=run if whole else None)
+            an = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
+                             run=run if whole else None)
+            summary["analysis"] = an
+            summary.update(_analysis_notes(cfg, an, out / "analysis"))
         except KeyboardInterrupt:
             summary["status"] = "interrupted"
             summary["reason"] = (f"interrupted (SIGINT) during the analysis; the run is in "
                                  f"the bag ({reached} samples): vabh analyze {out / 'bag'}")
     if live:
-        an = summary.get("analysis")
-        summary["monitor"] = _monitor_summary(out, an if isinstance(an, dict) else None)
+        done = summary.get("analysis")
+        summary["monitor"] = _monitor_summary(out, done if isinstance(done, dict) else None)
     (out / "bench.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
+
+
+def _analysis_notes(cfg: vp.Config, analysis: dict, folder: Path) -> dict:
+    """What the analysis' table does not say: the plant modes it could not measure (and
+    why), and where its report and figures are."""
+    from vabh_core.coverage import unmeasured_modes
+
+    return {"modes_not_measured": unmeasured_modes(cfg, analysis.get("resonances", [])),
+            "report": str(folder / "report.md"),
+            "figures": sorted(str(p) for p in folder.glob("*.png"))}
+
+
+def analysis_lines(s: dict) -> tuple[list[str], list[str]]:
+    """The lines around the analysis' table: the delay its predictions are at, before;
+    the modes not measured and where the report and figures are, after."""
+    from vabh_core.text import samples
+
+    a = s["analysis"]
+    k = a.get("loop_delay_samples", s["loop_delay_samples"])
+    fs = s["samples"] / s["simulated_s"] if s["simulated_s"] else None
+    delay = samples(k, fs) if fs else f"{k} samples"
+    before = [f"analysis of the bag: measured against predicted at the loop's delay, {delay}"]
+    after = [f"  mode {m['mode']} ({m['frequency_hz']:.2f} Hz) not measured: {m['why']}"
+             for m in s.get("modes_not_measured", [])]
+    if "report" in s:
+        after.append(f"report: {s['report']}; figures: {', '.join(s['figures']) or 'none'}")
+    return before, after
 
 
 def monitor_line(m: dict) -> str:
