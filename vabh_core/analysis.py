@@ -13,20 +13,20 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import scipy.signal as sig
 
-from .bags import ControllerState, Run, read_run
+from .bags import BagError, ControllerState, Run, read_run
 from .controller import synthesize
 from .design import resonance_bands
 from .estimation import h1_h2, multisine_frf
 from .excitation import multisine_lines
 from .loop import closed_loop_response, discretize_plant
-from .params import Config, defaults
+from .params import Config, config_from_nodes, defaults, flatten
 from .structures import experimental_plant
 from .text import plural
 
@@ -67,18 +67,26 @@ def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
 
 def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
                 run: Run | None = None, settle_s: float | None = None, f_max_hz: float = 500.0,
-                method: str = "auto", nperseg: int = 2**15, window: str = "hann") -> dict:
+                method: str = "auto", nperseg: int = 2**15, window: str = "hann",
+                baseline: str = "auto", params_source: str = "--params") -> dict:
     """Segments, FRFs and attenuation per mode of a recorded run (see module doc).
 
+    ``cfg``: the params given (``params_source`` names them in what is said); the run's
+    own, recorded in the bag, set its excitation and loop (:func:`run_config`).
     ``method``: ``multisine`` (per-line DFT ratio over whole periods), ``h1``
     (Welch H1 with ``nperseg`` and ``window``; H2 and coherence reported), or
     ``auto``: multisine when the run's excitation is one. ``run``: the bag already
-    read (:func:`~vabh_core.bags.read_run`), to spare a second read.
+    read (:func:`~vabh_core.bags.read_run`), to spare a second read. ``baseline``:
+    ``run`` (the first configuration with the VABH off), ``model`` (the params' plant,
+    open loop, on the same lines) or ``auto`` (the run's, else the model's, said so).
     """
-    if method == "auto":
-        method = "multisine" if (cfg or defaults()).excitation.kind == "multisine" else "h1"
-    cfg = cfg or defaults()
+    if baseline not in ("auto", "run", "model"):
+        raise BagError(f"baseline {baseline!r}: auto, run or model")
     run = run or read_run(bag)
+    cfg, cfg_notes, cfg_from = run_config(run, cfg, source=params_source, method=method,
+                                          bag=str(bag))
+    if method == "auto":
+        method = "multisine" if cfg.excitation.kind == "multisine" else "h1"
     e, a = aligned_signals(run)
     fs = run.signals["acceleration"].sample_rate
     n = len(a)
@@ -104,9 +112,12 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
             f, H = fw[band], H[band]
             coherence[state.config_id] = float(np.median(coh[band]))
         segs.append(SegmentFRF(state, start, s1, per, f, H, rel))
-    base = next((s for s in segs if not s.state.enabled and s.periods), None)
+    base = None if baseline == "model" else next(
+        (s for s in segs if not s.state.enabled and s.periods), None)
+    model_base = base is None and baseline != "run"
     result: dict[str, Any] = {
-        "bag": str(bag), "method": method, "warnings": run.warnings,
+        "bag": str(bag), "method": method, "warnings": run.warnings + cfg_notes,
+        "params_from": cfg_from, "baseline": "model" if model_base else "run",
         "settle_s": settle_s if settle_s is not None else
         sorted({settle(s.state.effective_from_sample) for s in segs}),
         "settle_from": settle_from,
@@ -119,15 +130,92 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
                       "periods": s.periods, "attenuation": [],
                       "settle_s": settle(s.state.effective_from_sample),
                       "note": _note(s, base, fs=fs, settle_s=settle(s.state.effective_from_sample),
-                                    method=method,
-                                    period_s=cfg.excitation.period_s)} for s in segs]}
-    if base is None:
+                                    method=method, period_s=cfg.excitation.period_s,
+                                    model_base=model_base)} for s in segs]}
+    if model_base:
+        result["baseline_note"] = (
+            "baseline: the model's plant (the params' plant, open loop, on the same lines): "
+            + ("--baseline model" if baseline == "model" else
+               "the run has no configuration with the VABH off and a whole period"))
+    if base is None and (not model_base or not any(s.periods for s in segs)):
         result["warnings"].append("no baseline segment (controller off) with a whole period")
     else:
         _attenuation(result, segs, base, cfg, fs, f_max_hz, result["loop_delay_samples"])
     if out is not None:
         _write(Path(out), result, segs)
     return result
+
+
+def config_from_document(doc: dict) -> Config:
+    """The :class:`Config` of a params document as a bag records it
+    (:func:`~vabh_core.bags.params_document`)."""
+    return config_from_nodes({node: flatten((body or {}).get("ros__parameters") or {})
+                              for node, body in doc.items()})
+
+
+#: what a run did (its excitation and loop): the bag's word, whatever --params says
+_RUN_FIELDS = {"excitation": "excitation_generator", "sample_rate_hz": "loop.sample_rate_hz",
+               "block_size": "loop.block_size"}
+#: what the prediction is made of: --params may give another model on purpose
+_MODEL_FIELDS = {"beam": "beam", "layer": "layer", "plant": "plant",
+                 "damping_f_max_hz": "damping.f_max_hz"}
+
+
+def _differences(given: Config, own: Config, fields_: dict[str, str]) -> list[str]:
+    """``name: X here, Y in the run`` for each field of ``fields_`` that differs."""
+    out = []
+    for attr, label in fields_.items():
+        a, b = getattr(given, attr), getattr(own, attr)
+        if a == b:
+            continue
+        if hasattr(a, "__dataclass_fields__"):
+            out += [f"{label}.{k}: {getattr(a, k)!r} here, {getattr(b, k)!r} in the run"
+                    for k in a.__dataclass_fields__ if getattr(a, k) != getattr(b, k)]
+        else:
+            out.append(f"{label}: {a!r} here, {b!r} in the run")
+    return out
+
+
+def run_config(run: Run, given: Config | None, *, source: str = "--params",
+               method: str = "auto", bag: str = "the bag") -> tuple[Config, list[str], str]:
+    """The params an analysis of ``run`` takes, what it says of them, and where they come
+    from.
+
+    The bag's own document (recorded by ``vabh bench``, ``vabh simulate`` and the
+    recorder) sets the run's excitation, sample rate and block: a ``given`` that disagrees
+    is named, and the run's are used. A ``given`` plant (beam, layer) other than the run's
+    is used for the prediction, and named. A bag without a document (recorded before bags
+    carried it) takes ``given``; without either, a multisine analysis is refused, naming
+    what is missing (its period and lines are in no bag).
+    """
+    if run.params is None:
+        if given is not None:
+            return given, [f"{bag} records no params document (recorded before bags carried "
+                           f"one): {source} taken for its excitation and plant"], source
+        if method != "h1":
+            raise BagError(
+                f"{bag} records no params document (recorded before bags carried one) and no "
+                "--params was given: the run's excitation (multisine period and lines) and its "
+                "plant are unknown; give the params file the run was made with (--params FILE)"
+                ", or --method h1 (the prediction then on the defaults' plant)")
+        return defaults(), [f"{bag} records no params document and no --params was given: "
+                            "the prediction uses the defaults' plant"], "defaults"
+    own = config_from_document(run.params)
+    if given is None:
+        return own, [], "recorded with the run"
+    notes = []
+    run_diff = _differences(given, own, _RUN_FIELDS)
+    if run_diff:
+        notes.append(f"{source} disagrees with the run recorded in {bag}: "
+                     + "; ".join(run_diff) + ": the run's own are used")
+    model_diff = _differences(given, own, _MODEL_FIELDS)
+    if model_diff:
+        notes.append(f"the prediction uses {source}'s plant, not the run's: "
+                     + "; ".join(model_diff))
+    cfg = replace(given, excitation=own.excitation, sample_rate_hz=own.sample_rate_hz,
+                  block_size=own.block_size)
+    return cfg, notes, "recorded with the run" + (f"; the plant from {source}" if model_diff
+                                                  else "")
 
 
 def aligned_signals(run: Run) -> tuple[Array, Array]:
@@ -159,7 +247,7 @@ def _settling(run: Run, settle_s: float | None) -> tuple[Any, str]:
 
 
 def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, settle_s: float, method: str,
-          period_s: float) -> str:
+          period_s: float, model_base: bool = False) -> str:
     """What the segment's entry holds, or why it holds no estimate (in words)."""
     label = f"config {s.state.config_id} ({'on' if s.state.enabled else 'off'})"
     if not s.periods:
@@ -170,23 +258,30 @@ def _note(s: SegmentFRF, base: SegmentFRF | None, *, fs: float, settle_s: float,
         return f"{label}: {have_s:.3g} s after settling, too short for H1: nothing to estimate"
     if s is base:
         return f"{label}: baseline, {plural(s.periods, 'period')} (the resonances are found here)"
+    if base is None and model_base:
+        return f"{label}: {plural(s.periods, 'period')}, compared with the model's plant"
     if base is None:
         return f"{label}: {plural(s.periods, 'period')}, but no baseline to compare with"
     return f"{label}: {plural(s.periods, 'period')}"
 
 
-def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFRF,
+def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFRF | None,
                  cfg: Config, fs: float, f_max_hz: float, delay: int) -> None:
-    """Baseline resonances, then per segment the attenuation of each next to the prediction."""
-    f = base.f_hz
-    peaks = find_resonances(f, base.H, f_max_hz=f_max_hz)
+    """Baseline resonances, then per segment the attenuation of each next to the prediction
+    (``base`` None: the model's plant, open loop, is the baseline)."""
+    first = base or next(s for s in segs if s.periods)
+    f = first.f_hz
+    plant_d = discretize_plant(experimental_plant(cfg), fs)
+    P_lines = plant_d.freqresp(f)
+    base_H = base.H if base is not None else P_lines
+    base_rel = base.rel_err if base is not None else (
+        np.zeros(len(f)) if first.rel_err is not None else None)
+    peaks = find_resonances(f, base_H, f_max_hz=f_max_hz)
     bands = resonance_bands(peaks) if len(peaks) else []
     result["resonances"] = [
         {"mode": k + 1, "frequency_hz": float(fk),
-         "magnitude": float(np.abs(base.H[np.argmin(np.abs(f - fk))]))}
+         "magnitude": float(np.abs(base_H[np.argmin(np.abs(f - fk))]))}
         for k, fk in enumerate(peaks)]
-    plant_d = discretize_plant(experimental_plant(cfg), fs)
-    P_lines = plant_d.freqresp(f)
     for s, entry in zip(segs, result["segments"], strict=True):
         T = P_lines
         if s.state.enabled:
@@ -195,8 +290,8 @@ def _attenuation(result: dict[str, Any], segs: list[SegmentFRF], base: SegmentFR
         if not s.periods or s is base:
             continue
         entry["attenuation"] = band_attenuation(
-            f, bands, peaks, base.H, s.H, P=P_lines, T=T, base_rel=base.rel_err,
-            rel=s.rel_err if base.rel_err is not None else None)
+            f, bands, peaks, base_H, s.H, P=P_lines, T=T, base_rel=base_rel,
+            rel=s.rel_err if base_rel is not None else None)
 
 
 def band_attenuation(f: Array, bands: list[tuple[float, float]], peaks: Array, base_H: Array,
@@ -242,7 +337,10 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
     fig.tight_layout()
     fig.savefig(out / "frf.png", dpi=120)
     plt.close(fig)
-    rows = ["# Run analysis", "", f"bag: `{result['bag']}`", ""]
+    rows = ["# Run analysis", "", f"bag: `{result['bag']}`", "",
+            f"params: {result.get('params_from', '')}", ""]
+    if result.get("baseline_note"):
+        rows += [result["baseline_note"], ""]
     for w in result["warnings"]:
         rows.append(f"- warning: {w}")
     if result["resonances"]:
@@ -271,7 +369,7 @@ def _write(out: Path, result: dict, segs: list[SegmentFRF]) -> None:
 
 def table(result: dict) -> str:
     """Every segment: its attenuation table, or why it has none; the baseline's resonances."""
-    lines = []
+    lines = [result["baseline_note"]] if result.get("baseline_note") else []
     if result["resonances"]:
         lines.append("baseline resonances (Hz): " + ", ".join(
             f"{r['frequency_hz']:.2f}" for r in result["resonances"]))

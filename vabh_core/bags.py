@@ -37,6 +37,7 @@ STATE_TOPIC = "controller_state"
 FORCE_TOPIC = "force"  # the force on the structure as measured (plant measure_force)
 SCHEDULE_KEY = "vabh.schedule"  # custom_data of the metadata: the run's planned segments
 DELAY_KEY = "vabh.loop_delay_samples"  # ... and its loop delay
+PARAMS_KEY = "vabh.params"  # ... and its whole params document (JSON)
 CLOCK, CLOCK_TOPIC = "rosgraph_msgs/msg/Clock", "/clock"
 DIAGNOSTICS, DIAGNOSTICS_TOPIC = "diagnostic_msgs/msg/DiagnosticArray", "/diagnostics"
 
@@ -200,6 +201,12 @@ class BagWriter:
         """Record the run's loop delay (samples) in the metadata, for its predictions."""
         self._w.set_custom_data(DELAY_KEY, str(int(samples)))
 
+    def set_params(self, doc: dict) -> None:
+        """Record the run's whole params document (``node: ros__parameters: ...``) in the
+        metadata (``custom_data["vabh.params"]``, JSON): its excitation, plant and loop, so
+        that analysis, identification and replay need nothing else."""
+        self._w.set_custom_data(PARAMS_KEY, json.dumps(doc))
+
     def flush(self) -> None:
         """Put everything written so far on disk as whole MCAP records.
 
@@ -223,6 +230,34 @@ class BagWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def params_document(cfg: Any) -> dict:
+    """The whole params document of a :class:`~vabh_core.params.Config` (every node's
+    section with its defaults filled), nested as a params file is, as a bag records it."""
+    doc: dict[str, Any] = {}
+    for node, values in cfg.raw.items():
+        sec: dict[str, Any] = {}
+        for key, v in values.items():
+            *groups, name = key.split(".")
+            d = sec
+            for g in groups:
+                d = d.setdefault(g, {})
+            d[name] = list(v) if isinstance(v, tuple) else v
+        doc[node] = {"ros__parameters": sec}
+    return doc
+
+
+def record_metadata(path: str | Path, values: dict[str, str]) -> None:
+    """Add ``custom_data`` entries to a closed bag's ``metadata.yaml`` (a bag written by a
+    writer that could not set them, e.g. the hard loop's)."""
+    import yaml
+
+    meta = Path(path) / "metadata.yaml"
+    doc = yaml.safe_load(meta.read_text())
+    info = doc["rosbag2_bagfile_information"]
+    info["custom_data"] = {**(info.get("custom_data") or {}), **values}
+    meta.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
 @dataclass
@@ -258,6 +293,7 @@ class Run:
     warnings: list[str]
     schedule: list[dict] | None = None  # the planned segments, when the bag records them
     loop_delay_samples: int | None = None  # the loop's delay, when the bag records it
+    params: dict | None = None  # the run's whole params document, when the bag records it
 
 
 def _rebuild(blocks: list[tuple[int, Array]], rate: float) -> Signal:
@@ -465,7 +501,12 @@ def _finish_run(signals: dict[str, Signal], states: list[ControllerState], warni
     except ValueError:
         schedule = None
     delay = int(custom[DELAY_KEY]) if custom.get(DELAY_KEY, "").isdigit() else None
-    return Run(signals, states, warnings, schedule, delay)
+    try:
+        doc = json.loads(custom[PARAMS_KEY]) if PARAMS_KEY in custom else None
+    except ValueError:
+        doc = None
+        warnings.append(f"the bag's {PARAMS_KEY} metadata is not JSON: ignored")
+    return Run(signals, states, warnings, schedule, delay, doc if isinstance(doc, dict) else None)
 
 
 def _state(msg: Any) -> ControllerState:

@@ -43,7 +43,7 @@ from .errors import IdentificationError
 from .estimation import h1_h2
 from .excitation import multisine_lines
 from .identify import PERSIST, STABLE, Identification, identify
-from .params import Config, with_modal_plant
+from .params import Config, defaults, with_modal_plant
 
 Array = np.ndarray
 MIN_PERIODS = 2  # the noise estimate needs the spread of two periods at least
@@ -230,7 +230,7 @@ def default_band(cfg: Config, fs: float) -> tuple[float, float]:
     return max(ex.f_min_hz, 1e-9), min(ex.f_max_hz, 0.45 * fs)
 
 
-def identify_bag(bag: str | Path, cfg: Config, *, params_text: str | None = None,
+def identify_bag(bag: str | Path, cfg: Config | None, *, params_text: str | None = None,
                  out: str | Path | None = None, band_hz: tuple[float, float] | None = None,
                  max_order: int = 60, n_modes: int | None = None, method: str = "auto",
                  hold: str = "auto", force_topic: str | None = None,
@@ -238,7 +238,10 @@ def identify_bag(bag: str | Path, cfg: Config, *, params_text: str | None = None
                  settle_s: float | None = None, run: Run | None = None) -> dict:
     """Identify the plant of a recorded run; write ``out`` (see the module doc).
 
-    ``params_text``: the params file's text the identified plant is written into (the run's);
+    ``cfg``, ``params_text``: the params given and their text, which the identified plant
+    is written into; None: the run's own, recorded in the bag (a DAQ bag: the defaults).
+    A ``cfg`` whose excitation disagrees with the run's is named, and the run's is used
+    (:func:`~vabh_core.analysis.run_config`).
     ``hold``: ``zoh`` (the force is held over each sample: the plant twin, a DAC),
     ``none`` (sampled from a continuous force), ``auto`` (zoh for SignalBlock bags).
     """
@@ -246,6 +249,18 @@ def identify_bag(bag: str | Path, cfg: Config, *, params_text: str | None = None
     if run is None:
         run, daq = read_any(bag, force_topic=force_topic, acc_topic=acc_topic,
                             sample_rate_hz=sample_rate_hz)
+    cfg_notes: list[str] = []
+    if daq:  # a DAQ's bag carries no params
+        cfg = cfg or defaults()
+    else:
+        from .analysis import run_config
+
+        try:
+            cfg, cfg_notes, _ = run_config(run, cfg, method=method, bag=str(bag))
+        except BagError as exc:
+            raise IdentificationError(str(exc)) from exc
+        if params_text is None and run.params is not None:
+            params_text = yaml.safe_dump(run.params, sort_keys=False)
     fs = run.signals[acc_topic].sample_rate if acc_topic in run.signals else 0.0
     band = band_hz or default_band(cfg, fs)
     frf, fs = estimate_frf(run, cfg, method=method, band_hz=band, force_topic=force_topic,
@@ -255,7 +270,7 @@ def identify_bag(bag: str | Path, cfg: Config, *, params_text: str | None = None
                      weight=1.0 / np.maximum(frf.std, 1e-3 * np.abs(frf.H)),
                      zoh_hz=fs if zoh else None)
     result = to_json(ident, frf, bag=str(bag), hold="zoh" if zoh else "none",
-                     warnings=run.warnings)
+                     warnings=run.warnings + cfg_notes)
     result["resolution"] = resolution(frf.f_hz, frf.H, ident)
     check_fit(result)
     if out is not None:

@@ -16,7 +16,9 @@ leaves a bag that reads up to its last flushed message.
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -41,6 +43,7 @@ from vabh_core.bags import (
     STATE_TOPIC,
     BagError,
     BagWriter,
+    params_document,
 )
 
 from .common import (
@@ -74,6 +77,9 @@ class BagRecorder(Node):
                                f"{exc}") from exc
         if own["loop_delay_samples"]:
             self.writer.set_loop_delay(own["loop_delay_samples"])
+        doc = run_document(sys.argv, own=own)
+        if doc is not None:  # the run's whole params document, for analysis and replay
+            self.writer.set_params(doc)
         if own["schedule_json"]:
             try:
                 self.writer.set_schedule(json.loads(own["schedule_json"]))
@@ -109,6 +115,37 @@ class BagRecorder(Node):
     def close(self) -> None:
         self.writer.close()
         self.get_logger().info(f"bag closed: {self.counts}")
+
+
+def run_document(argv: list[str], *, own: dict | None = None) -> dict | None:
+    """The run's whole params document: the ``--params-file`` files of the command line's
+    ROS args merged in their order (a later file's key wins, as rcl takes them), the
+    recorder's own values (``own``, its ``-p`` included) in its section, validated and
+    completed with the defaults (:func:`vabh_core.bags.params_document`); None without a
+    file, or when they do not load (the nodes say why)."""
+    import yaml
+
+    files, inside = [], False
+    for i, a in enumerate(argv):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a == "--params-file" and i + 1 < len(argv):
+            files.append(argv[i + 1])
+    if not files:
+        return None
+    sections: dict[str, dict] = {}
+    try:
+        for f in files:
+            for node, body in (yaml.safe_load(Path(f).read_text()) or {}).items():
+                name = node if node == vp.SHARED else str(node).lstrip("/")
+                sections.setdefault(name, {}).update(
+                    vp.flatten((body or {}).get("ros__parameters") or {}))
+        sections.setdefault(BagRecorder.NAME, {}).update(own or {})
+        return params_document(vp.config_from_nodes(sections))
+    except (OSError, yaml.YAMLError, AttributeError, vp.ParamsError):
+        return None
 
 
 def main() -> int:
