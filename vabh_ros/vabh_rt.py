@@ -112,6 +112,8 @@ class VabhRt(LifecycleNode):
         self._pending_n = 0
         self._ended = False
         self._wait: Any = None
+        self.lifecycle = "unconfigured"  # the lifecycle state, for the diagnostics
+        self.waiting: tuple[int, int] | None = None  # active, not started: (matched, needed)
         self.add_on_set_parameters_callback(self.on_set)
         self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
         if self.values["autostart"]:
@@ -167,6 +169,7 @@ class VabhRt(LifecycleNode):
         self.configs = {0: c}
         self.next_id = 1
         self.status = "ok"
+        self.lifecycle = "inactive"
         self.get_logger().info(f"configured: {v['pace']} pace, {self.fs:g} Hz, one sample of "
                                f"delay, backend {v['backend']}, order {c['order']}")
         return TransitionCallbackReturn.SUCCESS
@@ -174,19 +177,32 @@ class VabhRt(LifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self.loop is None:
             return TransitionCallbackReturn.FAILURE
+        self.lifecycle = "active"
         if self.started:
             self.loop.pause(False)
         elif self._wait is None:
             self._wait = self.create_timer(0.01, self._start_when_heard, clock=STEADY)
+            self._start_when_heard()
+        self.publish_diagnostics()  # at once: a `vabh lifecycle set` reads it
         return TransitionCallbackReturn.SUCCESS
 
     def _start_when_heard(self) -> None:
-        if self.pubs["acceleration"].get_subscription_count() < self.values[
-                "wait_for_subscribers"] or self.loop is None:
+        """Start the loop once ``wait_for_subscribers`` listen on ``acceleration``; till
+        then say so (logged once, and in the diagnostics with the count matched)."""
+        matched = self.pubs["acceleration"].get_subscription_count()
+        needed = self.values["wait_for_subscribers"]
+        if matched < needed or self.loop is None:
+            if self.waiting is None:
+                self.get_logger().info(f"active, {waiting_text(matched, needed)}: the loop "
+                                       "starts once they listen (wait_for_subscribers)")
+            self.waiting = (matched, needed)
             return
         assert self._wait is not None
         self.destroy_timer(self._wait)
         self._wait = None
+        if self.waiting is not None:
+            self.get_logger().info(f"{matched} subscriber(s) matched: the loop starts")
+        self.waiting = None
         for w in self.loop.start():
             self.get_logger().warn(f"{w}; running without it")
         self.started = True
@@ -194,6 +210,8 @@ class VabhRt(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self.loop is not None:
             self.loop.pause(True)
+        self.lifecycle = "inactive"
+        self.publish_diagnostics()
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -217,6 +235,8 @@ class VabhRt(LifecycleNode):
             self.destroy_timer(self._wait)
             self._wait = None
         self.status = "unconfigured"
+        self.lifecycle = "unconfigured"
+        self.waiting = None
 
     # ------------------------------------------------------------------ the message path
     def _tick(self) -> None:
@@ -362,8 +382,7 @@ class VabhRt(LifecycleNode):
 
     def publish_diagnostics(self) -> None:
         st = DiagnosticStatus(name=self.NAME, hardware_id="vabh")
-        st.level = DiagnosticStatus.OK if self.status == "ok" else DiagnosticStatus.ERROR
-        st.message = self.status
+        st.level, st.message = self.condition()
         fig = self.loop_figures()
         keys = ("samples", "simulated_s", "real_time_factor", "late", "late_share",
                 "late_min_us", "late_mean_us", "late_p99_us", "late_max_us", "late_overflow",
@@ -373,7 +392,31 @@ class VabhRt(LifecycleNode):
                      KeyValue(key="pace", value=str(self.values["pace"])),
                      KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY))]
         st.values += [KeyValue(key=k, value=str(fig[k])) for k in keys if k in fig]
+        if self.waiting is not None:
+            st.values += [KeyValue(key="matched_subscribers", value=str(self.waiting[0])),
+                          KeyValue(key="wait_for_subscribers", value=str(self.waiting[1]))]
         self.qos.publish([st])
+
+    def condition(self) -> tuple[bytes, str]:
+        """The diagnostics' level and message: a fault first, then the lifecycle (inactive:
+        the loop does not run; active and waiting for subscribers), else ok."""
+        sample = self.loop.sample if self.loop is not None else 0
+        if self.status != "ok":
+            return DiagnosticStatus.ERROR, self.status
+        if self.lifecycle == "inactive":
+            return DiagnosticStatus.WARN, ("inactive: the loop is paused at sample "
+                                           f"{sample}" if self.started else
+                                           "inactive: configured, the loop not started "
+                                           "(activate starts it)")
+        if self.waiting is not None:
+            return DiagnosticStatus.WARN, f"active, {waiting_text(*self.waiting)}"
+        return DiagnosticStatus.OK, "ok"
+
+
+def waiting_text(matched: int, needed: int) -> str:
+    """``waiting for 1 subscriber (0 matched) on /acceleration``."""
+    return (f"waiting for {needed} subscriber{'s' if needed != 1 else ''} ({matched} "
+            "matched) on /acceleration")
 
 
 def main() -> int:
