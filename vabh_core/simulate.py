@@ -120,6 +120,9 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
         r = run_schedule(cfg, states, ctrls, bag, end_sample=n, plant_d=plant_d,
                          samples_per_message=publish_samples,
                          segments=planned_segments(cfg, schedule))
+        from .bags import PARAMS_KEY, params_document, record_metadata
+
+        record_metadata(bag, {PARAMS_KEY: json.dumps(params_document(cfg))})  # the whole run
         return {**summary, "loop_stats": r["stats"], "wall_s": r["wall_s"]}
     exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
     acc, force = simulate(plant_d, sched, exc, block_size=B,
@@ -129,6 +132,9 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     with BagWriter(bag) as w:
         w.set_schedule(planned_segments(cfg, schedule))
         w.set_loop_delay(delay)
+        from .bags import params_document
+
+        w.set_params(params_document(cfg))  # the whole run: analysis needs nothing else
         for s in states:
             w.write_state(s, fs)
         for i in range(0, n, publish_samples):
