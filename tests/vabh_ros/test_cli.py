@@ -39,9 +39,10 @@ def test_param_list_get_set(small_params, tmp_path):
         assert "virtual wedge length L_ABH [m]" in r.stdout
         r = run_cli("param", "set", "vabh_controller", "abh.damping_ratio", "nan")
         assert r.returncode == 1 and "nan" in r.stdout  # the descriptor range refuses NaN
-        r = run_cli("param", "set", "vabh_controller", "n_cb", "10")
+        # (10 modes leave 1.9 dB of gain margin at 900 Hz: refused by min_gain_margin_db)
+        r = run_cli("param", "set", "vabh_controller", "n_cb", "30")
         assert r.returncode == 0, r.stdout + r.stderr
-        assert run_cli("param", "get", "vabh_controller", "n_cb").stdout.strip() == "10"
+        assert run_cli("param", "get", "vabh_controller", "n_cb").stdout.strip() == "30"
         # said as the params file says it: range and type in the loader's words, a near
         # miss named, an unknown node at once with the nodes seen, an unstable refusal
         # with the settings it was computed for
