@@ -392,7 +392,7 @@ def export_target(cfg: Config, q: DiscreteVabh, out: Path, *, target: str,
     params = controller_parameters(cfg)
     lim = float(params["acceleration_limit_m_s2"])
     r = rz.realize(q, p, acceleration_limit_m_s2=lim, force_limit_n=float(params["force_limit_n"]))
-    a, rms = rz.white_input(p, TARGET_ERROR_SAMPLES, acceleration_limit_m_s2=lim)
+    a, rms = rz.white_input(r, TARGET_ERROR_SAMPLES)
     measured = rz.measure(r, a, reference_step(q, a))
     pred = rz.predict(r, rms)
     if p != "float64" and max(measured, pred.relative) > rz.BOUND:

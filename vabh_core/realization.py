@@ -470,18 +470,24 @@ def measure(r: Realization, a: Array, reference: Array) -> float:
     return float(np.sqrt(np.mean((f - reference) ** 2) / np.mean(reference**2)))
 
 
-def white_input(r: Realization | str, n: int, *, seed: int = 0,
-                acceleration_limit_m_s2: float = 1e4) -> tuple[Array, float]:
-    """The test acceleration of a precision: white, 1 m/s² RMS for a float (its error
-    does not depend on the level); for q31 an RMS of a fifth of the acceleration limit,
-    clipped there (fixed point's error is relative to its full scale). Returns
-    (acceleration, RMS of the white sequence before clipping)."""
+def white_input(r: Realization | str, n: int, *, seed: int = 0) -> tuple[Array, float]:
+    """The test acceleration of a precision and its RMS (m/s², before clipping).
+
+    White. For a float, 1 m/s² RMS (its relative error does not depend on the level).
+    For q31 (``r`` a Realization), the largest level the fixed point is scaled for:
+    a fifth of the acceleration limit, or less so that the force's RMS is a quarter
+    of its limit (fixed point's error is relative to its full scale), clipped at the
+    limit.
+    """
     p = r if isinstance(r, str) else r.precision
     x = np.random.default_rng(seed).standard_normal(n)
     if p != "q31":
         return x, 1.0
-    rms = acceleration_limit_m_s2 / 5
-    return np.clip(x * rms, -acceleration_limit_m_s2, acceleration_limit_m_s2), rms
+    assert isinstance(r, Realization), "q31: pass the Realization"
+    lim = r.design.input_range_m_s2
+    gain = np.sqrt(_h2(r.design, _integration_grid(r.design)))   # N RMS per m/s² RMS
+    rms = float(min(lim / 5, r.output_scale / 2 / 4 / gain))
+    return np.clip(x * rms, -lim, lim), rms
 
 
 # ----------------------------------------------------------------------------- closed loop

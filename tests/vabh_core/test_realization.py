@@ -62,7 +62,7 @@ def test_float32_and_q31_reach_1e_4_as_predicted(q, limits, precision):
     against the float64 design (the float32 direct form: 4.4e-2), and the prediction from
     the noise gains gives the measured error's size."""
     r = rz.realize(q, precision, **limits)
-    a, rms = rz.white_input(r, N, acceleration_limit_m_s2=limits["acceleration_limit_m_s2"])
+    a, rms = rz.white_input(r, N)
     measured = rz.measure(r, a, ex.reference_step(q, a))
     pred = rz.predict(r, rms)
     assert measured <= rz.BOUND and pred.relative <= rz.BOUND
@@ -111,7 +111,7 @@ def test_q31_saturates_and_counts_never_wraps(q, limits):
     # saturation holds the rail: a wrapped value would jump from one rail to the other
     assert np.max(np.abs(np.diff(states))) < 2**31
     # within the range (|a| <= limit) nothing saturates
-    a, _ = rz.white_input(r, 3000, acceleration_limit_m_s2=limits["acceleration_limit_m_s2"])
+    a, _ = rz.white_input(r, 3000)
     assert rz.step_model(r, rz.from_si(r, a))[1] == 0
 
 

@@ -71,7 +71,7 @@ def test_target_under_qemu_is_its_host_model(tmp_path, q, par, name):
         assert not [s for s in undefined if s.startswith("__aeabi_f")], undefined
     assert not [s for s in undefined if s in ("sqrt", "sqrtf", "fabs", "fabsf")]
 
-    a, rms = rz.white_input(r, 2000, acceleration_limit_m_s2=par["acceleration_limit_m_s2"])
+    a, rms = rz.white_input(r, 2000)
     g = _guard_input(par)
     lim = par["acceleration_limit_m_s2"]
     si = np.array([np.nan, np.inf, -np.inf, 0.0, 1.0, -0.3, 1e-9, lim, -lim, 3 * lim,
@@ -156,3 +156,24 @@ def test_vabh_export_target_reports_the_as_built_loop(tmp_path):
         assert abs(m["design_db"] - m["built_db"]) < 1e-3
     assert "as-built loop: stable" in r.stdout and "measured" in r.stdout
     assert "vabh_example.c" in r.stdout and r.stderr == ""
+
+
+@needs_arm
+def test_q31_at_10_khz_on_the_m3_is_its_host_model(tmp_path, cfg, par):
+    """At 10 kHz (what an M3 can run) the low-pass section's scale is below 2^-32, the
+    general rounding path of the export: the M3 still equals the host model bit for bit,
+    within the predicted error of float64."""
+    from dataclasses import replace
+    c = replace(cfg, sample_rate_hz=10e3)
+    q10 = ct.synthesize(c)
+    r = _realize(q10, par, "q31")
+    assert int(np.min(r.shift)) < 32
+    t = tg.target("cortex-m3")
+    tg.write(r, t, controller_parameters(c), tmp_path)
+    a, rms = rz.white_input(r, 2000)
+    run = tg.qemu_run(tmp_path, r, t, rz.from_si(r, a), rz.from_si(r, a[:10]), n_timed=10)
+    y, _ = rz.step_model(r, rz.from_si(r, a))
+    assert np.array_equal(run.plain, y)
+    ref = ex.reference_step(q10, a)
+    err = np.sqrt(np.mean((rz.to_si(r, run.plain) - ref) ** 2) / np.mean(ref**2))
+    assert err <= min(rz.BOUND, 3 * rz.predict(r, rms).relative)
