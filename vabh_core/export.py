@@ -369,12 +369,14 @@ class TargetExport:
 
 
 def export_target(cfg: Config, q: DiscreteVabh, out: Path, *, target: str,
-                  precision: str | None = None) -> TargetExport:
+                  precision: str | None = None, delay_samples: int = 1) -> TargetExport:
     """Write the controller for ``target`` (C in its arithmetic) into ``out``.
 
     The error against the float64 design is predicted and measured on the host
     model (a white acceleration, :func:`vabh_core.realization.white_input`);
-    the loop with the controller as stored is checked against the design's.
+    the loop with the controller as stored is checked against the design's at
+    ``delay_samples`` of loop delay (default one: a per-sample interrupt's force
+    acts from the next sample).
 
     Raises
     ------
@@ -399,7 +401,7 @@ def export_target(cfg: Config, q: DiscreteVabh, out: Path, *, target: str,
         warnings.append(f"{p} relative RMS error {max(measured, pred.relative):.2e} "
                         f"(measured {measured:.2e}, predicted {pred.relative:.2e}) exceeds "
                         f"{rz.BOUND:g}")
-    loop = rz.loop_check(cfg, q, r.as_built().direct_form())
+    loop = rz.loop_check(cfg, q, r.as_built().direct_form(), delay_samples=delay_samples)
     if loop.problems:
         raise DesignError(f"{t.name} {p}: refused, nothing written: " + "; ".join(loop.problems))
     opt = "" if p == t.precision else f" --precision {p}"
@@ -424,7 +426,8 @@ def target_report(te: TargetExport) -> dict:
                   "predicted_coefficient_n": pr.coefficient_n,
                   "predicted_rounding_n": pr.rounding_n,
                   "predicted_relative": pr.relative, "measured_relative": te.measured},
-        "loop": {"design_max_pole_magnitude": lp.design_max_pole,
+        "loop": {"delay_samples": lp.delay_samples,
+                 "design_max_pole_magnitude": lp.design_max_pole,
                  "built_max_pole_magnitude": lp.built_max_pole,
                  "design_margins": margins(lp.design_margins),
                  "built_margins": margins(lp.built_margins),
@@ -445,7 +448,8 @@ def target_summary(te: TargetExport) -> list[str]:
         f"{pr.input_rms_m_s2:g} m/s^2 RMS: measured {te.measured:.2e}, predicted "
         f"{pr.relative:.2e} relative RMS (coefficients {pr.coefficient_n:.2e} N, rounding "
         f"{pr.rounding_n:.2e} N of {pr.output_rms_n:.3g} N)",
-        f"  as-built loop: stable, max |z| {lp.built_max_pole:.10f} (design "
+        f"  as-built loop at {lp.delay_samples} sample(s) of delay: stable, max |z| "
+        f"{lp.built_max_pole:.10f} (design "
         f"{lp.design_max_pole:.10f}); gain margin {gm(lp.built_margins)} (design "
         f"{gm(lp.design_margins)})",
         "    mode  f (Hz)  design (dB)  as built (dB)",

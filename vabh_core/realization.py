@@ -504,6 +504,7 @@ class LoopCheck:
 
     design_max_pole: float
     built_max_pole: float
+    delay_samples: int
     design_margins: Any
     built_margins: Any
     attenuation: list[tuple[int, float, float, float | None]]
@@ -516,23 +517,27 @@ class LoopCheck:
 
 
 def loop_check(cfg: Any, q: DiscreteVabh, built: DiscreteVabh, *,
-               max_loss_db: float = ATTENUATION_LOSS_DB, reference: Any = None) -> LoopCheck:
+               max_loss_db: float = ATTENUATION_LOSS_DB, reference: Any = None,
+               delay_samples: int | None = None) -> LoopCheck:
     """Stability, margins and attenuation per resonance of the loop with ``built`` (the
-    controller as stored) beside ``q`` (the float64 design), with the params' loop delay
-    (:func:`vabh_core.design.design`; ``reference``: that design of ``q``, to reuse)."""
+    controller as stored) beside ``q`` (the float64 design), at ``delay_samples`` of
+    loop delay (default: the params' block) (:func:`vabh_core.design.design`;
+    ``reference``: that design of ``q`` at that delay, to reuse)."""
     from .design import design
     from .errors import UnstableLoopError
     from .loop import max_pole_magnitude
 
-    d = design(cfg, controller=q, delay_search=False) if reference is None else reference
+    d = design(cfg, controller=q, delay_search=False, delay_samples=delay_samples) \
+        if reference is None else reference
     problems: list[str] = []
     try:
-        b = design(cfg, plant=d.plant, plant_d=d.plant_d, controller=built, delay_search=False)
+        b = design(cfg, plant=d.plant, plant_d=d.plant_d, controller=built, delay_search=False,
+                   delay_samples=d.delay_samples)
     except UnstableLoopError as exc:
         r = max_pole_magnitude(d.plant_d, built, d.delay_samples)
         att: list[tuple[int, float, float, float | None]] = [
             (a.mode, a.frequency_hz, a.attenuation_db, None) for a in d.attenuation]
-        return LoopCheck(d.max_pole_magnitude, r, d.margins, None, att,
+        return LoopCheck(d.max_pole_magnitude, r, d.delay_samples, d.margins, None, att,
                          [f"the as-built loop is unstable: {exc}"])
     att = [(a.mode, a.frequency_hz, a.attenuation_db, x.attenuation_db)
            for a, x in zip(d.attenuation, b.attenuation, strict=True)]
@@ -542,5 +547,5 @@ def loop_check(cfg: Any, q: DiscreteVabh, built: DiscreteVabh, *,
             problems.append(f"resonance {mode} ({f:.1f} Hz): attenuation {a1:.3f} dB as built "
                             f"against {a0:.3f} dB designed, {a0 - a1:.3f} dB lost "
                             f"(more than {max_loss_db:g} dB)")
-    return LoopCheck(d.max_pole_magnitude, b.max_pole_magnitude, d.margins, b.margins, att,
-                     problems)
+    return LoopCheck(d.max_pole_magnitude, b.max_pole_magnitude, d.delay_samples, d.margins,
+                     b.margins, att, problems)

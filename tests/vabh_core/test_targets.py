@@ -154,7 +154,9 @@ def test_vabh_export_target_reports_the_as_built_loop(tmp_path):
     assert doc["precision"] == "float32" and doc["error"]["measured_relative"] <= rz.BOUND
     for m in doc["loop"]["attenuation"]:
         assert abs(m["design_db"] - m["built_db"]) < 1e-3
-    assert "as-built loop: stable" in r.stdout and "measured" in r.stdout
+    assert doc["loop"]["delay_samples"] == 1  # a per-sample interrupt
+    assert "as-built loop at 1 sample(s) of delay: stable" in r.stdout
+    assert "measured" in r.stdout
     assert "vabh_example.c" in r.stdout and r.stderr == ""
 
 
