@@ -837,9 +837,12 @@ def _reader_gone() -> int:
     """stdout's reader has gone (``vabh ... | head -1``): end quietly with the exit code
     of a command ended by SIGPIPE (128 + 13), as a shell pipeline expects. What is still
     buffered goes to /dev/null, so that the interpreter's exit does not fail on it."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
-    os.close(devnull)
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # a stdout without a file descriptor: nothing to flush
+        pass
     return 128 + 13
 
 
