@@ -14,7 +14,7 @@ excitation_generator:
 plant_simulator:
   ros__parameters:            # owns /clock: no use_sim_time here
     wait_for_subscribers: 2   # the controller and the recorder
-    duration_s: 22.0          # then it stops and exits; Ctrl-C the other nodes
+    duration_s: 12.0          # 1 s settling + one 10 s period + 1 s; then it exits
     exit_at_end: true
 bag_recorder:
   ros__parameters:
