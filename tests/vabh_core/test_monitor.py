@@ -34,6 +34,9 @@ def cfg(tmp_path_factory):
     sp = doc["/**"]["ros__parameters"]
     sp["loop"].update(sample_rate_hz=5000.0, block_size=2)  # 400 µs of delay
     sp["plant"]["f_max_hz"] = 2000.0
+    # the nominal VABH keeps 3.7 dB of gain margin at 400 µs: below the controllers' bound,
+    # which a monitor's test loop need not hold (vabh simulate does)
+    doc["vabh_controller"]["ros__parameters"]["min_gain_margin_db"] = 0.0
     doc["excitation_generator"]["ros__parameters"].update(f_min_hz=2.5, f_max_hz=500.0,
                                                           period_s=0.4)
     p = tmp_path_factory.mktemp("monitor") / "p.yaml"
