@@ -15,7 +15,8 @@ default) it configures and activates itself.
 Parameters: those of ``vabh_controller`` (a params file's ``vabh_controller``
 and ``excitation_generator`` sections are read too, so the files work
 unchanged), changed at runtime through the parameter services with the same
-checks (stability at the loop's real delay: one sample) and handed to the loop
+checks (stability and the margin bounds ``min_gain_margin_db`` and
+``min_delay_margin_s`` at the loop's real delay: one sample) and handed to the loop
 through its wait-free buffer; the loop applies them at a sample boundary with
 a zero state and the node announces the exact sample on ``controller_state``.
 Samples leave in ``SignalBlock`` messages of ``samples_per_message`` on
