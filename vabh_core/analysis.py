@@ -97,16 +97,20 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
         n_period = int(round(cfg.excitation.period_s * fs))
         lines = multisine_lines(cfg.excitation)
         f = lines / cfg.excitation.period_s
-    for state, s0, s1 in segments(run, n_total=n):
+    a0 = run.signals["acceleration"].first_sample  # a replay's bag starts where it did
+    for state, s0, s1 in segments(run, n_total=a0 + n):
+        if s1 <= a0:
+            continue
         n_settle = int(round(settle(s0) * fs))
-        start = min(s0 + n_settle, s1)
+        start = min(max(s0 + n_settle, a0), s1)  # samples of the run; a0 is index 0
+        i0, i1 = start - a0, s1 - a0
         rel = None
         if method == "multisine":
-            H, per, rel = multisine_frf(e[start:s1], a[start:s1], n_period=n_period,
+            H, per, rel = multisine_frf(e[i0:i1], a[i0:i1], n_period=n_period,
                                         lines=lines, with_error=True)
         else:
             per = int(s1 - start >= 2 * min(nperseg, s1 - start) > 0)
-            fw, H, _H2, coh = h1_h2(e[start:s1], a[start:s1], fs=fs, nperseg=nperseg,
+            fw, H, _H2, coh = h1_h2(e[i0:i1], a[i0:i1], fs=fs, nperseg=nperseg,
                                     window=window)
             band = (fw > 0) & (fw <= 2 * f_max_hz)
             f, H = fw[band], H[band]

@@ -5,7 +5,11 @@ to simulated time (1 = real time, 0 = as fast as possible). ``lockstep``
 names a topic that answers every block (``control_force`` from a
 ``vabh_controller`` fed with ``acceleration``): the next block goes out only
 when the answer to the previous one is in, so nothing is dropped however fast
-it runs, and the answers are returned (and written to a bag with ``out``).
+it runs, and the answers are returned, compared with what the bag recorded on
+that topic, and written to a bag with ``out``: the run as recorded over the
+replayed samples (its signals, configurations and params, from the bag's own
+metadata), the answers in place of the recorded topic, so that ``vabh analyze``
+takes it with nothing else.
 """
 
 from __future__ import annotations
@@ -104,7 +108,42 @@ def replay(bag: Path, *, topics: list[str] | None = None, rate: float = 1.0,
         node.destroy_node()
         rclpy.try_shutdown()
     if out is not None and answers and lockstep:
-        with BagWriter(out) as w:
-            for s in sorted(answers):
-                w.write_block(lockstep, s, fs, answers[s])
-    return {"blocks": sent, "answers": answers, "wall_s": time.monotonic() - t0}
+        write_echo(out, run, lockstep, answers, from_sample, hi)
+    return {"blocks": sent, "answers": answers, "wall_s": time.monotonic() - t0,
+            "compared": compare(run, lockstep, answers) if lockstep else None}
+
+
+def compare(run, topic: str, answers: dict[int, np.ndarray]) -> dict | None:
+    """The answers against the bag's own record of ``topic`` on the same samples: largest
+    difference and the record's RMS there (None when the bag has no such record)."""
+    rec = run.signals.get(topic)
+    if rec is None or not answers:
+        return None
+    got = np.concatenate([answers[s] for s in sorted(answers)])
+    lo = min(answers) - rec.first_sample
+    want = rec.data[lo:lo + len(got)]
+    if len(want) < len(got):
+        return None
+    return {"samples": len(got), "max_abs_difference": float(np.max(np.abs(got - want))),
+            "recorded_rms": float(np.sqrt(np.mean(want**2)))}
+
+
+def write_echo(out: Path, run, topic: str, answers: dict[int, np.ndarray], lo: int,
+               hi: int) -> None:
+    """The run as recorded over samples ``[lo, hi)``, with ``answers`` as ``topic``."""
+    fs = next(iter(run.signals.values())).sample_rate
+    with BagWriter(out) as w:
+        if run.params is not None:
+            w.set_params(run.params)
+        if run.schedule is not None:
+            w.set_schedule(run.schedule)
+        if run.loop_delay_samples:
+            w.set_loop_delay(run.loop_delay_samples)
+        for st in run.states:
+            w.write_state(st, fs)
+        for t, sig in run.signals.items():
+            if t != topic:
+                for s, d in _blocks(sig, lo, hi):
+                    w.write_block(t, s, fs, d)
+        for s in sorted(answers):
+            w.write_block(topic, s, fs, answers[s])

@@ -43,6 +43,19 @@ def test_replay_acceleration_into_fresh_controller(separate_run, small_params, t
     assert len(got) == hi - lo and np.array_equal(got, want)
     echo = bags.read_run(tmp_path / "echo", require=("control_force",))
     assert np.array_equal(echo.signals["control_force"].data, want)
+    assert r["compared"]["max_abs_difference"] == 0.0 and r["compared"]["samples"] == hi - lo
+    # the echo is the run as recorded over those samples (the bag's own params, its
+    # configurations, the recorded excitation and acceleration) with the fresh answers:
+    # vabh analyze takes it with nothing else, and ends with the attenuation of the
+    # configuration replayed (no configuration off in it: against the model's plant)
+    assert echo.params == run.params and echo.params is not None
+    for t in ("excitation", "acceleration"):
+        assert np.array_equal(echo.signals[t].data[:hi - lo],
+                              run.signals[t].data[lo - run.signals[t].first_sample:][:hi - lo])
+    a = analyze_bag(tmp_path / "echo")
+    seg = next(s for s in a["segments"] if s["start_sample"] >= lo)
+    assert a["params_from"] == "recorded with the run" and a["baseline"] == "model"
+    assert seg["attenuation"] or "0 whole periods" in seg["note"]
 
 
 @pytest.fixture(scope="session")
