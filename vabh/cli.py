@@ -475,6 +475,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
                say=lambda text: print(text, file=sys.stderr))
     print(f"replayed {r['blocks']} blocks in {r['wall_s']:.1f} s"
           + (f", {len(r['answers'])} answers on {args.lockstep}" if args.lockstep else ""))
+    c = r.get("compared")
+    if c:
+        print(f"answers vs the bag's {args.lockstep}: largest difference "
+              f"{c['max_abs_difference']:.3g} over {c['samples']} samples (its RMS there "
+              f"{c['recorded_rms']:.3g})")
+    if args.out and r["answers"]:
+        print(f"wrote {args.out}: the run as recorded with these answers (vabh analyze "
+              f"{args.out})")
     return 0
 
 
