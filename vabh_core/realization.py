@@ -394,6 +394,26 @@ def _h2(s: Sections, w: Array, other: Sections | None = None) -> float:
     return float(np.trapezoid(np.abs(h) ** 2, w) / np.pi)
 
 
+def direct_form_error(q: DiscreteVabh, *, dtype: type = np.float32) -> float:
+    """Predicted relative RMS error (steady state, white input) of the direct form with its
+    coefficients rounded to ``dtype``: coefficient quantization, ``||H_built - H||₂ /
+    ||H||₂``, both responses in extended precision (the direct form's denominators are
+    ~1e-9 near z = 1). Rounding noise is left out: the coefficients dominate."""
+    t = np.dtype(dtype).type
+    r = lambda a: np.asarray(a, t).astype(float)  # noqa: E731
+    built = DiscreteVabh(r(q.b1), r(q.b2), r(q.a1), r(q.a2), float(t(q.d)), q.sample_rate_hz)
+    w = _integration_grid(coupled_sections(q, 1.0))
+    zi = np.exp(-1j * w.astype(np.longdouble)[:, None])
+
+    def resp(x: DiscreteVabh) -> Array:
+        return x.d + np.sum((x.b1 * zi + x.b2 * zi**2) / (1 + x.a1 * zi + x.a2 * zi**2),
+                            axis=-1)
+
+    h, hb = resp(q), resp(built)
+    num = np.trapezoid(np.abs(hb - h).astype(float) ** 2, w)
+    return float(np.sqrt(num / np.trapezoid(np.abs(h).astype(float) ** 2, w)))
+
+
 def _gramians(E: Array, B: Array, C: Array) -> tuple[Array, Array]:
     """Diagonals of the controllability and observability Gramians of each section."""
     wc, wo = np.zeros((len(E), 2)), np.zeros((len(E), 2))

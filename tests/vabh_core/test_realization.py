@@ -152,3 +152,13 @@ def test_an_unstable_as_built_loop_is_refused(cfg, q, nominal_design):
     loud = replace(q, b1=20 * q.b1, b2=20 * q.b2, d=20 * q.d)
     chk = rz.loop_check(cfg, q, loud, reference=nominal_design)
     assert chk.built_max_pole >= 1 and "unstable" in chk.problems[0]
+
+
+def test_the_float32_direct_form_error_is_its_coefficients(q):
+    """Today's float32 direct form: its coefficients alone predict 13 % RMS in steady state;
+    measured, the error grows toward it as the slowest sections (time constant 5e4
+    samples) fill: 4.4 % over 2e4 samples (export.float32_error), 8.6 % over 1e5."""
+    pred = rz.direct_form_error(q)
+    short, long = ex.float32_error(q), ex.float32_error(q, n=100000)
+    assert short < long <= pred <= 2 * long
+    assert rz.direct_form_error(q, dtype=np.float64) < 1e-9
