@@ -317,10 +317,13 @@ RTF_MEANINGS = {
                                           "included)"}
 
 
-def pace_kept(stats: dict) -> bool:
+def pace_kept(stats: dict) -> bool | None:
     """Realtime pace: kept only when no sample started more than a period late and the
-    ring dropped none (a late sample is a deadline missed, whatever the machine)."""
-    return stats.get("late") == 0 and stats.get("ring_drops") == 0
+    ring dropped none (a late sample is a deadline missed, whatever the machine); None
+    without the loop's figures."""
+    if "late" not in stats:
+        return None
+    return stats["late"] == 0 and stats.get("ring_drops") == 0
 
 
 def pace_line(s: dict) -> str | None:

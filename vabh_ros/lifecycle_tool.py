@@ -128,9 +128,9 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
     t_set = time.monotonic()
     ok = _call(node, ex, ChangeState, f"{target}/change_state", req, read=False).success
     st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
-    if not ok:
-        print(f"refused: {transition} from {st.current_state.label} (the node's log says "
-              "why)")
+    if not ok:  # the node's own reason when its diagnostics give one
+        why = status.detail(node, ex, t_set) or "the node's log says why"
+        print(f"refused: {transition} from {st.current_state.label} ({why})")
         return 1
     label = st.current_state.label
     more = _with_detail(label, status.detail(node, ex, t_set)) \

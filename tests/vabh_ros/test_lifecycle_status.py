@@ -80,3 +80,14 @@ def test_an_active_node_without_subscribers_says_it_waits_and_an_inactive_one_sa
         assert st["level"] == 1 and st["message"].startswith("inactive: "), st
     text = log.read_text()
     assert text.count(waits) == 1, text  # logged once, not at each check
+
+
+def test_a_refused_configure_prints_the_nodes_own_reason(small_params, tmp_path):
+    with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(small_params),
+                  "-p", "autostart:=false", "-p", "backend:=/nonexistent/libdaq.so"],
+                 tmp_path / "rt.log"):
+        _wait(lambda: run_cli("lifecycle", "get", "vabh_rt").stdout.startswith("unconfigured"))
+        r = run_cli("lifecycle", "set", "vabh_rt", "configure")
+        assert r.returncode == 1, r.stdout + r.stderr
+        assert r.stdout.startswith("refused: configure from unconfigured (configure failed: ")
+        assert "/nonexistent/libdaq.so: cannot load it" in r.stdout, r.stdout
