@@ -114,6 +114,8 @@ def main() -> int:
               f"{v['wall_real_time_factor']:.2f}x ({v['wall_s']:.1f} s wall, start-up and "
               "stop included)" + (f"; the C loop's thread alone {c_loop:.1f}x" if c_loop
                                   else ""))
+        if v["status"] != "completed":
+            print(f"   reason: {v['reason']}")
     if rtf["rt"] and rtf["block"]:
         print(f"   ratio of the loops over ROS, rt / block: {rtf['rt'] / rtf['block']:.1f}")
     r = realtime(cfg, args.realtime_s)
