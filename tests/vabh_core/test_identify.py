@@ -256,7 +256,17 @@ def test_too_much_noise_is_refused(tmp_path):
 def test_an_excitation_that_is_not_the_multisine_given_is_refused(tmp_path):
     bag, text = _run(tmp_path, _small_doc(period_s=2.0), periods=4)
     wrong = yaml.safe_dump(_small_doc(period_s=2.5))  # the lines are elsewhere
-    _refused(tmp_path, bag, wrong, "not the periodic multisine")
+    # a bag that records its params: the run's multisine is used, the other one named
+    r = identify_bag(bag, params.parse(wrong), params_text=wrong)
+    assert any("excitation_generator.period_s: 2.5 here, 2.0 in the run" in w
+               for w in r["warnings"])
+    # one that does not (a DAQ's, or recorded before bags carried them): refused
+    run = read_run(bag, require=("acceleration",))
+    run.params = None
+    out = tmp_path / "out"
+    with pytest.raises(IdentificationError, match="not the periodic multisine"):
+        identify_bag(bag, params.parse(wrong), params_text=wrong, out=out, run=run)
+    assert not out.exists()
 
 
 def test_h1_with_low_coherence_is_refused_and_noise_excitation_identifies(tmp_path):

@@ -55,6 +55,14 @@ def test_a_fit_that_does_not_describe_the_data_is_refused_and_writes_nothing(tmp
     r = identify_bag(bag, params.parse(text), params_text=text, out=out)
     assert r["fit_error_median"] < MAX_FIT_ERROR / 2 and (out / "plant.yaml").exists()
     assert not r["resolution"]["unidentified_peaks"]  # 0.25 Hz lines resolve every mode
+    # nothing but the bag: its own params give the multisine, and plant.yaml is the run's
+    # params document with the identified plant
+    alone = identify_bag(bag, None, out=tmp_path / "alone")
+    assert alone["modes"] == r["modes"]
+    run_cfg = params.load(tmp_path / "alone" / "plant.yaml")
+    assert run_cfg.excitation == params.parse(text).excitation
+    assert run_cfg.plant.model == "modal" and len(run_cfg.plant.modal_frequencies_hz) == \
+        len(r["modes"])
 
 
 def test_closed_loop_run_with_the_total_force_identifies_the_plant(tmp_path):
