@@ -11,6 +11,9 @@ delay ``z^-d``). Everything here is evaluated on state spaces and modal sums:
   high-order systems: python-control's ``margin`` does);
 * gain, phase and delay margins located with brentq on ``Im L`` and
   ``|L| - 1`` between grid points;
+* the verdict (:func:`verdict`): stable, then each margin against its bound
+  (:class:`Bounds`: ``min_gain_margin_db``, ``min_delay_margin_s``, 0 for none),
+  with the reasons of a refusal in one set of words;
 * a block simulator that is the lockstep loop of the nodes, sample for sample.
 
 Sign convention: the controller's output ``u = Q a`` is the force the virtual
