@@ -242,8 +242,9 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
         if stop["flag"]:
             events["interrupted"] = True
         events["end_sample"] = d.now
-        if loop == "rt":  # the supervisor's last word on its loop (diagnostics at 1 Hz)
-            d.spin_until(lambda: d.loop_figures.get("samples") == str(d.now), 3.0)
+        if loop == "rt":  # the supervisor's last word on its loop (diagnostics at 1 Hz;
+            # a loaded machine may take a while: waited for, not assumed)
+            d.spin_until(lambda: int(d.loop_figures.get("samples", -1)) >= d.now, 15.0)
             events["loop_stats"] = numbers(d.loop_figures)
         if first is not None:  # loop speed from the first to the last clock seen
             events["loop_wall_s"] = last_progress - first[0]
