@@ -158,7 +158,7 @@ _UNITS: dict[str, tuple[float, str]] = {
     "": (1.0, ""), "m": (1.0, "m"), "mm": (1e-3, "m"), "µm": (1e-6, "m"), "Hz": (1.0, "Hz"),
     "kHz": (1e3, "Hz"), "GPa": (1e9, "Pa"), "kg/m^3": (1.0, "kg/m^3"), "%": (1.0, "%"),
     "dB": (1.0, "dB"), "V": (1.0, "V"), "N/V": (1.0, "N/V"), "g": (1e-3, "kg"),
-    "N/m": (1.0, "N/m")}
+    "N/m": (1.0, "N/m"), "cm": (1e-2, "m"), "deg": (1.0, "deg")}
 
 
 @dataclass(frozen=True)
@@ -242,6 +242,9 @@ def _tables23() -> list[PaperFigure]:
 def _section3() -> list[PaperFigure]:
     both = ("full ABH", "VABH")
     return [
+        PaperFigure("photo_abh_m", "Introduction: a manufactured ABH (Figure 1's photo), "
+                    "length", "35 cm", "Section 1", "Beam with a 35 cm-long ABH. Due to the "
+                    "small thickness, the tip was crooked during experimental tests."),
         PaperFigure("tip_thickness_m", "tip thickness h0 (x0 / L_ABH)^m", "0.6 µm",
                     "Section 3.1", "the residual thickness at the tip of the tapered wedge beam "
                     "is very small, i.e., 0.6 µm"),
@@ -295,10 +298,23 @@ def _section4() -> list[PaperFigure]:
             PaperFigure("shaker_hz", "shaker bandwidth", "6 kHz", "Section 4.3",
                         "Beyond the shaker bandwidth around 6 kHz, the modes of the shaker are "
                         "visible"),
+            PaperFigure("phase_margin_deg", "acceptable stability margin, a guideline (ours: "
+                        "the nominal phase margin, one sample of delay)", "40 deg",
+                        "Section 4.3", "In practice, 40-50 deg of stability margins is "
+                        "acceptable"),
             PaperFigure("gain_margin_db", "nominal gain margin (ours: one sample of delay)",
                         "7.2 dB", "Section 4.3", "the gain margin of 7.2 dB at 10 Hz"),
             PaperFigure("gain_margin_hz", "frequency of that gain margin (ours: one sample of "
-                        "delay)", "10 Hz", "Section 4.3", "the gain margin of 7.2 dB at 10 Hz")]
+                        "delay)", "10 Hz", "Section 4.3", "the gain margin of 7.2 dB at 10 Hz"),
+            *(PaperFigure(f"tip_vabh:{p}", f"VABH at the tip vs at the shaker: {n}", p,
+                          "Section 4.4", q) for p, n, q in (
+                ("280 Hz", "above it the VABH at the shaker does better",
+                 "For frequencies greater than 280 Hz, the VABH placed at the shaker exhibits "
+                 "better performance"),
+                ("300 Hz", "the tip VABH amplifies from", "the VABH at the tip shows greater "
+                 "vibration amplitudes than those of the plant in the range [300 Hz, 370 Hz]"),
+                ("370 Hz", "... up to", "the VABH at the tip shows greater vibration amplitudes "
+                 "than those of the plant in the range [300 Hz, 370 Hz]")))]
 
 
 def _section5() -> list[PaperFigure]:
@@ -316,6 +332,10 @@ def _section5() -> list[PaperFigure]:
         PaperFigure("study_first_db:abh.length_m=2.0", f"L_ABH = 2000 mm: {first}", "9 dB",
                     "Section 5.2", "This is especially true for the first mode whose "
                     "attenuation amounts to 9 dB"),
+        PaperFigure("longest_vabh_m", "the longest VABH tested (no better than 2000 mm)",
+                    "3000 mm", "Section 5.2", "A 3000 mm-long VABH was also tested "
+                    "successfully but did not exhibit better performance than the 2000 mm-long "
+                    "ABH"),
         PaperFigure("study_first_db:abh.youngs_modulus_pa=21000000000000.0",
                     f"E_ABH = 21 TPa: {first}", "11 dB", "Section 5.2",
                     "In this case, the first mode is attenuated by 11 dB"),
@@ -370,6 +390,13 @@ def ours(cfg: Config, r: dict) -> dict[str, Any]:
                       "and suspension (one DOF), without the shaker's own modes")
     c = short["controller"]
     o["gain_margin_db"], o["gain_margin_hz"] = c["gain_margin_db"], c["gain_margin_hz"]
+    o["phase_margin_deg"] = c["phase_margin_deg"]
+    o["photo_abh_m"] = "not modelled: a manufactured wedge, not the model's"
+    for p in ("280 Hz", "300 Hz", "370 Hz"):
+        o[f"tip_vabh:{p}"] = ("not computed: our VABH acts at the shaker only (the paper's "
+                              "tip placement is not modelled)")
+    o["longest_vabh_m"] = ("not computed: the study's lengths are the paper's figures, 10, "
+                           "1000 and 2000 mm (vabh study --param abh.length_m --values 3)")
     for e in r["studies"]["bench"]["abh.length_m"]["values"]:
         o[f"f_cut_hz:{e['value'] * 1000:g}"] = float(e["cut_on_hz"])
     for param, s in r["studies"]["short"].items():
