@@ -825,9 +825,9 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = _join_negative_values(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
-    args.argv = argv
     try:
+        args = build_parser().parse_args(argv)  # (argparse's own output ends quietly)
+        args.argv = argv
         code = args.func(args)
         sys.stdout.flush()  # here, where a reader gone is caught, not at the exit
         return code

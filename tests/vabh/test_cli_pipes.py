@@ -7,7 +7,7 @@ import sys
 import pytest
 
 
-@pytest.mark.parametrize("args", [["design", "--json"], ["design"]])
+@pytest.mark.parametrize("args", [["design"], ["design", "--json"]])
 def test_a_reader_that_has_gone_ends_the_command_quietly(args):
     p = subprocess.Popen([sys.executable, "-m", "vabh.cli", *args], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
