@@ -69,7 +69,8 @@ SECOND_KERNEL ?= Prescott
 # the modal identification, the live monitor)
 KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
   tests/vabh_core/test_formulation.py tests/vabh_core/test_estimation.py \
-  tests/vabh_core/test_rtloop.py tests/vabh_core/test_monitor.py \
+  tests/vabh_core/test_rtloop.py tests/vabh_core/test_rt_arithmetic.py \
+  tests/vabh_core/test_monitor.py \
   tests/vabh_core/test_identify.py::test_lscf_and_lsfd_are_exact_on_a_model_of_their_class \
   tests/vabh_core/test_identify.py::test_sdypy_ema_lscf_agrees_with_our_poles
 

@@ -4,10 +4,24 @@ The loop itself is ``vabh_core/rt/rt_loop.c`` (C11, run in a thread of its own,
 never touching Python, a lock or the allocator), computing the force with the
 code ``vabh export --format c`` generates (``vabh_core/rt/vabh_controller.c``,
 the exported nominal design, used here through ``vabh_step_guarded_with``);
-``vabh_core/rt/_rtloop.c`` is the one seam. This module holds what surrounds
-it: the controller as the loop takes it, the excitation period, the plant
-twin's matrices, draining the ring into arrays, the lateness figures, and
-:func:`run_schedule`, a schedule run on the loop without ROS
+``vabh_core/rt/_rtloop.c`` is the one seam.
+
+**Arithmetic** (``arithmetic``): ``float64``, the default, is that direct form in
+double. ``float32`` and ``q31`` run what ``vabh export --target`` puts on a
+microcontroller: the coupled form of :mod:`vabh_core.realization` behind the
+per-sample guard, in that arithmetic (``vabh_core/rt/coupled.c``: the
+operations, in the order, of :mod:`vabh_core.targets`' C, so
+:class:`vabh_core.targets.GuardModel` is the loop's force bit for bit); the
+acceleration enters as ``VABH_FROM_SI`` makes it a sample and the force leaves
+as ``VABH_TO_SI`` makes it newtons. Such a configuration is accepted only once
+the loop with the controller as stored (its coefficients quantized) keeps the
+margin bounds and loses at most
+:data:`~vabh_core.realization.ATTENUATION_LOSS_DB` at every resonance
+(:func:`check_as_built`, the export's :func:`~vabh_core.realization.loop_check`).
+
+This module holds what surrounds it: the controller as the loop takes it, the
+excitation period, the plant twin's matrices, draining the ring into arrays, the
+lateness figures, and :func:`run_schedule`, a schedule run on the loop without ROS
 (``vabh simulate --loop rt``).
 
 Loop rule (the paper's real-time controller, one sample of delay): at sample
@@ -25,16 +39,22 @@ from typing import Any
 
 import numpy as np
 
+from . import targets as tg
 from .bags import BagWriter
 from .controller import DiscreteVabh
-from .errors import VabhError
+from .design import Design, Verdict, attenuation
+from .errors import DesignError, VabhError
 from .excitation import excitation_force
-from .loop import DiscretePlant
+from .loop import Bounds, DiscretePlant
 from .params import SAFETY_SPECS, Config
+from .realization import Q31_ONE, LoopCheck, Realization, loop_check, realize
+from .structures import PlantModal
 
 Array = np.ndarray
 PACES = {"free": 0, "realtime": 1}
 EVENT_SWAP, EVENT_DIVERGED, EVENT_IO_ERROR, EVENT_END = 1, 2, 3, 4
+ARITHMETICS = ("float64", "float32", "q31")  # float64: the direct form; else coupled
+ARITH_CODE = {"float32": 1, "q31": 2}       # coupled.h: VABH_ARITH_FLOAT32, VABH_ARITH_Q31
 MAX_SECTIONS = 401          # compiled capacity (pyproject.toml: VABH_MAX_SECTIONS)
 WINDOW_CAPACITY = 262144    # samples of the divergence window (VABH_WINDOW_CAPACITY)
 
@@ -68,9 +88,41 @@ def safety_of(flat: dict) -> dict:
     return {k: flat.get(k, s.default) for k, s in SAFETY_SPECS.items()}
 
 
+def arithmetic_of(name: str) -> str:
+    """``name`` if it is one of :data:`ARITHMETICS`; RtLoopError naming them otherwise."""
+    if name not in ARITHMETICS:
+        raise RtLoopError(f"arithmetic {name!r}: one of {', '.join(ARITHMETICS)}")
+    return name
+
+
+def realization_of(q: DiscreteVabh, arithmetic: str, safety: dict) -> Realization:
+    """``q`` stored as a target stores it in ``arithmetic`` (float32 or q31), scaled for the
+    guard's acceleration limit (q31: full scales of twice the limits)."""
+    return realize(q, arithmetic, acceleration_limit_m_s2=float(safety["acceleration_limit_m_s2"]),
+                   force_limit_n=float(safety["force_limit_n"]))
+
+
+def coupled_tuple(r: Realization, safety: dict) -> tuple:
+    """The coupled controller ``r`` and its guard's limits as the seam takes them (every
+    value exact in the target's type: float32 values, int32 mantissas; limits in samples,
+    as :func:`vabh_core.targets.c_sources` writes them)."""
+    n = r.n_sections
+    rows = [r.E[:, 0, 0], r.E[:, 0, 1], r.E[:, 1, 0], r.E[:, 1, 1], r.B[:, 0], r.B[:, 1],
+            r.C[:, 0], r.C[:, 1]]
+    coefs = np.ascontiguousarray(np.concatenate([np.asarray(x, float) for x in rows]))
+    shifts = np.ascontiguousarray(np.zeros(n) if r.shift is None else r.shift, dtype=np.float64)
+    limits = [float(v.rstrip("f")) for v in tg._guard_limits(r, safety)]
+    q31 = r.precision == "q31"
+    return (ARITH_CODE[r.precision], coefs, shifts, float(r.d), int(r.out_shift) if q31 else 0,
+            Q31_ONE / r.input_scale, r.output_scale / Q31_ONE, *limits,
+            0.0 if q31 else tg.square_scale(float(safety["acceleration_limit_m_s2"])))
+
+
 def controller_tuple(config_id: int, q: DiscreteVabh | None, *, enabled: bool, safety: dict,
-                     sample_rate_hz: float, apply_from: int = -1) -> tuple:
-    """A configuration as the loop takes it (``q`` None or ``enabled`` False: zero force)."""
+                     sample_rate_hz: float, apply_from: int = -1,
+                     arithmetic: str = "float64") -> tuple:
+    """A configuration as the loop takes it (``q`` None or ``enabled`` False: zero force);
+    ``arithmetic`` float32 or q31: ``q`` in that arithmetic (:func:`coupled_tuple`)."""
     window = max(1, int(round(safety["divergence_window_s"] * sample_rate_hz)))
     if window > WINDOW_CAPACITY:
         raise RtLoopError(f"divergence_window_s: {safety['divergence_window_s']:g} s is "
@@ -80,10 +132,54 @@ def controller_tuple(config_id: int, q: DiscreteVabh | None, *, enabled: bool, s
     z = np.zeros(0)
     b1, b2, a1, a2 = ((q.b1, q.b2, q.a1, q.a2) if q is not None else (z, z, z, z))
     arr = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    return (int(config_id), bool(enabled and q is not None), int(apply_from),
-            float(q.d) if q is not None else 0.0, arr(b1), arr(b2), arr(a1), arr(a2),
-            float(safety["force_limit_n"]), float(safety["acceleration_limit_m_s2"]),
-            float(safety["divergence_rms_m_s2"]), window)
+    out = (int(config_id), bool(enabled and q is not None), int(apply_from),
+           float(q.d) if q is not None else 0.0, arr(b1), arr(b2), arr(a1), arr(a2),
+           float(safety["force_limit_n"]), float(safety["acceleration_limit_m_s2"]),
+           float(safety["divergence_rms_m_s2"]), window)
+    if arithmetic_of(arithmetic) == "float64" or q is None:
+        return out
+    try:
+        r = realization_of(q, arithmetic, safety)
+    except DesignError as exc:
+        raise RtLoopError(f"arithmetic {arithmetic}: {exc}") from exc
+    return (*out, coupled_tuple(r, safety))
+
+
+def check_as_built(cfg: Config, q: DiscreteVabh, v: Verdict, arithmetic: str, *,
+                   safety: dict, plant: PlantModal, plant_d: DiscretePlant, bounds: Bounds,
+                   delay_samples: int = 1) -> LoopCheck | None:
+    """The loop with ``q`` as ``arithmetic`` stores it (scaled for the guard's ``safety``
+    limits), beside the design (``v``: its verdict at ``delay_samples``), as ``vabh export
+    --target`` checks it (:func:`vabh_core.realization.loop_check`), and against the margin
+    ``bounds``.
+
+    Returns None for float64 (the design itself runs).
+
+    Raises
+    ------
+    RtLoopError
+        The as-built loop unstable, below a bound, or losing more than
+        :data:`~vabh_core.realization.ATTENUATION_LOSS_DB` at a resonance: the figures.
+    """
+    if arithmetic_of(arithmetic) == "float64":
+        return None
+    try:
+        built = realization_of(q, arithmetic, safety).as_built().direct_form()
+    except DesignError as exc:
+        raise RtLoopError(f"arithmetic {arithmetic}: {exc}") from exc
+    ref = Design(cfg, plant, plant_d, q, delay_samples, v.max_pole_magnitude, v.margins,
+                 attenuation(plant_d, plant, q, delay_samples), verdict=v)
+    lc = loop_check(cfg, q, built, reference=ref)
+    problems = list(lc.problems)
+    m = lc.built_margins
+    if m is not None:
+        problems += [f"as built, {w}" for _, w in bounds.violations(
+            m.gain_margin_db, m.delay_margin_s, gain_margin_hz=m.gain_margin_hz,
+            delay_margin_hz=m.delay_margin_hz)]
+    if problems:
+        raise RtLoopError(f"arithmetic {arithmetic}: refused, the controller as stored: "
+                          + "; ".join(problems))
+    return lc
 
 
 def twin_matrices(plant_d: DiscretePlant) -> tuple:
@@ -228,19 +324,22 @@ def summarize(st: dict, sample_rate_hz: float) -> dict:
 # ----------------------------------------------------------------------------- a schedule
 def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
                  end_sample: int, samples_per_message: int = 1000,
-                 plant_d: DiscretePlant, segments: list[dict] | None = None) -> dict:
+                 plant_d: DiscretePlant, segments: list[dict] | None = None,
+                 arithmetic: str | None = None) -> dict:
     """The planned configurations on the hard loop (plant twin, free pace), into a bag.
 
     ``states`` and ``controllers`` as :func:`vabh_core.simulate.plan` gives them; each
     configuration is published while the loop holds at its first sample, so it applies
     there exactly. The bag has the recorder's topics in blocks of ``samples_per_message``.
+    ``arithmetic``: the controller's (default: the params' ``vabh_rt: arithmetic``).
     """
     fs = cfg.sample_rate_hz
+    rt = cfg.raw.get("vabh_rt", {})
+    arith = arithmetic_of(arithmetic or rt.get("arithmetic", "float64"))
     tuples = [controller_tuple(s.config_id, q, enabled=s.enabled,
                                safety=safety_of(s.parameters), sample_rate_hz=fs,
-                               apply_from=s.effective_from_sample)
+                               apply_from=s.effective_from_sample, arithmetic=arith)
               for s, q in zip(states, controllers, strict=True)]
-    rt = cfg.raw.get("vabh_rt", {})
     loop = HardLoop(cfg, tuples[0], plant_d=plant_d, end_sample=end_sample,
                     sensor_noise_m_s2=rt.get("sensor_noise_m_s2", 0.0),
                     noise_seed=rt.get("noise_seed", 1))

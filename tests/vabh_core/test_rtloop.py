@@ -45,7 +45,7 @@ def _first(cfg, q, *, enabled=True):
 
 def test_c_sources_build_with_warnings_as_errors(tmp_path):
     inc = sysconfig.get_paths()["include"]
-    for src in ("rt_loop.c", "vabh_controller.c", "_rtloop.c"):
+    for src in ("rt_loop.c", "vabh_controller.c", "_rtloop.c", "coupled.c"):
         subprocess.run([CC, *FLAGS, "-fPIC", f"-I{RT}", f"-I{inc}", "-c", str(RT / src), "-o",
                         str(tmp_path / (src + ".o"))], check=True)
 

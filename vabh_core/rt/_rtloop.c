@@ -13,6 +13,7 @@
 #include <stdatomic.h>
 #include <string.h>
 
+#include "coupled.h"
 #include "rt_loop.h"
 
 typedef struct {
@@ -29,17 +30,78 @@ typedef struct {
     int fifo_failed, cpu_failed;
 } Loop;
 
-static int coeffs_from(PyObject *t, vabh_rt_coeffs *c, Py_buffer bufs[4])
+/* The controller in float32 / q31 (coupled.h) from (arithmetic, coefficients, shifts, d,
+ * out_shift, from_si, to_si, force_limit, acceleration_limit, divergence_rms, square_scale):
+ * coefficients 8 x n doubles (e11, e12, e21, e22, b1, b2, c1, c2 rows), shifts n doubles,
+ * every value exact in its type (float32 values, int32 mantissas); limits in samples. */
+static int coupled_from(PyObject *t, vabh_coupled *q)
+{
+    Py_buffer cb, sb;
+    double d, fl, al, dr, sq;
+    int n, ok = 1;
+    if (!PyArg_ParseTuple(t, "iy*y*didddddd;coupled: (arithmetic, coefficients, shifts, d, "
+                          "out_shift, from_si, to_si, force_limit, acceleration_limit, "
+                          "divergence_rms, square_scale)", &q->arithmetic, &cb, &sb, &d,
+                          &q->out_shift, &q->from_si, &q->to_si, &fl, &al, &dr, &sq)) {
+        return -1;
+    }
+    n = (int)(sb.len / (Py_ssize_t)sizeof(double));
+    if (cb.len != 8 * sb.len || n > VABH_MAX_SECTIONS
+            || (q->arithmetic != VABH_ARITH_FLOAT32 && q->arithmetic != VABH_ARITH_Q31)) {
+        ok = 0;
+    } else {
+        const double *c = cb.buf, *sh = sb.buf;
+        q->n_sections = n;
+        for (int r = 0; r < 8; ++r) {
+            for (int k = 0; k < n; ++k) {
+                q->f[r][k] = (float)c[r * n + k];
+                q->q[r][k] = q->arithmetic == VABH_ARITH_Q31 ? (int32_t)c[r * n + k] : 0;
+            }
+        }
+        for (int k = 0; k < n; ++k) {
+            q->shift[k] = (int32_t)sh[k];
+        }
+        q->fd = (float)d;
+        q->qd = q->arithmetic == VABH_ARITH_Q31 ? (int32_t)d : 0;
+        q->f_force_limit = (float)fl;
+        q->f_acceleration_limit = (float)al;
+        q->f_divergence_rms = (float)dr;
+        q->square_scale = (float)sq;
+        q->q_force_limit = q->arithmetic == VABH_ARITH_Q31 ? (int32_t)fl : 0;
+        q->q_acceleration_limit = q->arithmetic == VABH_ARITH_Q31 ? (int32_t)al : 0;
+        q->q_divergence_rms = q->arithmetic == VABH_ARITH_Q31 ? (int32_t)dr : 0;
+    }
+    PyBuffer_Release(&cb);
+    PyBuffer_Release(&sb);
+    if (!ok) {
+        PyErr_Format(PyExc_ValueError, "coupled: arithmetic 1 or 2, 8 coefficients per section, "
+                     "at most %d sections", VABH_MAX_SECTIONS);
+        return -1;
+    }
+    return 0;
+}
+
+/* c->coupled points into *coupled when the tuple has the coupled form (NULL otherwise). */
+static int coeffs_from(PyObject *t, vabh_rt_coeffs *c, Py_buffer bufs[4], vabh_coupled *coupled)
 {
     unsigned int id;
     long long apply_from;
-    if (!PyArg_ParseTuple(t, "IpLdy*y*y*y*dddl;controller: (config_id, enabled, apply_from, d, "
-                          "b1, b2, a1, a2, force_limit, acceleration_limit, divergence_rms, "
-                          "window_len)", &id, &c->enabled, &apply_from, &c->d, &bufs[0],
-                          &bufs[1], &bufs[2], &bufs[3], &c->force_limit_n,
+    PyObject *cp = Py_None;
+    if (!PyArg_ParseTuple(t, "IpLdy*y*y*y*dddl|O;controller: (config_id, enabled, apply_from, "
+                          "d, b1, b2, a1, a2, force_limit, acceleration_limit, divergence_rms, "
+                          "window_len[, coupled])", &id, &c->enabled, &apply_from, &c->d,
+                          &bufs[0], &bufs[1], &bufs[2], &bufs[3], &c->force_limit_n,
                           &c->acceleration_limit_m_s2, &c->divergence_rms_m_s2,
-                          &c->window_len)) {
+                          &c->window_len, &cp)) {
         return -1;
+    }
+    c->coupled = NULL;
+    if (cp != Py_None) {
+        if (coupled_from(cp, coupled) != 0) {
+            for (int j = 0; j < 4; ++j) PyBuffer_Release(&bufs[j]);
+            return -1;
+        }
+        c->coupled = coupled;
     }
     c->config_id = id;
     c->apply_from = apply_from;
@@ -79,6 +141,7 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
     vabh_rt_config cfg;
     vabh_rt_coeffs c;
     Py_buffer cb[4];
+    vabh_coupled *coupled;
     self->fifo = 0;
     self->cpu = -1;
     if (!PyArg_ParseTupleAndKeywords(args, kw, "dy*O|OzsliLii", names, &fs, &exc, &ctrl, &plant,
@@ -131,8 +194,13 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
             return -1;
         }
     }
-    if (coeffs_from(ctrl, &c, cb) != 0) {
+    coupled = PyMem_Malloc(sizeof *coupled); /* ~30 kB: not on the stack */
+    if (coupled == NULL || coeffs_from(ctrl, &c, cb, coupled) != 0) {
+        if (coupled == NULL) {
+            PyErr_NoMemory();
+        }
         PyBuffer_Release(&exc);
+        PyMem_Free(coupled);
         return -1;
     }
     cfg.sample_rate_hz = fs;
@@ -143,6 +211,7 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
     cfg.end_sample = end;
     self->rt = vabh_rt_create(&cfg, self->io, &c, err, sizeof err);
     release4(cb);
+    PyMem_Free(coupled);
     PyBuffer_Release(&exc);
     if (self->rt == NULL) {
         self->io.close = NULL; /* never opened, or closed by vabh_rt_destroy */
@@ -242,11 +311,17 @@ static PyObject *Loop_publish(Loop *self, PyObject *arg)
     vabh_rt_coeffs c;
     Py_buffer cb[4];
     int rc;
-    if (coeffs_from(arg, &c, cb) != 0) {
+    vabh_coupled *coupled = PyMem_Malloc(sizeof *coupled);
+    if (coupled == NULL) {
+        return PyErr_NoMemory();
+    }
+    if (coeffs_from(arg, &c, cb, coupled) != 0) {
+        PyMem_Free(coupled);
         return NULL;
     }
     rc = vabh_rt_publish(self->rt, &c);
     release4(cb);
+    PyMem_Free(coupled);
     if (rc != 0) {
         PyErr_SetString(PyExc_ValueError, "controller: too many sections or too long a "
                         "divergence window for the loop");

@@ -13,6 +13,7 @@
 #include <sys/mman.h>
 #include <time.h>
 
+#include "coupled.h"
 #include "vabh_controller.h"
 
 #define N_SLOTS 3
@@ -26,6 +27,8 @@ typedef struct slot {
     int enabled;
     double force_limit_n, acceleration_limit_m_s2, divergence_rms_m_s2;
     long window_len;
+    int arithmetic;  /* VABH_ARITH_FLOAT64: q; else c */
+    vabh_coupled c;
 } slot;
 
 struct vabh_rt {
@@ -49,6 +52,8 @@ struct vabh_rt {
     int have_staged;
     vabh_state state;
     vabh_guard guard;
+    vabh_coupled_state cstate;  /* float32 / q31: their state and guard */
+    vabh_coupled_guard cguard;
     /* control */
     _Atomic int stop, paused, finished;
     _Atomic int64_t hold, sample, end;
@@ -85,6 +90,7 @@ static void set_slot(slot *s, int n, double d, const double *b1, const double *b
     s->acceleration_limit_m_s2 = meta->acceleration_limit_m_s2;
     s->divergence_rms_m_s2 = meta->divergence_rms_m_s2;
     s->window_len = meta->window_len;
+    s->arithmetic = meta->arithmetic;
 }
 
 static int fill_slot(slot *s, const vabh_rt_coeffs *c)
@@ -101,6 +107,17 @@ static int fill_slot(slot *s, const vabh_rt_coeffs *c)
     meta.acceleration_limit_m_s2 = c->acceleration_limit_m_s2;
     meta.divergence_rms_m_s2 = c->divergence_rms_m_s2;
     meta.window_len = c->window_len;
+    meta.arithmetic = VABH_ARITH_FLOAT64;
+    if (c->coupled != NULL) { /* the coupled form: copied whole, the direct form left empty */
+        const int a = c->coupled->arithmetic, n = c->coupled->n_sections;
+        if ((a != VABH_ARITH_FLOAT32 && a != VABH_ARITH_Q31) || n < 0 || n > VABH_MAX_SECTIONS) {
+            return -1;
+        }
+        meta.arithmetic = a;
+        set_slot(s, 0, 0.0, NULL, NULL, NULL, NULL, &meta);
+        s->c = *c->coupled;
+        return 0;
+    }
     set_slot(s, c->n_sections, c->d, c->b1, c->b2, c->a1, c->a2, &meta);
     return 0;
 }
@@ -108,6 +125,20 @@ static int fill_slot(slot *s, const vabh_rt_coeffs *c)
 static void copy_slot(slot *dst, const slot *src)
 {
     set_slot(dst, src->q.n_sections, src->q.d, src->q.b1, src->q.b2, src->q.a1, src->q.a2, src);
+    if (src->arithmetic != VABH_ARITH_FLOAT64) {
+        dst->c = src->c;
+    }
+}
+
+/* The same coupled controller (its guard's limits aside): a republish of limits only. */
+static int same_coupled(const vabh_coupled *a, const vabh_coupled *b)
+{
+    return a->arithmetic == b->arithmetic && a->n_sections == b->n_sections
+           && memcmp(a->f, b->f, sizeof a->f) == 0 && memcmp(&a->fd, &b->fd, sizeof a->fd) == 0
+           && memcmp(a->q, b->q, sizeof a->q) == 0
+           && memcmp(a->shift, b->shift, sizeof a->shift) == 0 && a->qd == b->qd
+           && a->out_shift == b->out_shift && memcmp(&a->from_si, &b->from_si, sizeof(double)) == 0
+           && memcmp(&a->to_si, &b->to_si, sizeof(double)) == 0;
 }
 
 static void push_event(vabh_rt *rt, int kind, uint32_t id, int64_t n)
@@ -121,14 +152,41 @@ static void push_event(vabh_rt *rt, int kind, uint32_t id, int64_t n)
     atomic_store_explicit(&rt->ev_head, h + 1, memory_order_release);
 }
 
+/* activate() for a controller in float32 / q31: its own state and guard (the limits are
+ * the controller's, in its samples). */
+static void activate_coupled(vabh_rt *rt, int64_t n, int limits_only)
+{
+    slot *a = &rt->active;
+    if (limits_only) {
+        if (a->window_len != rt->cguard.window_len) {
+            rt->cguard.window_len = a->window_len;
+            vabh_coupled_guard_clear(&rt->cguard);
+        }
+        return;
+    }
+    vabh_coupled_reset(&a->c, &rt->cstate);
+    rt->cguard.window_len = a->window_len;
+    rt->cguard.enabled = a->enabled;
+    rt->cguard.diverged = 0;
+    vabh_coupled_guard_clear(&rt->cguard);
+    inc(&rt->st.swaps);
+    push_event(rt, VABH_EVENT_SWAP, a->config_id, n);
+}
+
 /* The active controller becomes the staged one: zero state, its guard, an empty window.
  * The same configuration again (same config_id) changes only the guard's limits. */
 static void activate(vabh_rt *rt, int64_t n)
 {
     slot *a = &rt->active;
-    int limits_only = n > 0 && rt->staged.config_id == a->config_id;
+    int limits_only = n > 0 && rt->staged.config_id == a->config_id
+                      && rt->staged.arithmetic == a->arithmetic
+                      && (a->arithmetic == VABH_ARITH_FLOAT64 || same_coupled(&rt->staged.c, &a->c));
     copy_slot(a, &rt->staged);
     rt->have_staged = 0;
+    if (a->arithmetic != VABH_ARITH_FLOAT64) {
+        activate_coupled(rt, n, limits_only);
+        return;
+    }
     rt->guard.force_limit_n = a->force_limit_n;
     rt->guard.acceleration_limit_m_s2 = a->acceleration_limit_m_s2;
     rt->guard.divergence_rms_m_s2 = a->divergence_rms_m_s2;
@@ -195,6 +253,8 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
     }
     rt->have_staged = 1; /* the first controller applies from sample 0 */
     vabh_guard_init(&rt->guard);
+    vabh_coupled_guard_clear(&rt->cguard); /* touched here, never faulted in by the loop */
+    vabh_coupled_reset(NULL, &rt->cstate);
     rt->back = 0;
     rt->mine = 1;
     atomic_store(&rt->middle, 2);
@@ -344,10 +404,16 @@ int64_t vabh_rt_run(vabh_rt *rt)
             push_event(rt, VABH_EVENT_IO_ERROR, rt->active.config_id, n);
             break;
         }
-        {
+        if (rt->active.arithmetic == VABH_ARITH_FLOAT64) {
             int was_enabled = rt->guard.enabled;
             u = vabh_step_guarded_with(&rt->active.q, &rt->guard, &rt->state, a);
             if (was_enabled && rt->guard.diverged) {
+                push_event(rt, VABH_EVENT_DIVERGED, rt->active.config_id, n);
+            }
+        } else {
+            int was_enabled = rt->cguard.enabled;
+            u = vabh_coupled_step_si(&rt->active.c, &rt->cguard, &rt->cstate, a);
+            if (was_enabled && rt->cguard.diverged) {
                 push_event(rt, VABH_EVENT_DIVERGED, rt->active.config_id, n);
             }
         }
@@ -392,11 +458,14 @@ int64_t vabh_rt_run(vabh_rt *rt)
         n += 1;
         atomic_store_explicit(&rt->sample, n, memory_order_release);
         atomic_store_explicit((_Atomic int64_t *)&rt->st.samples, n, memory_order_relaxed);
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.input_faults, rt->guard.input_faults,
+        /* the guards' counts (one of them counts: the arithmetic is the loop's) */
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.input_faults,
+                              rt->guard.input_faults + rt->cguard.input_faults,
                               memory_order_relaxed);
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.saturated, rt->guard.saturated,
-                              memory_order_relaxed);
-        rt->st.diverged = rt->guard.diverged;
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.saturated,
+                              rt->guard.saturated + rt->cguard.saturated, memory_order_relaxed);
+        rt->st.diverged = rt->active.arithmetic == VABH_ARITH_FLOAT64 ? rt->guard.diverged
+                                                                       : rt->cguard.diverged;
         if ((n & 1023) == 0) {
             rt->st.wall_s = now_s() - start;
         }

@@ -3,7 +3,8 @@
  * One loop thread owns the timing and never calls Python, DDS, a lock or the
  * allocator. Per sample n it reads the acceleration a_n from its I/O backend,
  * computes the control force u_n = vabh_step_guarded_with(...) (the code that
- * `vabh export --format c` generates), and writes f_{n+1} = e_{n+1} + u_n, which
+ * `vabh export --format c` generates; or, asked for, vabh_coupled_step_si: the
+ * arithmetic of `vabh export --target`, float32 or q31), and writes f_{n+1} = e_{n+1} + u_n, which
  * the backend holds from sample n + 1 on: one sample of delay. e is the
  * excitation, one precomputed period repeated.
  *
@@ -66,6 +67,7 @@ struct vabh_rt_config {
 
 /* One controller configuration (the guard's limits travel with it; published again with
  * the same config_id, only the limits change: the filter keeps its state). */
+typedef struct vabh_coupled vabh_coupled; /* coupled.h */
 typedef struct vabh_rt_coeffs vabh_rt_coeffs;
 struct vabh_rt_coeffs {
     uint32_t config_id;
@@ -76,6 +78,10 @@ struct vabh_rt_coeffs {
     const double *b1, *b2, *a1, *a2;
     double force_limit_n, acceleration_limit_m_s2, divergence_rms_m_s2;
     long window_len;
+    /* NULL: the direct form above in float64 (the export's vabh_step_guarded_with);
+     * else the controller in a microcontroller's arithmetic (coupled.h), with its guard's
+     * limits in its samples (n_sections, d, b1..a2 and the SI limits are then unused) */
+    const vabh_coupled *coupled;
 };
 
 typedef struct vabh_rt_event vabh_rt_event;
