@@ -7,8 +7,9 @@ import sys
 import pytest
 
 
-@pytest.mark.parametrize("args", [["design"], ["design", "--json"]])
-def test_a_reader_that_has_gone_ends_the_command_quietly(args):
+@pytest.mark.parametrize("args", [["export", "--format", "json"], ["export", "--format", "c"]])
+def test_a_reader_that_has_gone_ends_the_command_quietly(args, tmp_path):
+    args = [*args, "--out", str(tmp_path)]  # a quick command that prints (what it wrote)
     p = subprocess.Popen([sys.executable, "-m", "vabh.cli", *args], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     p.stdout.close()  # the reader is gone before the first line: every write is refused
