@@ -298,7 +298,8 @@ def summary(d: Design) -> str:
     if not d.attenuation:
         lines.append("  predicted attenuation: none (the closed loop is unstable)")
     else:
-        lines += ["  predicted attenuation of the plant resonances:",
+        lines += ["  predicted attenuation of the plant resonances at a loop delay of "
+                  f"{samples(d.delay_samples, c.sample_rate_hz)}:",
                   "    mode  f (Hz)   attenuation (dB)"]
     lines += [f"    {x.mode:>4}  {x.frequency_hz:7.2f}  {x.attenuation_db:8.2f}"
               for x in d.attenuation]

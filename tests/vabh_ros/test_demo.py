@@ -29,8 +29,8 @@ def test_make_demo_designs_at_the_loops_delay_and_says_what_it_did_not_measure(t
     delay = re.search(r"loop\s+fs = .* delay (1 sample \(10 µs\)),", design)
     assert delay, design
     assert f"measured against predicted at the loop's delay, {delay[1]}" in bench, bench
-    table = design.split("predicted attenuation of the plant resonances:")[1].split(
-        "plant damping")[0]
+    table = design.split(f"predicted attenuation of the plant resonances at a loop delay of "
+                         f"{delay[1]}:")[1].split("plant damping")[0]
     designed = {int(m[1]): (float(m[2]), float(m[3])) for m in
                 map(ROW.match, table.splitlines()) if m}
     measured = {float(m[2]): float(m[4]) for m in map(MEASURED.match, bench.splitlines()) if m}
