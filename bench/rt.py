@@ -1,7 +1,9 @@
 """The hard loop's speed and timing, measured in one run, ratios against baselines.
 
 1. The C loop alone (plant twin, free pace, nominal VABH): samples per second and
-   the multiple of real time at the sample rate.
+   the multiple of real time at the sample rate; then in each arithmetic (float64's
+   direct form, the coupled form in float32 and q31 as a microcontroller runs it),
+   each against float64 in the same run (``--arithmetic-only``: this part alone).
 2. ``vabh bench --loop rt`` (vabh_rt and the recorder in separate processes, free
    pace) against ``vabh bench`` (the block loop) on one-segment runs: the loop's
    real-time factor over ROS of each (``loop_real_time_factor``: from its first to its
@@ -36,11 +38,12 @@ from vabh_core.structures import experimental_plant
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def c_loop_alone(cfg: params.Config, n: int) -> dict:
+def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dict:
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
     first = rtloop.controller_tuple(0, q, enabled=True, safety=rtloop.safety_of(
-        cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
+        cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0,
+        arithmetic=arithmetic)
     loop = rtloop.HardLoop(cfg, first, plant_d=plant_d, ring_capacity=n, end_sample=n)
     loop.start()
     while not loop.finished:
@@ -96,6 +99,8 @@ def main() -> int:
     ap.add_argument("--rt-bench-s", type=float, default=20.0,
                     help="part 2: simulated seconds of the hard loop (beyond its ring)")
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
+    ap.add_argument("--arithmetic-only", action="store_true",
+                    help="part 1 in each arithmetic only")
     args = ap.parse_args()
     cfg = params.load(ROOT / "params" / "nominal.yaml")
     fs = cfg.sample_rate_hz
@@ -104,6 +109,13 @@ def main() -> int:
           f"{a['real_time_factor']:.1f}x real time at {fs:g} Hz; compute per sample median "
           f"{a['compute_median_ns']:.0f} ns, max {a['compute_max_ns'] / 1e3:.1f} us "
           "(timed one sample in 64)")
+    per = {k: c_loop_alone(cfg, args.samples, k) for k in rtloop.ARITHMETICS}  # float64 first
+    for arith, x in per.items():  # the same plant twin: the controller's cost apart
+        print(f"   {arith:7s}: {x['real_time_factor']:.1f}x real time, compute median "
+              f"{x['compute_median_ns']:.0f} ns; real-time factor / float64's "
+              f"{x['real_time_factor'] / per['float64']['real_time_factor']:.2f}")
+    if args.arithmetic_only:
+        return 0
     with tempfile.TemporaryDirectory() as d:
         b = benches({"block": args.bench_s, "rt": args.rt_bench_s}, Path(d))
     rtf = {k: v["loop_real_time_factor"] for k, v in b.items()}

@@ -61,6 +61,10 @@ def _num(lo: float | None = None, hi: float | None = None, *, integer: bool = Fa
 
 PARAMS_HELP = "ROS 2 params YAML of the setup (default: params/nominal.yaml)"
 JSON_HELP = "print one JSON object on stdout instead of the text summary"
+ARITHMETICS = ("float64", "float32", "q31")  # vabh_core.rtloop.ARITHMETICS (not imported here)
+ARITHMETIC_HELP = ("--loop rt: the controller's arithmetic, float64 (the direct form in double) "
+                   "or float32 / q31 (the coupled form as vabh export --target runs it on a "
+                   "microcontroller, bit for bit); default: the params' vabh_rt: arithmetic")
 
 
 def cmd_design(args: argparse.Namespace) -> int:
@@ -309,7 +313,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                   monitors=args.monitors, compression=args.compression,
                   domain_id=args.domain_id, topology=args.topology,
                   analyze=not args.no_analyze, monitor_host=args.monitor_host,
-                  loop=args.loop, pace=args.pace, live=args.live,
+                  loop=args.loop, pace=args.pace, arithmetic=args.arithmetic, live=args.live,
                   record_monitor=args.record_monitor,
                   link=bench.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
@@ -351,7 +355,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise VabhError(f"{out / 'bag'} exists: choose a new --out")
     out.mkdir(parents=True, exist_ok=True)
     s = simulate.run(cfg, schedule, out / "bag", progress=not args.json,
-                     model_file=out / "loop_model.json", loop=args.loop)
+                     model_file=out / "loop_model.json", loop=args.loop,
+                     arithmetic=args.arithmetic)
     s["analysis"] = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg)
     if args.json:
         print(json.dumps(s, default=str))
@@ -634,6 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--pace", choices=("free", "realtime"), default="free",
                    help="--loop rt: free (as fast as it runs) or realtime (deadlines at the "
                    "sample period; one-segment schedules)")
+    b.add_argument("--arithmetic", choices=ARITHMETICS, help=ARITHMETIC_HELP)
     b.add_argument("--monitors", type=_num(0, 100, integer=True), default=0,
                    help="start the loop only once this many extra subscribers (your own "
                    "nodes) listen on every loop topic, so that they get every block")
@@ -672,6 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--loop", choices=("block", "rt"), default="block",
                     help="block: the block loop's run; rt: the hard loop's (C, one sample of "
                     "delay)")
+    sm.add_argument("--arithmetic", choices=ARITHMETICS, help=ARITHMETIC_HELP)
     sm.add_argument("--json", action="store_true", help=JSON_HELP)
     sm.set_defaults(func=cmd_simulate)
     an = sub.add_parser("analyze", help="FRFs and attenuation per segment of a bag")

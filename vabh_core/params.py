@@ -308,6 +308,9 @@ RT_SPECS: dict[str, Spec] = {
     "sensor_noise_m_s2": Spec(0.0, "plant twin: RMS of white noise added to the measured "
                               "acceleration (the C loop's own generator)", "m/s^2", 0.0, 1e6),
     "noise_seed": Spec(1, "plant twin: seed of its sensor noise", "", 0, 2**63 - 1),
+    "arithmetic": Spec("float64", "the controller's arithmetic: float64 (the direct form in "
+                       "double) | float32 | q31 (the coupled form as vabh export --target runs "
+                       "it on a microcontroller, bit for bit; the loop as stored is checked)"),
 }
 RT_NODE_SPECS: dict[str, Spec] = {**CONTROLLER_SPECS, **SAFETY_SPECS, **MARGIN_SPECS,
                                   **EXCITATION_SPECS, **RT_SPECS}

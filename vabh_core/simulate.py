@@ -24,16 +24,20 @@ from .loop import Bounds, DiscretePlant, discretize_plant, loop_model_doc, simul
 from .params import CONTROLLER_SPECS, Config, settings_text
 from .schedule import Segment, segment_samples
 from .sensors import acceleration_noise, measured_force
-from .structures import experimental_plant
+from .structures import PlantModal, experimental_plant
 
 
 def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = None, *,
-         delay: int | None = None, bounds: Bounds | None = None
+         delay: int | None = None, bounds: Bounds | None = None, arithmetic: str = "float64",
+         plant: PlantModal | None = None
          ) -> tuple[list[ControllerState], list[DiscreteVabh | None], list[dict]]:
     """Configurations of the schedule: states, controllers and the result of each set,
     checked as the controllers check them (:func:`vabh_core.design.check`) at the loop's
     ``delay`` (samples; default one block) against the margin ``bounds`` (default the
-    params' :func:`~vabh_core.design.bounds_of`, as the nodes take them)."""
+    params' :func:`~vabh_core.design.bounds_of`, as the nodes take them); ``arithmetic``
+    float32 or q31 (the hard loop's): an enabled one also as stored in it, as vabh_rt
+    checks it (:func:`vabh_core.rtloop.check_as_built`; ``plant``: the modal plant, to
+    reuse)."""
     delay = cfg.block_size if delay is None else delay
     bounds = bounds_of(cfg) if bounds is None else bounds
     if plant_d is None:
@@ -49,6 +53,13 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
             q, v = check(cfg.with_controller(**trial), plant_d, delay_samples=delay,
                          bounds=bounds)
             v.raise_if_refused()
+            if trial["enabled"] and arithmetic != "float64":
+                from .rtloop import check_as_built, safety_of
+
+                plant = experimental_plant(cfg) if plant is None else plant
+                check_as_built(cfg.with_controller(**trial), q, v, arithmetic,
+                               safety=safety_of(trial), plant=plant, plant_d=plant_d,
+                               bounds=v.bounds, delay_samples=delay)
             m = v.margins
             accepted, reason = True, ""
         except (UnstableLoopError, MarginError) as exc:
@@ -83,7 +94,8 @@ def planned_segments(cfg: Config, schedule: list[Segment]) -> list[dict]:
 
 def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = True,
         publish_samples: int = 1000, model_file: Path | None = None,
-        loop: str = "block", bounds: Bounds | None = None) -> dict:
+        loop: str = "block", bounds: Bounds | None = None,
+        arithmetic: str | None = None) -> dict:
     """Simulate the schedule and write the bag; returns a summary.
 
     ``bounds``: the margins each set is held to, as the controllers hold it (default: the
@@ -92,7 +104,8 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     ``loop``: ``block`` (the lockstep block loop, one block of delay) or ``rt`` (the hard
     loop in C on its plant twin, one sample of delay, free pace). ``model_file``: also
     write the loop it ran (plant, discretization, every configuration) there, as
-    :func:`~vabh_core.loop.loop_model_doc`.
+    :func:`~vabh_core.loop.loop_model_doc`. ``arithmetic`` (``--loop rt``): the
+    controller's, float64, float32 or q31 (default: the params' ``vabh_rt: arithmetic``).
     """
     if loop not in ("block", "rt"):
         raise VabhError(f"--loop {loop!r}: block or rt")
@@ -101,12 +114,23 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     n = sum(segment_samples(s, cfg) for s in schedule)
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, fs)
-    states, ctrls, events = plan(cfg, schedule, plant_d, delay=delay, bounds=bounds)
+    if loop == "block" and arithmetic not in (None, "float64"):
+        raise VabhError(f"--arithmetic {arithmetic}: the hard loop's (--loop rt); the block "
+                        "loop runs float64")
+    arith = "float64" if loop == "block" else str(
+        arithmetic or cfg.raw.get("vabh_rt", {}).get("arithmetic", "float64"))
+    if loop == "rt":
+        from .rtloop import arithmetic_of
+
+        arithmetic_of(arith)
+    states, ctrls, events = plan(cfg, schedule, plant_d, delay=delay, bounds=bounds,
+                                 arithmetic=arith, plant=plant)
     sched = [(s.effective_from_sample, q) for s, q in zip(states, ctrls, strict=True)]
     if model_file is not None:
         model_file.write_text(json.dumps(loop_model_doc(plant, plant_d, sched,
                                                         block_size=delay)))
     summary = {"bag": str(bag), "samples": n, "simulated_s": n / fs, "loop": loop,
+               "arithmetic": arith,
                "loop_delay_samples": delay, "events": {"sets": events[1:]},
                "states": len(states)}
     sensors_p = cfg.raw["plant_simulator"]
@@ -119,7 +143,7 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
 
         r = run_schedule(cfg, states, ctrls, bag, end_sample=n, plant_d=plant_d,
                          samples_per_message=publish_samples,
-                         segments=planned_segments(cfg, schedule))
+                         segments=planned_segments(cfg, schedule), arithmetic=arith)
         from .bags import PARAMS_KEY, params_document, record_metadata
 
         record_metadata(bag, {PARAMS_KEY: json.dumps(params_document(cfg))})  # the whole run

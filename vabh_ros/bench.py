@@ -84,8 +84,9 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
                     *, record: bool = True, monitors: int = 0,
                     compression: str = "none", loop: str = "block",
                     pace: str = "free", live: bool = False,
-                    record_monitor: bool = False) -> Path:
-    """The params file the nodes start with: the user's, plus the run's own keys."""
+                    record_monitor: bool = False, arithmetic: str | None = None) -> Path:
+    """The params file the nodes start with: the user's, plus the run's own keys
+    (``arithmetic``: vabh_rt's, when given)."""
     doc = yaml.safe_load(params_file.read_text()) if params_file.exists() else {}
     doc = doc or {}
     ctrl = doc.setdefault("vabh_controller", {}).setdefault("ros__parameters", {})
@@ -113,6 +114,8 @@ def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], 
         rt = doc.setdefault("vabh_rt", {}).setdefault("ros__parameters", {})
         rt.update(wait_for_subscribers=(1 if record else 0) + monitors, pace=pace,
                   duration_s=plant["duration_s"], hold_at_sample=plant["hold_at_sample"])
+        if arithmetic is not None:
+            rt["arithmetic"] = arithmetic
         if pace == "realtime" and len(schedule) > 1:
             raise BenchError("--pace realtime cannot hold the loop at a segment boundary: "
                              "run a one-segment schedule (or --pace free)")
@@ -379,12 +382,15 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         record: bool = True, monitors: int = 0, compression: str = "none",
         domain_id: int | None = None, topology: str = "one-host",
         link: LinkFaults | None = None, monitor_host: bool = False, loop: str = "block",
-        pace: str = "free", live: bool = False, record_monitor: bool = False) -> dict:
+        pace: str = "free", live: bool = False, record_monitor: bool = False,
+        arithmetic: str | None = None) -> dict:
     """Run the bench (inside a loopback-only namespace) and return its summary.
 
     ``loop="rt"``: the hard loop (``vabh_rt``: the VABH per sample at one sample of delay,
     in C, on its plant twin) with the recorder, instead of the four block-loop nodes;
-    ``pace`` free (as fast as it runs) or realtime.
+    ``pace`` free (as fast as it runs) or realtime; ``arithmetic`` the controller's
+    (float64, float32 or q31: :mod:`vabh_core.rtloop`; default the params' ``vabh_rt:
+    arithmetic``).
 
     ``monitors`` more subscribers (a user's own nodes, on the same ROS domain:
     ``domain_id``, else ``ROS_DOMAIN_ID``, else a random one) must listen on every
@@ -402,6 +408,9 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         raise BenchError(f"--topology {topology!r}: one-host or two-hosts")
     if loop not in LOOPS:
         raise BenchError(f"--loop {loop!r}: block or rt")
+    if loop != "rt" and arithmetic not in (None, "float64"):
+        raise BenchError(f"--arithmetic {arithmetic}: the hard loop's (--loop rt); the block "
+                         "loop runs float64")
     if loop == "rt" and (composed or topology != "one-host"):
         raise BenchError("--loop rt runs the loop in one process of its own: not with "
                          "--composed or two hosts")
@@ -426,7 +435,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         bounds.append(n)
     run_params = run_params_file(params_file, cfg, schedule, out, record=record,
                                  monitors=monitors, compression=compression, loop=loop,
-                                 pace=pace, live=live, record_monitor=record_monitor)
+                                 pace=pace, live=live, record_monitor=record_monitor,
+                                 arithmetic=arithmetic)
     env = ros_env(out, domain_id)
     lf = link or LinkFaults()
     hosts = _two_hosts(out, lf, monitor_host) if topology == "two-hosts" else None
@@ -473,7 +483,9 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
     try:
         return _report(out, cfg, events, codes, procs, wall=wall, n=n, composed=composed,
                        record=record, loop=loop, pace=pace, analyze=analyze, live=live,
-                       progress=progress)
+                       progress=progress, arithmetic=str(
+                           arithmetic or cfg.raw.get("vabh_rt", {}).get("arithmetic",
+                                                                        "float64")))
     finally:
         signal.signal(signal.SIGINT, prev)
 
@@ -487,7 +499,8 @@ def _raise_once(*_: object) -> None:
 
 def _report(out: Path, cfg: vp.Config, events: dict, codes: dict[str, int],
             procs: list[Proc], *, wall: float, n: int, composed: bool, record: bool,
-            loop: str, pace: str, analyze: bool, live: bool, progress: bool) -> dict:
+            loop: str, pace: str, analyze: bool, live: bool, progress: bool,
+            arithmetic: str = "float64") -> dict:
     """The run's summary (and its analysis), written to ``bench.json``; a Ctrl-C while
     the bag is read or analysed ends that part and keeps the rest."""
     fs = cfg.sample_rate_hz
@@ -512,6 +525,7 @@ def _report(out: Path, cfg: vp.Config, events: dict, codes: dict[str, int],
         summary["loop_real_time_factor"] = (events["loop_samples"] / fs / events["loop_wall_s"])
     if loop == "rt":
         summary["pace"] = pace
+        summary["arithmetic"] = arithmetic
         stats = dict(events.get("loop_stats", {}))
         if "real_time_factor" in stats:  # the C loop's thread alone: named as such
             stats["c_loop_real_time_factor"] = stats.pop("real_time_factor")

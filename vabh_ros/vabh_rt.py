@@ -91,7 +91,8 @@ class VabhRt(LifecycleNode):
         self.cfg = vp.config_from_nodes({vp.SHARED: shared, "vabh_controller": ctrl,
                                          "excitation_generator": exc})
         self.fs = self.cfg.sample_rate_hz
-        self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
+        self.plant = experimental_plant(self.cfg)  # the as-built check's attenuation
+        self.plant_d = discretize_plant(self.plant, self.fs)
         self.qos = QosWatch(self)
         # the message path on a node (and thread) of its own: a synthesis on a parameter
         # change never holds the publishing back (a burst would overrun depth-10 readers)
@@ -133,14 +134,29 @@ class VabhRt(LifecycleNode):
                      bounds=Bounds.of(self.values) if bounds is None else bounds)
         v.raise_if_refused()
         m = v.margins
-        return {"flat": dict(flat), "q": q, "order": q.order, "verdict": v,
-                "margins": (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s)}
+        c = {"flat": dict(flat), "q": q, "order": q.order, "verdict": v,
+             "margins": (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s)}
+        if flat["enabled"]:
+            self._check_built(c)
+        return c
+
+    def _check_built(self, c: dict) -> None:
+        """float32 / q31: the loop with the controller as stored keeps the bounds and the
+        attenuation (vabh_core.rtloop.check_as_built; raises VabhError with the figures)."""
+        flat = c["flat"]
+        cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
+                                          if k in vp.CONTROLLER_SPECS})
+        rtloop.check_as_built(cfg, c["q"], c["verdict"], self.values["arithmetic"],
+                              safety=rtloop.safety_of(flat), plant=self.plant,
+                              plant_d=self.plant_d, bounds=c["verdict"].bounds,
+                              delay_samples=LOOP_DELAY)
 
     def _tuple(self, config_id: int, c: dict, apply_from: int = -1) -> tuple:
         flat = c["flat"]
         return rtloop.controller_tuple(config_id, c["q"], enabled=flat["enabled"],
                                        safety=rtloop.safety_of(flat), sample_rate_hz=self.fs,
-                                       apply_from=apply_from)
+                                       apply_from=apply_from,
+                                       arithmetic=self.values["arithmetic"])
 
     def _flat(self) -> dict:
         return {k: v for k, v in self.values.items()
@@ -172,7 +188,8 @@ class VabhRt(LifecycleNode):
         self.status = "ok"
         self.lifecycle = "inactive"
         self.get_logger().info(f"configured: {v['pace']} pace, {self.fs:g} Hz, one sample of "
-                               f"delay, backend {v['backend']}, order {c['order']}")
+                               f"delay, backend {v['backend']}, order {c['order']}, "
+                               f"arithmetic {v['arithmetic']}")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -354,6 +371,8 @@ class VabhRt(LifecycleNode):
             cid = max(self.active_id, 0)
             c = {**self.configs[cid], "flat": {**self.configs[cid]["flat"], **changes}}
             try:
+                if c["flat"]["enabled"]:  # q31 is scaled by the limits: stored anew
+                    self._check_built(c)
                 loop.publish(self._tuple(cid, c))  # same config: the limits only
             except VabhError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
@@ -391,7 +410,8 @@ class VabhRt(LifecycleNode):
                 "input_faults", "saturated", "diverged")
         st.values = [KeyValue(key="config_id", value=str(self.active_id)),
                      KeyValue(key="pace", value=str(self.values["pace"])),
-                     KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY))]
+                     KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY)),
+                     KeyValue(key="arithmetic", value=str(self.values["arithmetic"]))]
         st.values += [KeyValue(key=k, value=str(fig[k])) for k in keys if k in fig]
         if self.waiting is not None:
             st.values += [KeyValue(key="matched_subscribers", value=str(self.waiting[0])),

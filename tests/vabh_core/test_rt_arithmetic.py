@@ -139,3 +139,9 @@ def test_the_as_built_loop_is_checked(short, plant, plant_d, q):
     with pytest.raises(VabhError, match="as built, gain margin"):
         rtloop.check_as_built(short, q, v, "float32", safety=_safety(short), plant=plant,
                               plant_d=plant_d, bounds=Bounds(gm + 1.0, 0.0))
+
+
+def test_the_command_offers_the_loops_arithmetics():
+    from vabh import cli
+
+    assert cli.ARITHMETICS == rtloop.ARITHMETICS

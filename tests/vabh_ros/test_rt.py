@@ -63,6 +63,52 @@ def test_bench_rt_equals_simulate_rt_and_lands_on_the_plan(rt_bench, small_param
     assert ros.loop_delay_samples == 1
 
 
+def test_bench_rt_in_q31_equals_simulate_bit_for_bit(small_params, tmp_path):
+    """`--arithmetic q31`: the hard loop runs the microcontroller's arithmetic (the
+    coupled form in fixed point, as `vabh export --target cortex-m3` runs it), over ROS as
+    offline, equal to the last bit with a change of design mid-run; not the float64
+    loop's force, within q31's error of it."""
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0, "periods": 2},
+        {"name": "longer", "set": {"abh.length_m": 2.0}, "settle_s": 0.0, "periods": 1}]))
+    common = ["--loop", "rt", "--params", str(small_params), "--schedule", str(sched),
+              "--json"]
+    r = run_cli("bench", *common, "--arithmetic", "q31", "--out", str(tmp_path / "run"),
+                "--no-analyze", timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["arithmetic"] == "q31" and s["status"] == "completed"
+    assert [e["effective_from_sample"] for e in s["events"]["sets"]] == [20000]
+    for arith in ("q31", "float64"):
+        r = run_cli("simulate", *common, "--arithmetic", arith, "--out",
+                    str(tmp_path / arith))
+        assert r.returncode == 0, r.stderr[-3000:]
+    ros = bags.read_run(tmp_path / "run" / "bag")
+    sim, f64 = (bags.read_run(tmp_path / a / "bag") for a in ("q31", "float64"))
+    assert [x.effective_from_sample for x in ros.states] == [0, 20000]
+    for t in ("excitation", "acceleration", "control_force"):
+        assert not ros.signals[t].gaps and np.array_equal(ros.signals[t].data,
+                                                           sim.signals[t].data), t
+    # q31's error is its rounding floor (full scale: twice the force limit): within 4x the
+    # predicted rounding noise of each segment's controller (1.3x and 2.1x measured, the
+    # loop's feedback colouring it; the second segment starts from zero state)
+    from vabh_core import realization as rz
+    from vabh_core import rtloop
+    from vabh_core.controller import synthesize
+
+    cfg = params.load(small_params)
+    safety = rtloop.safety_of(cfg.raw["vabh_controller"])
+    a, b = ros.signals["control_force"].data, f64.signals["control_force"].data
+    acc = f64.signals["acceleration"].data
+    for (i, j), length in (((0, 20000), 1.0), ((20000, 30000), 2.0)):
+        q = synthesize(cfg.with_controller(**{"abh.length_m": length}))
+        pred = rz.predict(rtloop.realization_of(q, "q31", safety),
+                          float(np.sqrt(np.mean(acc[i:j] ** 2))))
+        err = float(np.sqrt(np.mean((a[i:j] - b[i:j]) ** 2)))
+        assert 0 < err < 4 * pred.rounding_n, (length, err, pred.rounding_n)
+
+
 def test_bench_rt_attenuation_is_the_one_sample_design(tmp_path):
     """Measured against `vabh design --delay-s 1e-5` (the paper's real-time loop): a
     2 s multisine (0.5 Hz lines resolve the 17 Hz mode's 0.9 Hz half-power band)."""
