@@ -28,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from vabh_core import params, rtloop
@@ -101,6 +102,7 @@ def main() -> int:
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
     ap.add_argument("--arithmetic-only", action="store_true",
                     help="part 1 in each arithmetic only")
+    ap.add_argument("--rounds", type=int, default=3, help="part 1: rounds per arithmetic")
     args = ap.parse_args()
     cfg = params.load(ROOT / "params" / "nominal.yaml")
     fs = cfg.sample_rate_hz
@@ -109,11 +111,17 @@ def main() -> int:
           f"{a['real_time_factor']:.1f}x real time at {fs:g} Hz; compute per sample median "
           f"{a['compute_median_ns']:.0f} ns, max {a['compute_max_ns'] / 1e3:.1f} us "
           "(timed one sample in 64)")
-    per = {k: c_loop_alone(cfg, args.samples, k) for k in rtloop.ARITHMETICS}  # float64 first
-    for arith, x in per.items():  # the same plant twin: the controller's cost apart
-        print(f"   {arith:7s}: {x['real_time_factor']:.1f}x real time, compute median "
-              f"{x['compute_median_ns']:.0f} ns; real-time factor / float64's "
-              f"{x['real_time_factor'] / per['float64']['real_time_factor']:.2f}")
+    # interleaved rounds, the median of each: a shared machine's load moves one run by 30 %
+    runs: dict[str, list[dict]] = {k: [] for k in rtloop.ARITHMETICS}
+    for _ in range(args.rounds):
+        for k in rtloop.ARITHMETICS:
+            runs[k].append(c_loop_alone(cfg, args.samples, k))
+    med = {k: float(np.median([x["real_time_factor"] for x in v])) for k, v in runs.items()}
+    for arith, v in runs.items():  # the same plant twin: the controller's cost apart
+        ns = float(np.median([x["compute_median_ns"] for x in v]))
+        print(f"   {arith:7s}: {med[arith]:.1f}x real time (median of {args.rounds}), compute "
+              f"median {ns:.0f} ns; real-time factor / float64's "
+              f"{med[arith] / med['float64']:.2f}")
     if args.arithmetic_only:
         return 0
     with tempfile.TemporaryDirectory() as d:
