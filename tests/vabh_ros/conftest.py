@@ -1,7 +1,10 @@
 import os
+import re
 import signal
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -131,3 +134,49 @@ def rel_err(x, ref):
 def run_cli(*args, timeout=120):
     return subprocess.run([sys.executable, "-m", "vabh.cli", *args], capture_output=True,
                           text=True, timeout=timeout, env=dict(os.environ))
+
+
+def watch_params(tmp_path: Path, period_s: float, sample_rate_hz: float = 5000.0) -> Path:
+    """A cheap loop for vabh watch: a multisine of ``period_s`` up to 500 Hz, the VABH off
+    (the baseline first), 300 wedge elements (a quicker synthesis on each set)."""
+    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
+    sp = doc["/**"]["ros__parameters"]
+    sp["loop"].update(sample_rate_hz=sample_rate_hz, block_size=20)
+    sp["plant"]["f_max_hz"] = 2000.0
+    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1 / period_s,
+                                                          f_max_hz=500.0, period_s=period_s)
+    ctrl = doc["vabh_controller"]["ros__parameters"]
+    ctrl["enabled"] = False
+    ctrl["abh"]["n_elements"] = 300
+    p = tmp_path / "watch.yaml"
+    p.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return p
+
+
+class Tmux:
+    """A private tmux server (its own socket, no user config) holding the pane ``watch``."""
+
+    def __init__(self, sock: Path) -> None:
+        self.base = ["tmux", "-S", str(sock), "-f", "/dev/null"]
+
+    def __call__(self, *args: str) -> str:
+        return subprocess.run([*self.base, *args], capture_output=True, text=True,
+                              timeout=20).stdout
+
+    def screen(self) -> str:
+        return self("capture-pane", "-p", "-t", "watch")
+
+    def wait_for(self, cond: str | Callable[[str], bool], what: str, timeout_s: float = 90.0,
+                 note: Callable[[], str] = lambda: "") -> str:
+        """The first screen that matches ``cond`` (a regular expression or a predicate),
+        polled every 0.2 s; AssertionError with the last screen (and ``note()``) after
+        ``timeout_s``."""
+        ok = cond if callable(cond) else (lambda s: re.search(cond, s) is not None)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            s = self.screen()
+            if ok(s):
+                return s
+            time.sleep(0.2)
+        raise AssertionError(f"{what}: not on screen within {timeout_s} s:\n{self.screen()}"
+                             f"{note()}")

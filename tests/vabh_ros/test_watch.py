@@ -10,15 +10,13 @@ import os
 import re
 import shutil
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-import yaml
 
-from .conftest import ROOT, run_cli, started
+from .conftest import Tmux, run_cli, started, watch_params
 
 BIN = Path(sys.executable).parent
 # A settling of half a period: the first estimate is whole 1.5 periods after a change,
@@ -26,33 +24,6 @@ BIN = Path(sys.executable).parent
 # periods a loaded machine's view once took 1.4 s beyond its 2 periods of signal.)
 FS, PERIOD_S, SETTLE_S = 5000.0, 2.0, 1.0
 N_PERIOD = int(FS * PERIOD_S)
-
-
-def _params(tmp_path: Path) -> Path:
-    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
-    sp = doc["/**"]["ros__parameters"]
-    sp["loop"].update(sample_rate_hz=FS, block_size=20)
-    sp["plant"]["f_max_hz"] = 2000.0
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1 / PERIOD_S,
-                                                          f_max_hz=500.0, period_s=PERIOD_S)
-    ctrl = doc["vabh_controller"]["ros__parameters"]
-    ctrl["enabled"] = False
-    ctrl["abh"]["n_elements"] = 300  # a quicker synthesis on each set
-    p = tmp_path / "watch.yaml"
-    p.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return p
-
-
-class Tmux:
-    def __init__(self, sock: Path) -> None:
-        self.base = ["tmux", "-S", str(sock), "-f", "/dev/null"]
-
-    def __call__(self, *args: str) -> str:
-        return subprocess.run([*self.base, *args], capture_output=True, text=True,
-                              timeout=20).stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "watch")
 
 
 def _history(screen: str) -> dict[int, tuple[str, int, list[float]]]:
@@ -80,7 +51,7 @@ def _num(screen: str, pattern: str) -> int:
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
                     "installs it as root)")
 def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
-    pf = _params(tmp_path)
+    pf = watch_params(tmp_path, PERIOD_S, FS)
     bag = tmp_path / "bag"
     tmux = Tmux(tmp_path / "tmux.sock")
     watch = [sys.executable, "-m", "vabh.cli", "watch", "--params", str(pf), "--settle-s",
@@ -149,15 +120,9 @@ def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
     within three periods of the change. Returns the screens seen at each step."""
     screens = []
 
-    def wait_for(cond, what: str, timeout_s: float = 60.0) -> str:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            s = tmux.screen()
-            if cond(s):
-                return s
-            time.sleep(0.2)
-        raise AssertionError(f"{what}: not on screen within {timeout_s} s:\n{tmux.screen()}"
-                             f"\n{(tmp_path / 'watch.log').read_text()[-2000:]}")
+    def wait_for(cond, what: str) -> str:
+        return tmux.wait_for(cond, what, 60.0,
+                             lambda: f"\n{(tmp_path / 'watch.log').read_text()[-2000:]}")
 
     s = wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 2, "the baseline")
     screens.append(s)

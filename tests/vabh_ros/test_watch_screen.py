@@ -4,58 +4,17 @@ stopped (killed) is shown gone."""
 
 from __future__ import annotations
 
-import re
 import shutil
 import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-import yaml
 
-from .conftest import ROOT, started
+from .conftest import Tmux, started, watch_params
 
 BIN = Path(sys.executable).parent
 HEADER = "vabh watch · monitor /vabh_watch"
-
-
-def _params(tmp_path: Path) -> Path:
-    """A cheap loop: 5 kHz, 1 s multisine, the VABH off."""
-    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
-    sp = doc["/**"]["ros__parameters"]
-    sp["loop"].update(sample_rate_hz=5000.0, block_size=20)
-    sp["plant"]["f_max_hz"] = 2000.0
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=1.0, f_max_hz=500.0,
-                                                          period_s=1.0)
-    ctrl = doc["vabh_controller"]["ros__parameters"]
-    ctrl["enabled"] = False  # the baseline: its resonances, its attenuation table
-    ctrl["abh"]["n_elements"] = 300
-    p = tmp_path / "watch.yaml"
-    p.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return p
-
-
-class Tmux:
-    def __init__(self, sock: Path) -> None:
-        self.base = ["tmux", "-S", str(sock), "-f", "/dev/null"]
-
-    def __call__(self, *args: str) -> str:
-        return subprocess.run([*self.base, *args], capture_output=True, text=True,
-                              timeout=20).stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "watch")
-
-    def wait_for(self, pattern: str, what: str, timeout_s: float = 90.0) -> str:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            s = self.screen()
-            if re.search(pattern, s):
-                return s
-            time.sleep(0.2)
-        raise AssertionError(f"{what}: not on screen within {timeout_s} s:\n{self.screen()}")
 
 
 def _clean(screen: str) -> None:
@@ -68,7 +27,7 @@ def _clean(screen: str) -> None:
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
                     "installs it as root)")
 def test_watch_keeps_logs_out_of_the_view_and_shows_a_killed_node_gone(tmp_path):
-    pf, logs = _params(tmp_path), tmp_path / "logs"
+    pf, logs = watch_params(tmp_path, 1.0), tmp_path / "logs"
     tmux = Tmux(tmp_path / "tmux.sock")
     watch = [sys.executable, "-m", "vabh.cli", "watch", "--params", str(pf)]
     # no stderr redirection: the watch's own terminal, as a person runs it
