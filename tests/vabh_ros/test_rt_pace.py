@@ -27,7 +27,9 @@ def test_realtime_pace_summary_states_lateness_and_drops_and_whether_the_pace_wa
     st = s["loop_stats"]
     # numbers as numbers, as the loop counted them
     assert st["samples"] == s["samples"] == 50000 and isinstance(st["late"], int)
-    assert {k for k, v in st.items() if isinstance(v, str)} == {"pace"}, st
+    # only the names are strings: the pace and the arithmetic (the default, float64)
+    assert {k for k, v in st.items() if isinstance(v, str)} == {"pace", "arithmetic"}, st
+    assert (st["pace"], st["arithmetic"]) == ("realtime", "float64")
     assert isinstance(st["ring_drops"], int) and isinstance(st["late_share"], float)
     assert st["late_share"] == st["late"] / st["samples"]
     kept = st["late"] == 0 and st["ring_drops"] == 0
