@@ -197,16 +197,7 @@ double vabh_step(vabh_state *s, double acceleration)
     return vabh_step_with(&vabh_design, s, acceleration);
 }}
 
-void vabh_guard_clear(vabh_guard *g)
-{{
-    long k;
-    g->n = 0;
-    g->pos = 0;
-    g->ss = 0.0;
-    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {{
-        g->window[k] = 0.0;
-    }}
-}}
+{guard_clear}
 
 void vabh_guard_init(vabh_guard *g)
 {{
@@ -244,16 +235,7 @@ double vabh_step_guarded_with(const vabh_coeffs *c, vabh_guard *g, vabh_state *s
     }}
     /* the window's sum in the order of vabh_core.guard: add the new, drop the oldest */
     sq = acceleration * acceleration;
-    g->ss += sq;
-    g->n += 1;
-    if (g->n > g->window_len) {{
-        g->ss -= g->window[g->pos];
-        g->n = g->window_len;
-    }}
-    g->window[g->pos] = sq;
-    if (++g->pos == g->window_len) {{
-        g->pos = 0;
-    }}
+{guard_window}
     if (g->n == g->window_len
             && sqrt((g->ss > 0.0 ? g->ss : 0.0) / (double)g->n) > g->divergence_rms_m_s2) {{
         g->enabled = 0;
@@ -268,6 +250,49 @@ double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
     return vabh_step_guarded_with(&vabh_design, g, s, acceleration);
 }}
 """
+
+
+# The guard's C that this export and vabh_core.targets' write alike (the window kept in
+# vabh_core.guard's order), put into their templates by a format field: plain C braces.
+def guard_clear_c(zero: str) -> str:
+    """C of ``vabh_guard_clear``, its sums zeroed with the literal ``zero``."""
+    return f"""void vabh_guard_clear(vabh_guard *g)
+{{
+    long k;
+    g->n = 0;
+    g->pos = 0;
+    g->ss = {zero};
+    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {{
+        g->window[k] = {zero};
+    }}
+}}"""
+
+
+GUARD_WINDOW_C = """\
+    g->ss += sq;
+    g->n += 1;
+    if (g->n > g->window_len) {
+        g->ss -= g->window[g->pos];
+        g->n = g->window_len;
+    }
+    g->window[g->pos] = sq;
+    if (++g->pos == g->window_len) {
+        g->pos = 0;
+    }"""
+
+
+def parameter_macros(parameters: dict, window: int) -> list[str]:
+    """``#define``s of the divergence window and each numeric or boolean parameter (the
+    ROS-only ones left out)."""
+    out = [f"#define VABH_DIVERGENCE_WINDOW {window}"]
+    for k, v in parameters.items():
+        if k in ROS_ONLY:
+            continue
+        if isinstance(v, bool):
+            out.append(f"#define {_macro_name(k)} {int(v)}")
+        elif isinstance(v, int | float):
+            out.append(f"#define {_macro_name(k)} {v!r}")
+    return out
 
 
 def _lit(v: float, real: str) -> str:
@@ -291,20 +316,16 @@ def c_sources(q: DiscreteVabh, parameters: dict, *, float32: bool = False,
     date = date or _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     fs = float(q.sample_rate_hz)
     window = max(1, int(round(parameters.get("divergence_window_s", 0.02) * fs)))
-    macros = [f"#define VABH_DIVERGENCE_WINDOW {window}"]
+    macros = parameter_macros(parameters, window)
     parameters = {k: v for k, v in parameters.items() if k not in ROS_ONLY}
-    for k, v in parameters.items():
-        if isinstance(v, bool):
-            macros.append(f"#define {_macro_name(k)} {int(v)}")
-        elif isinstance(v, int | float):
-            macros.append(f"#define {_macro_name(k)} {v!r}")
     params_txt = "\n".join(f" *   {k} = {v}" for k, v in parameters.items())
     header = _HEADER.format(version=__version__, date=date, n=q.n_sections,
                             fs=float(q.sample_rate_hz), macros="\n".join(macros), real=real,
                             params=params_txt, build=BUILD_LINE)
     arr = lambda a: ", ".join(_lit(x, real) for x in cast(a))  # noqa: E731
     source = _SOURCE.format(version=__version__, date=date, d=_lit(float(cast([q.d])[0]), real),
-                            b1=arr(q.b1), b2=arr(q.b2), a1=arr(q.a1), a2=arr(q.a2))
+                            b1=arr(q.b1), b2=arr(q.b2), a1=arr(q.a1), a2=arr(q.a2),
+                            guard_clear=guard_clear_c("0.0"), guard_window=GUARD_WINDOW_C)
     return header, source
 
 

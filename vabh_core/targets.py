@@ -317,16 +317,7 @@ void vabh_reset(vabh_state *s)
     s->saturated = 0;
 }}
 
-void vabh_guard_clear(vabh_guard *g)
-{{
-    long k;
-    g->n = 0;
-    g->pos = 0;
-    g->ss = 0;
-    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {{
-        g->window[k] = 0;
-    }}
-}}
+{guard_clear}
 
 void vabh_guard_init(vabh_guard *g)
 {{
@@ -361,16 +352,7 @@ vabh_real vabh_step_guarded(vabh_guard *g, vabh_state *s, vabh_real u)
     }}
     /* the window's sum in the order of vabh_core.guard: add the new, drop the oldest */
     {square}
-    g->ss += sq;
-    g->n += 1;
-    if (g->n > g->window_len) {{
-        g->ss -= g->window[g->pos];
-        g->n = g->window_len;
-    }}
-    g->window[g->pos] = sq;
-    if (++g->pos == g->window_len) {{
-        g->pos = 0;
-    }}
+{guard_window}
     if (g->n == g->window_len && {diverged}) {{
         g->enabled = 0;
         g->diverged = 1;
@@ -385,15 +367,8 @@ _NAN = {"q31": "\n        {", "float32": _FLOAT_NAN, "float64": _FLOAT_NAN}
 
 
 def _macros(r: Realization, parameters: dict, window: int) -> list[str]:
-    from .export import ROS_ONLY, _macro_name
-    out = [f"#define VABH_DIVERGENCE_WINDOW {window}"]
-    for k, v in parameters.items():
-        if k in ROS_ONLY:
-            continue
-        if isinstance(v, bool):
-            out.append(f"#define {_macro_name(k)} {int(v)}")
-        elif isinstance(v, int | float):
-            out.append(f"#define {_macro_name(k)} {v!r}")
+    from .export import parameter_macros
+    out = parameter_macros(parameters, window)
     if r.precision == "float32":
         scale = square_scale(parameters["acceleration_limit_m_s2"])
         out.append(f"#define VABH_SQUARE_SCALE {scale!r}f"
@@ -430,6 +405,7 @@ def c_sources(r: Realization, t: Target, parameters: dict, *, date: str | None =
 
 
 def _source(r: Realization, parameters: dict, date: str) -> str:
+    from .export import GUARD_WINDOW_C, guard_clear_c  # the guard's C the exports share
     p = r.precision
     ct = _CTYPE[p]
     cols = (r.E[:, 0, 0], r.E[:, 0, 1], r.E[:, 1, 0], r.E[:, 1, 1], r.B[:, 0], r.B[:, 1],
@@ -460,7 +436,8 @@ def _source(r: Realization, parameters: dict, date: str) -> str:
     fl, al, dr = _guard_limits(r, parameters)
     sq, div = _SQUARE[p]
     lines.append(_GUARD.format(force_limit=fl, acceleration_limit=al, divergence_rms=dr,
-                               square=sq, diverged=div, nan=_NAN[p]))
+                               square=sq, diverged=div, nan=_NAN[p],
+                               guard_clear=guard_clear_c("0"), guard_window=GUARD_WINDOW_C))
     return "\n".join(lines)
 
 
