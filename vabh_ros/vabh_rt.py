@@ -407,7 +407,7 @@ class VabhRt(LifecycleNode):
         keys = ("samples", "simulated_s", "real_time_factor", "late", "late_share",
                 "late_min_us", "late_mean_us", "late_p99_us", "late_max_us", "late_overflow",
                 "compute_median_ns", "compute_max_ns", "ring_drops", "ring_waits", "swaps",
-                "input_faults", "saturated", "diverged")
+                "input_faults", "saturated", "state_saturated", "diverged")
         st.values = [KeyValue(key="config_id", value=str(self.active_id)),
                      KeyValue(key="pace", value=str(self.values["pace"])),
                      KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY)),

@@ -82,6 +82,7 @@ def test_the_loops_force_is_the_targets_bit_for_bit(short, plant_d, q, arithmeti
     ref, g = _model(q, arithmetic, safety, d.acceleration)
     assert np.array_equal(d.force, ref)
     assert st["input_faults"] == g.input_faults == 0 and st["saturated"] == g.saturated == 0
+    assert st["state_saturated"] == 0
     d64, _ = _run(short, plant_d, q, "float64", safety, noise=0.05)
     rms = lambda x: float(np.sqrt(np.mean(x**2)))  # noqa: E731
     err = rms(d.force - d64.force)
@@ -106,6 +107,8 @@ def test_the_guard_in_the_targets_arithmetic(short, plant_d, q, arithmetic):
     assert np.array_equal(d.force, ref)
     assert g.saturated > 0 and g.diverged and st["saturated"] == g.saturated
     assert st["diverged"] == 1
+    if arithmetic == "q31":  # its full scale, twice the force limit, reached: saturated
+        assert g.q31 is not None and st["state_saturated"] == g.q31.saturated > 0
     trip = int(np.flatnonzero(d.force != 0)[-1])
     assert np.all(d.force[trip + 1:] == 0) and trip < 7000
 

@@ -388,11 +388,12 @@ static PyObject *Loop_stats(Loop *self, PyObject *noargs)
     vabh_rt_stats st;
     vabh_rt_get_stats(self->rt, &st);
     return Py_BuildValue(
-        "{s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:i,s:N,s:L,s:d,s:d,s:d,s:N,s:L,s:d,s:d}",
+        "{s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:i,s:N,s:L,s:d,s:d,s:d,s:N,s:L,s:d,s:d}",
         "samples", (long long)st.samples, "late", (long long)st.late,
         "ring_drops", (long long)st.ring_drops, "ring_waits", (long long)st.ring_waits,
         "swaps", (long long)st.swaps, "input_faults", (long long)st.input_faults,
-        "saturated", (long long)st.saturated, "diverged", st.diverged,
+        "saturated", (long long)st.saturated,
+        "state_saturated", (long long)st.state_saturated, "diverged", st.diverged,
         "late_hist", hist_list(st.late_hist, VABH_LATE_BINS),
         "late_overflow", (long long)st.late_overflow, "late_min_us", st.late_min_us,
         "late_max_us", st.late_max_us, "late_sum_us", st.late_sum_us,

@@ -44,15 +44,12 @@ static float step_f32(const vabh_coupled *c, vabh_coupled_state *s, float u)
     return y;
 }
 
-static int32_t sat32(int64_t v, long *count)
+static int32_t sat32(int64_t v, vabh_coupled_state *s)
 {
-    if (v > INT32_MAX) {
-        *count += 1;
-        return INT32_MAX;
-    }
-    if (v < INT32_MIN) {
-        *count += 1;
-        return INT32_MIN;
+    if (v > INT32_MAX || v < INT32_MIN) {
+        s->saturated += 1;
+        s->saturated_total += 1;
+        return v > INT32_MAX ? INT32_MAX : INT32_MIN;
     }
     return (int32_t)v;
 }
@@ -70,10 +67,10 @@ static int32_t step_q31(const vabh_coupled *c, vabh_coupled_state *s, int32_t u)
         const int64_t a2 = (int64_t)c->q[2][k] * x1 + (int64_t)c->q[3][k] * x2
                            + (int64_t)c->q[5][k] * u;
         y += (int64_t)c->q[6][k] * x1 + (int64_t)c->q[7][k] * x2;
-        s->qx1[k] = sat32((int64_t)x1 + ((a1 + half) >> f), &s->saturated);
-        s->qx2[k] = sat32((int64_t)x2 + ((a2 + half) >> f), &s->saturated);
+        s->qx1[k] = sat32((int64_t)x1 + ((a1 + half) >> f), s);
+        s->qx2[k] = sat32((int64_t)x2 + ((a2 + half) >> f), s);
     }
-    return sat32((y + ((int64_t)1 << (c->out_shift - 1))) >> c->out_shift, &s->saturated);
+    return sat32((y + ((int64_t)1 << (c->out_shift - 1))) >> c->out_shift, s);
 }
 
 /* the window's sum in the order of vabh_core.guard: add the new, drop the oldest; 1 when

@@ -47,6 +47,7 @@ struct vabh_coupled_state {
     float fx1[VABH_MAX_SECTIONS], fx2[VABH_MAX_SECTIONS];
     int32_t qx1[VABH_MAX_SECTIONS], qx2[VABH_MAX_SECTIONS];
     long saturated;            /* q31: states or force beyond full scale (saturated) */
+    long saturated_total;      /* the same since the loop began (reset never clears it) */
 };
 
 /* The guard's running figures (its limits are the controller's). */

@@ -464,6 +464,8 @@ int64_t vabh_rt_run(vabh_rt *rt)
                               memory_order_relaxed);
         atomic_store_explicit((_Atomic int64_t *)&rt->st.saturated,
                               rt->guard.saturated + rt->cguard.saturated, memory_order_relaxed);
+        atomic_store_explicit((_Atomic int64_t *)&rt->st.state_saturated,
+                              rt->cstate.saturated_total, memory_order_relaxed);
         rt->st.diverged = rt->active.arithmetic == VABH_ARITH_FLOAT64 ? rt->guard.diverged
                                                                        : rt->cguard.diverged;
         if ((n & 1023) == 0) {

@@ -99,6 +99,7 @@ struct vabh_rt_stats {
     int64_t ring_waits;        /* times the loop waited for the ring (free pace) */
     int64_t swaps;
     int64_t input_faults, saturated;
+    int64_t state_saturated;   /* q31: states or force saturated at full scale, never wrapped */
     int diverged;
     int64_t late_hist[VABH_LATE_BINS];     /* lateness in whole us */
     int64_t late_overflow;
