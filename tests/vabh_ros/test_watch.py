@@ -71,8 +71,7 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
                 rt.send_signal(signal.SIGINT)
                 rt.wait(timeout=30)
             # the loop has stopped: the monitor estimates what is whole, the screen settles
-            time.sleep(3.0)
-            final = tmux.screen()
+            final = _settled(tmux)
         finally:
             tmux("kill-server")
     (tmp_path / "screens.txt").write_text("\n\n=====\n\n".join([*screens, final]))
@@ -101,6 +100,21 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
             compared += 1
     assert compared >= 12
     assert (tmp_path / "frf.png").stat().st_size > 10_000
+
+
+def _settled(tmux: Tmux, quiet_s: float = 3.0, timeout_s: float = 60.0) -> str:
+    """The screen once its history has stayed the same for ``quiet_s`` (a loaded machine's
+    monitor may take longer to estimate its last periods); the last screen after
+    ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    s = tmux.screen()
+    hist, since = _history(s), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - since < quiet_s:
+        time.sleep(0.2)
+        s = tmux.screen()
+        if _history(s) != hist:
+            hist, since = _history(s), time.monotonic()
+    return s
 
 
 def _skipped(log: Path) -> dict[int, int]:
