@@ -3,6 +3,8 @@ a reader expects."""
 
 from __future__ import annotations
 
+import math
+
 __all__ = ["duration", "plural", "samples"]
 
 
@@ -22,18 +24,15 @@ def plural(n: int, noun: str, nouns: str | None = None) -> str:
 
 
 def duration(t_s: float, *, digits: int = 3) -> str:
-    """A duration in s, ms or µs with ``digits`` significant figures and no exponent:
-    ``908 µs``, ``1.1 ms``, ``10 µs``, ``2.5 s``."""
-    a = abs(t_s)
-    if a == 0:
-        return "0 s"
+    """A duration in s, ms, µs or ns, rounded to ``digits`` significant figures, with no
+    exponent: ``908 µs``, ``1.1 ms``, ``10 µs``, ``2.5 s`` (999.96 µs is ``1 ms``)."""
+    if t_s == 0 or not math.isfinite(t_s):
+        return f"{t_s:g} s"
     for scale, unit in ((1.0, "s"), (1e-3, "ms"), (1e-6, "µs"), (1e-9, "ns")):
-        if a >= scale or unit == "ns":
-            v = t_s / scale
+        v = float(f"{t_s / scale:.{digits}g}")  # rounded first: 999.96 µs moves up to 1 ms
+        if abs(v) >= 1 or unit == "ns":
             break
-    if v == int(v) or abs(v) >= 10 ** digits:
-        return f"{v:.0f} {unit}"
-    return f"{float(f'{v:.{digits}g}'):g} {unit}"
+    return f"{v:.{digits + 3}g} {unit}"
 
 
 def samples(k: int, sample_rate_hz: float) -> str:

@@ -12,7 +12,8 @@ def test_plural(n, out):
 
 @pytest.mark.parametrize(("t", "out"), [(908e-6, "908 µs"), (1.1e-3, "1.1 ms"), (1e-5, "10 µs"),
                                         (33.4e-6, "33.4 µs"), (2.5, "2.5 s"), (0.0, "0 s"),
-                                        (-2e-4, "-200 µs")])
+                                        (-2e-4, "-200 µs"), (999.96e-6, "1 ms"),
+                                        (1234.5, "1230 s"), (float("inf"), "inf s")])
 def test_duration_has_no_exponent_and_the_unit_a_reader_expects(t, out):
     assert duration(t) == out
 
