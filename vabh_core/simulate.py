@@ -10,6 +10,7 @@ samples. The bag has the recorder's format and is analyzed the same way.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +147,9 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                          segments=planned_segments(cfg, schedule), arithmetic=arith)
         from .bags import PARAMS_KEY, params_document, record_metadata
 
-        record_metadata(bag, {PARAMS_KEY: json.dumps(params_document(cfg))})  # the whole run
+        raw = {**cfg.raw, "vabh_rt": {**cfg.raw.get("vabh_rt", {}), "arithmetic": arith}}
+        ran = replace(cfg, raw=raw)  # the arithmetic the loop ran, --arithmetic included
+        record_metadata(bag, {PARAMS_KEY: json.dumps(params_document(ran))})  # the whole run
         return {**summary, "loop_stats": r["stats"], "wall_s": r["wall_s"]}
     exc = excitation_force(cfg.excitation, fs, n, cfg.plant.force_gain_n_per_v)
     acc, force = simulate(plant_d, sched, exc, block_size=B,

@@ -148,3 +148,44 @@ def test_the_command_offers_the_loops_arithmetics():
     from vabh import cli
 
     assert cli.ARITHMETICS == rtloop.ARITHMETICS
+
+
+def test_simulate_records_the_arithmetic_it_ran(cfg, tmp_path):
+    """`vabh simulate --loop rt --arithmetic q31`: the bag's params say q31 (an analysis or
+    a replay of it knows what ran); the block loop refuses an arithmetic it does not run."""
+    from vabh_core import bags
+    from vabh_core import simulate as vs
+    from vabh_core.schedule import Segment
+
+    short = replace(cfg, excitation=replace(cfg.excitation, f_min_hz=100.0, period_s=0.01))
+    sched = [Segment("on", {"enabled": True}, 0.0, 2)]
+    s = vs.run(short, sched, tmp_path / "bag", progress=False, loop="rt", arithmetic="q31")
+    assert s["arithmetic"] == "q31" and s["samples"] == 2000
+    doc = bags.read_run(tmp_path / "bag").params
+    assert doc is not None and doc["vabh_rt"]["ros__parameters"]["arithmetic"] == "q31"
+    with pytest.raises(VabhError, match="the block loop runs float64"):
+        vs.run(short, sched, tmp_path / "b2", progress=False, arithmetic="q31")
+
+
+@pytest.mark.parametrize("arithmetic, swaps", [("float32", [0]), ("q31", [0, 5000])])
+def test_new_limits_keep_the_state_unless_the_stored_controller_changes(
+        short, plant_d, q, arithmetic, swaps):
+    """The same configuration with a new force limit: float32 stores the same controller
+    (its scaling is the acceleration limit's), so only the guard's limit changes and the
+    filter keeps its state; q31's output full scale is twice the force limit, so its
+    stored controller changes and starts from zero state, announced as a swap."""
+    fs = short.sample_rate_hz
+    tup = lambda **kw: rtloop.controller_tuple(  # noqa: E731
+        0, q, enabled=True, safety=_safety(short, **kw), sample_rate_hz=fs, apply_from=0,
+        arithmetic=arithmetic)
+    loop = rtloop.HardLoop(short, tup(), plant_d=plant_d, end_sample=10000)
+    loop.hold(5000)
+    loop.start()
+    while loop.sample < 5000:
+        loop.drain()
+    loop.publish(tup(force_limit_n=40.0))
+    loop.hold(0)
+    while not loop.finished:
+        loop.drain()
+    loop.stop()
+    assert [n for k, _, n in loop.events() if k == rtloop.EVENT_SWAP] == swaps

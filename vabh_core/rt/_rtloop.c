@@ -39,6 +39,7 @@ static int coupled_from(PyObject *t, vabh_coupled *q)
     Py_buffer cb, sb;
     double d, fl, al, dr, sq;
     int n, ok = 1;
+    memset(q, 0, sizeof *q); /* every byte defined: the loop compares two controllers whole */
     if (!PyArg_ParseTuple(t, "iy*y*didddddd;coupled: (arithmetic, coefficients, shifts, d, "
                           "out_shift, from_si, to_si, force_limit, acceleration_limit, "
                           "divergence_rms, square_scale)", &q->arithmetic, &cb, &sb, &d,
