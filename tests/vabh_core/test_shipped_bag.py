@@ -66,10 +66,14 @@ def test_shipped_bag_is_the_loop_it_ships_with():
 
 # Today's model against the stored one. The bounds are the spread measured between
 # the default, Haswell, Prescott and Sandybridge OpenBLAS kernels (frequencies 2e-10,
-# mode shapes at the shaker 4e-9, controller response 1.5e-10) times fifty: a change
-# of the model beyond round-off fails here on purpose (then regenerate the bag,
-# bags/README.md).
-OMEGA_REL, SHAPE_REL, CONTROLLER_REL = 1e-8, 2e-7, 1e-8
+# mode shapes at the shaker 4e-9) times fifty; the controller's response is further
+# from the stored one on another CPU than between kernels on one: 1.5e-10 between the
+# kernels on the CPU that stored it, 1.14e-8 under every kernel on an AMD EPYC (numpy's
+# own SIMD math, not only BLAS, differs by CPU, and the sections' poles within 2e-5 of
+# z = 1 amplify it), so its bound is 1e-7, still far below a change of the model (a
+# parameter moved by 1e-6 moves the response by more). Beyond these, a change of the
+# model fails here on purpose (then regenerate the bag, bags/README.md).
+OMEGA_REL, SHAPE_REL, CONTROLLER_REL = 1e-8, 2e-7, 1e-7
 
 
 def test_shipped_loop_model_is_todays_model():
