@@ -40,12 +40,13 @@ class _Status:
             if st.name == self.name:
                 self.got.append((time.monotonic(), st.message, st.level))
 
-    def detail(self, node, ex, since: float) -> str:
+    def detail(self, node, ex, since: float, *, stale: str = "") -> str:
         """The node's status message first heard after ``since`` (``""`` when it is ok,
-        when the node publishes no diagnostics, or none came within DIAG_S)."""
+        when the node publishes no diagnostics, or none came within DIAG_S); a message
+        equal to ``stale`` (what it said before the transition) is not its answer."""
         end = time.monotonic() + DIAG_S
         while time.monotonic() < end:
-            new = [msg for t, msg, _ in self.got if t >= since]
+            new = [msg for t, msg, _ in self.got if t >= since and msg != stale]
             if new:
                 return "" if new[-1] == "ok" else new[-1]
             if time.monotonic() - since > 1.5 and not self._publishes(node):
@@ -125,11 +126,13 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
         print(f"vabh: error: unknown transition {transition!r} ({', '.join(TRANSITIONS)}, "
               "shutdown)", file=sys.stderr)
         return 2
-    t_set = time.monotonic()
     ok = _call(node, ex, ChangeState, f"{target}/change_state", req, read=False).success
+    # what the node says from its answer on: a status sent before it (its state before the
+    # transition, on a loaded machine) may still arrive after the request was made
+    t_set = time.monotonic()
     st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
     if not ok:  # the node's own reason when its diagnostics give one
-        why = status.detail(node, ex, t_set) or "the node's log says why"
+        why = status.detail(node, ex, t_set, stale=label) or "the node's log says why"
         print(f"refused: {transition} from {st.current_state.label} ({why})")
         return 1
     label = st.current_state.label
