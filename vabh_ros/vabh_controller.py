@@ -205,6 +205,7 @@ class VabhController(Node):
             self.get_logger().info(f"acceleration back at sample {first} after {idle_s:.2f} s")
             if self.status.startswith("fault: watchdog"):
                 self.status = "ok"
+                self.publish_diagnostics()
         reason = self.guard.input_fault(a, first)
         if reason is not None:
             self._fault(reason, c)
@@ -259,6 +260,7 @@ class VabhController(Node):
                            "resumes the filter, a gap restarts it)")
             self.get_logger().error(self.status)
             self.publish_state()
+            self.publish_diagnostics()  # at once: a stall shorter than the 1 s period is seen too
 
     def _await_subscribers(self, timeout_s: float = 30.0) -> None:
         """Once, before the first block: hold the loop until plant and recorder listen."""
