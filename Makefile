@@ -67,12 +67,12 @@ PYTEST_ARGS ?=
 SECOND_KERNEL ?= Prescott
 # (the eigensolver, the shipped bag, the feedback equivalence, estimation, the C loop,
 # the modal identification, the live monitor)
-KERNEL_TESTS  := tests/vabh_core/test_fem.py tests/vabh_core/test_shipped_bag.py \
-  tests/vabh_core/test_formulation.py tests/vabh_core/test_estimation.py \
-  tests/vabh_core/test_rtloop.py tests/vabh_core/test_rt_arithmetic.py \
-  tests/vabh_core/test_monitor.py \
-  tests/vabh_core/test_identify.py::test_lscf_and_lsfd_are_exact_on_a_model_of_their_class \
-  tests/vabh_core/test_identify.py::test_sdypy_ema_lscf_agrees_with_our_poles
+KERNEL_TESTS  := tests/vabh_core/model/test_fem.py tests/vabh_core/records/test_bags.py \
+  tests/vabh_core/model/test_formulation.py tests/vabh_core/signals/test_estimation.py \
+  tests/vabh_core/rt/test_hardloop.py tests/vabh_core/rt/test_hardloop_arithmetic.py \
+  tests/vabh_core/workflows/test_monitor.py \
+  tests/vabh_core/signals/test_identify.py::test_lscf_and_lsfd_are_exact_on_a_model_of_their_class \
+  tests/vabh_core/signals/test_identify.py::test_sdypy_ema_lscf_agrees_with_our_poles
 
 test: setup
 	$(VENV)/bin/ruff check .

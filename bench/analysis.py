@@ -25,10 +25,12 @@ import tracemalloc
 from dataclasses import replace
 from pathlib import Path
 
-from vabh_core import bags, params, simulate
-from vabh_core.analysis import analyze_bag
-from vabh_core.identify_bag import identify_bag, read_any
-from vabh_core.schedule import Segment, load_schedule
+from vabh_core import params
+from vabh_core.records import bags
+from vabh_core.workflows import simulate
+from vabh_core.workflows.analysis import analyze_bag
+from vabh_core.workflows.identify_bag import identify_bag, read_any
+from vabh_core.workflows.schedule import Segment, load_schedule
 
 ROOT = Path(__file__).resolve().parents[1]
 

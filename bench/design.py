@@ -9,7 +9,7 @@ Run: .venv/bin/python bench/design.py
    projected complex modes (one eig, then a vectorized sum). python-control:
    ``frequency_response`` of the same state space (the projected modal model,
    2 r states; the 7200-state physical companion form is neither tractable
-   nor accurate in double precision, see tests/vabh_core/test_formulation.py).
+   nor accurate in double precision, see tests/vabh_core/model/test_formulation.py).
    Both are timed in this process; the ratio and their agreement are printed.
    The exact sparse direct solve (frf_direct) on 40 of the frequencies shows
    what the modal truncation costs in accuracy.
@@ -24,10 +24,10 @@ from dataclasses import replace
 import control
 import numpy as np
 
-from vabh_core import indicators as ind
 from vabh_core import params
-from vabh_core import structures as st
-from vabh_core.design import design
+from vabh_core.control.design import design
+from vabh_core.model import indicators as ind
+from vabh_core.model import structures as st
 
 
 def timed(fn, repeat=1):

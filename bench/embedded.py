@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from vabh_core import params
-from vabh_core import realization as rz
-from vabh_core import targets as tg
-from vabh_core.controller import synthesize
-from vabh_core.design import controller_parameters, design
+from vabh_core.control import realization as rz
+from vabh_core.control import targets as tg
+from vabh_core.control.controller import synthesize
+from vabh_core.control.design import controller_parameters, design
 
 N_TIMED = 1000
 

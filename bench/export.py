@@ -17,9 +17,9 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from vabh_core import export as ex
 from vabh_core import params
-from vabh_core.controller import synthesize
+from vabh_core.control import export as ex
+from vabh_core.control.controller import synthesize
 
 DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L

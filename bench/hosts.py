@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vabh_core import bags
-from vabh_ros import bench
+from vabh_core.records import bags
+from vabh_ros import rig
 
 
 def main() -> None:
@@ -40,18 +40,18 @@ def main() -> None:
                                    "periods": max(1, round(args.seconds / 0.1))}]))
     cases = [("one host", {}), ("two hosts", {"topology": "two-hosts"}),
              ("two hosts, 1 % loss", {"topology": "two-hosts",
-                                      "link": bench.LinkFaults(loss_percent=1.0)}),
+                                      "link": rig.LinkFaults(loss_percent=1.0)}),
              ("two hosts, 10 % loss", {"topology": "two-hosts",
-                                       "link": bench.LinkFaults(loss_percent=10.0)}),
+                                       "link": rig.LinkFaults(loss_percent=10.0)}),
              ("two hosts, 10 Mbit/s", {"topology": "two-hosts",
-                                       "link": bench.LinkFaults(rate_bit_s=10e6)})]
+                                       "link": rig.LinkFaults(rate_bit_s=10e6)})]
     rate: dict[str, list[float]] = {name: [] for name, _ in cases}
     notes: dict[str, set[str]] = {name: set() for name, _ in cases}
     lost: dict[str, list[int]] = {name: [] for name, _ in cases}
     ref = None
     for r in range(args.repeat):
         for i, (name, kw) in enumerate(cases):
-            s = bench.run(pf, schedule_file=sf, out=tmp / f"r{r}c{i}", progress=False,
+            s = rig.run(pf, schedule_file=sf, out=tmp / f"r{r}c{i}", progress=False,
                           analyze=False, **kw)
             acc = bags.read_run(s["bag"]).signals["acceleration"].data
             ref = acc if ref is None else ref

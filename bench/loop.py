@@ -23,10 +23,10 @@ import numpy as np
 import yaml
 
 from vabh_core import params
-from vabh_core.excitation import excitation_force
-from vabh_core.loop import discretize_plant, simulate
-from vabh_core.structures import experimental_plant
-from vabh_ros import bench
+from vabh_core.control.loop import discretize_plant, simulate
+from vabh_core.model.structures import experimental_plant
+from vabh_core.signals.excitation import excitation_force
+from vabh_ros import rig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +54,7 @@ def lockstep(seconds: float, composed: bool, record: bool, tmp: Path) -> dict:
     sf.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True},
                                    "settle_s": 0.0, "periods": int(seconds)}]))
     out = tmp / f"run-{composed}-{record}-{time.monotonic_ns()}"
-    return bench.run(pf, schedule_file=sf, out=out, composed=composed, progress=False,
+    return rig.run(pf, schedule_file=sf, out=out, composed=composed, progress=False,
                      analyze=False, record=record)
 
 
@@ -62,7 +62,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds a run")
     args = ap.parse_args()
-    if not bench.in_loopback_netns():
+    if not rig.in_loopback_netns():
         sys.exit("run inside the loopback namespace: tools/in_netns.sh .venv/bin/python "
                  "bench/loop.py")
     cfg = params.load(ROOT / "params" / "nominal.yaml")
@@ -84,7 +84,7 @@ def main() -> None:
                       f" {bps / pp:.2f} of ping-pong")
     n = int(cfg.sample_rate_hz * 10)
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
-    from vabh_core.controller import synthesize
+    from vabh_core.control.controller import synthesize
 
     q = synthesize(cfg)
     exc = excitation_force(cfg.excitation, cfg.sample_rate_hz, n, 160.0)

@@ -2,7 +2,7 @@
 
 Prints, for the paper's 400-element cantilever, the error of the four lowest
 bending frequencies beyond the mesh's own (beta h)^4 / 1440, with
-``vabh_core.modes.normal_modes`` and with a dense ``scipy.linalg.eigh(K, M)``
+``vabh_core.model.modes.normal_modes`` and with a dense ``scipy.linalg.eigh(K, M)``
 (the baseline, in the same run); then the spread of the experimental plant's
 frequencies and of the controller's response across OpenBLAS kernels, each
 computed in a process of its own (``OPENBLAS_CORETYPE`` is read at start-up);
@@ -25,9 +25,9 @@ import numpy as np
 import scipy.linalg as sla
 
 from vabh_core import params
-from vabh_core import structures as st
-from vabh_core.controller import synthesize
-from vabh_core.modes import normal_modes
+from vabh_core.control.controller import synthesize
+from vabh_core.model import structures as st
+from vabh_core.model.modes import normal_modes
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from vabh_ros import bench
+from vabh_ros import rig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +47,7 @@ def main() -> None:
         for loop in ("block", "rt"):
             rtf = {}
             for live in (False, True):
-                r = bench.run(p, schedule_file=s, out=tmp / f"{loop}-{live}", progress=False,
+                r = rig.run(p, schedule_file=s, out=tmp / f"{loop}-{live}", progress=False,
                               loop=loop, live=live)
                 rtf[live] = r.get("loop_real_time_factor") or r["wall_real_time_factor"]
                 if live:

@@ -16,8 +16,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from vabh_core import optimize as op
 from vabh_core import params
+from vabh_core.workflows import optimize as op
 
 
 def main() -> None:

@@ -21,8 +21,9 @@ import sys
 import time
 from pathlib import Path
 
-from vabh_core import params, robust
-from vabh_core.executor import Dask, Local, SchedulerError
+from vabh_core import params
+from vabh_core.workflows import robust
+from vabh_core.workflows.cluster import Dask, Local, SchedulerError
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -31,10 +31,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vabh_core import params, rtloop
-from vabh_core.controller import synthesize
-from vabh_core.loop import discretize_plant
-from vabh_core.structures import experimental_plant
+from vabh_core import params
+from vabh_core.control.controller import synthesize
+from vabh_core.control.loop import discretize_plant
+from vabh_core.model.structures import experimental_plant
+from vabh_core.rt import hardloop
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,10 +43,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dict:
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
-    first = rtloop.controller_tuple(0, q, enabled=True, safety=rtloop.safety_of(
+    first = hardloop.controller_tuple(0, q, enabled=True, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0,
         arithmetic=arithmetic)
-    loop = rtloop.HardLoop(cfg, first, plant_d=plant_d, ring_capacity=n, end_sample=n)
+    loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, ring_capacity=n, end_sample=n)
     loop.start()
     while not loop.finished:
         time.sleep(0.01)
@@ -56,10 +57,10 @@ def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dic
 def realtime(cfg: params.Config, seconds: float) -> dict:
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
-    first = rtloop.controller_tuple(0, q, enabled=True, safety=rtloop.safety_of(
+    first = hardloop.controller_tuple(0, q, enabled=True, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
     n = int(seconds * cfg.sample_rate_hz)
-    loop = rtloop.HardLoop(cfg, first, plant_d=plant_d, pace="realtime", end_sample=n)
+    loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, pace="realtime", end_sample=n)
     warnings = loop.start()
     drained = 0
     while not loop.finished:
@@ -72,7 +73,7 @@ def realtime(cfg: params.Config, seconds: float) -> dict:
 
 def benches(seconds: dict[str, float], out: Path) -> dict:
     """``vabh bench`` of each loop (``seconds``: loop -> simulated seconds), no analysis."""
-    from vabh_ros import bench
+    from vabh_ros import rig
 
     doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
     doc["excitation_generator"]["ros__parameters"].update(f_min_hz=10.0, period_s=0.1)
@@ -83,7 +84,7 @@ def benches(seconds: dict[str, float], out: Path) -> dict:
         sched = out / f"s_{loop}.yaml"
         sched.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True},
                                           "settle_s": 0.0, "periods": int(sim_s / 0.1)}]))
-        res[loop] = bench.run(pf, schedule_file=sched, out=out / loop, progress=False,
+        res[loop] = rig.run(pf, schedule_file=sched, out=out / loop, progress=False,
                               analyze=False, loop=loop)
     return res
 
@@ -112,9 +113,9 @@ def main() -> int:
           f"{a['compute_median_ns']:.0f} ns, max {a['compute_max_ns'] / 1e3:.1f} us "
           "(timed one sample in 64)")
     # interleaved rounds, the median of each: a shared machine's load moves one run by 30 %
-    runs: dict[str, list[dict]] = {k: [] for k in rtloop.ARITHMETICS}
+    runs: dict[str, list[dict]] = {k: [] for k in hardloop.ARITHMETICS}
     for _ in range(args.rounds):
-        for k in rtloop.ARITHMETICS:
+        for k in hardloop.ARITHMETICS:
             runs[k].append(c_loop_alone(cfg, args.samples, k))
     med = {k: float(np.median([x["real_time_factor"] for x in v])) for k, v in runs.items()}
     for arith, v in runs.items():  # the same plant twin: the controller's cost apart

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from vabh_core import bags
+from vabh_core.records import bags
 
 ROOT = Path(__file__).resolve().parents[1]
 

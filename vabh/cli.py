@@ -61,14 +61,14 @@ def _num(lo: float | None = None, hi: float | None = None, *, integer: bool = Fa
 
 PARAMS_HELP = "ROS 2 params YAML of the setup (default: params/nominal.yaml)"
 JSON_HELP = "print one JSON object on stdout instead of the text summary"
-ARITHMETICS = ("float64", "float32", "q31")  # vabh_core.rtloop.ARITHMETICS (not imported here)
+ARITHMETICS = ("float64", "float32", "q31")  # vabh_core.rt.hardloop.ARITHMETICS (not imported here)
 ARITHMETIC_HELP = ("--loop rt: the controller's arithmetic, float64 (the direct form in double) "
                    "or float32 / q31 (the coupled form as vabh export --target runs it on a "
                    "microcontroller, bit for bit); default: the params' vabh_rt: arithmetic")
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    from vabh_core import design as vd
+    from vabh_core.control import design as vd
     from vabh_core.errors import UnstableLoopError
 
     cfg = _load(args.params)
@@ -80,7 +80,7 @@ def cmd_design(args: argparse.Namespace) -> int:
             print(json.dumps(vd.to_json(exc.design)) if args.json else vd.summary(exc.design))
         raise
     if args.out:
-        from vabh_core.figures import design_figures
+        from vabh_core.workflows.figures import design_figures
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -102,7 +102,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    from vabh_core import paper
+    from vabh_core.workflows import paper
 
     result = paper.run(_load(args.params), Path(args.out), progress=not args.json)
     print(json.dumps(result) if args.json else paper.summary(result))
@@ -110,8 +110,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from vabh_core import study
-    from vabh_core.executor import executor
+    from vabh_core.workflows import study
+    from vabh_core.workflows.cluster import executor
 
     values = _numbers("--values", args.values) if args.values else None
     cfg = _load(args.params)
@@ -146,7 +146,7 @@ def _numbers(option: str, text: str) -> list[float]:
 def cmd_optimize(args: argparse.Namespace) -> int:
     import yaml
 
-    from vabh_core import optimize as op
+    from vabh_core.workflows import optimize as op
 
     params_file = Path(args.params) if args.params else DEFAULT_PARAMS
     cfg = _load(str(params_file))
@@ -158,8 +158,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     cons = op.default_constraints(cfg, min_gain_margin_db=args.min_gain_margin_db,
                                   min_delay_margin_s=args.min_delay_margin_s,
                                   max_force_n=args.max_force_n)
-    from vabh_core.executor import executor
-    from vabh_core.robust import Spread
+    from vabh_core.workflows.cluster import executor
+    from vabh_core.workflows.robust import Spread
 
     problem = op.Problem(cfg, free, objective=args.objective, band_hz=(f1, f2),
                          constraints=cons, robust_samples=args.robust_samples,
@@ -188,15 +188,15 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def cmd_robust(args: argparse.Namespace) -> int:
-    from vabh_core import robust as rb
-    from vabh_core.executor import executor
+    from vabh_core.workflows import robust as rb
+    from vabh_core.workflows.cluster import executor
 
     params_file = Path(args.params) if args.params else DEFAULT_PARAMS
     cfg = _load(str(params_file))
     spread = rb.Spread(args.frequency_spread, args.damping_spread, args.constant_spread,
                        args.delay_samples or (0, 0))
     if args.identified:
-        from vabh_core.structures import experimental_plant
+        from vabh_core.model.structures import experimental_plant
 
         spread = rb.spread_from_identify(args.identified, experimental_plant(cfg),
                                          delay_samples=args.delay_samples or (0, 0))
@@ -228,8 +228,8 @@ def cmd_robust(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from vabh_core import export as ex
-    from vabh_core.controller import synthesize
+    from vabh_core.control import export as ex
+    from vabh_core.control.controller import synthesize
 
     cfg = _load(args.params)
     q = synthesize(cfg)
@@ -250,7 +250,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def _export_target(args: argparse.Namespace, cfg: Any, q: Any) -> int:
     """``vabh export --target``: C for a microcontroller, its as-built loop checked."""
-    from vabh_core import export as ex
+    from vabh_core.control import export as ex
 
     if not args.target:
         raise VabhError("--precision goes with --target (cortex-m7, cortex-m4f, cortex-m3)")
@@ -270,16 +270,16 @@ def _export_target(args: argparse.Namespace, cfg: Any, q: Any) -> int:
 def _in_netns_or_reexec(argv: list[str]) -> int | None:
     """Re-run this command (``argv``) inside a loopback-only network namespace unless
     already in one."""
-    from vabh_ros import bench
+    from vabh_ros import rig
 
-    if bench.in_loopback_netns():
+    if rig.in_loopback_netns():
         return None
     import os
     import signal
     import subprocess
 
-    env = dict(os.environ, **{bench.NETNS_FLAG: "1"})
-    cmd = bench.netns_command([sys.executable, "-m", "vabh.cli", *argv])
+    env = dict(os.environ, **{rig.NETNS_FLAG: "1"})
+    cmd = rig.netns_command([sys.executable, "-m", "vabh.cli", *argv])
     child = subprocess.Popen(cmd, env=env)
     forward = lambda sig, _frame: child.send_signal(sig)  # noqa: E731 - stop it cleanly
     signal.signal(signal.SIGINT, forward)
@@ -303,32 +303,32 @@ def cmd_bench(args: argparse.Namespace) -> int:
     code = _in_netns_or_reexec(args.argv)
     if code is not None:
         return code
-    from vabh_core.analysis import table
-    from vabh_ros import bench
+    from vabh_core.workflows.analysis import table
+    from vabh_ros import rig
 
     params_file = Path(args.params) if args.params else DEFAULT_PARAMS
-    os.environ[bench.FRESH_PROCESS] = "1"  # no participant in this process yet
-    s = bench.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
+    os.environ[rig.FRESH_PROCESS] = "1"  # no participant in this process yet
+    s = rig.run(params_file, schedule_file=Path(args.schedule) if args.schedule else None,
                   out=Path(args.out), composed=args.composed, progress=not args.json,
                   monitors=args.monitors, compression=args.compression,
                   domain_id=args.domain_id, topology=args.topology,
                   analyze=not args.no_analyze, monitor_host=args.monitor_host,
                   loop=args.loop, pace=args.pace, arithmetic=args.arithmetic, live=args.live,
                   record_monitor=args.record_monitor,
-                  link=bench.LinkFaults(loss_percent=args.link_loss,
+                  link=rig.LinkFaults(loss_percent=args.link_loss,
                                         rate_bit_s=_bits(args.link_rate),
                                         down_at_s=args.link_down_at, down_s=args.link_down_s,
                                         timeout_s=args.link_timeout_s))
     if args.json:
         print(json.dumps(s, default=str))
     else:
-        print(bench.summary_line(s))
+        print(rig.summary_line(s))
         _print_sets(s["events"].get("sets", []))
         if "analysis" in s:  # the delay before the table, what it lacks and where after
-            before, after = bench.analysis_lines(s)
+            before, after = rig.analysis_lines(s)
             print("\n".join([*before, table(s["analysis"]), *after]))
         if "monitor" in s:
-            print(bench.monitor_line(s["monitor"]))
+            print(rig.monitor_line(s["monitor"]))
     if "error" in s:
         print(f"vabh: error: {s['error']}", file=sys.stderr)
         return 1
@@ -344,9 +344,9 @@ def _print_sets(sets: list[dict]) -> None:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from vabh_core import simulate
-    from vabh_core.analysis import analyze_bag, table
-    from vabh_core.schedule import load_schedule
+    from vabh_core.workflows import simulate
+    from vabh_core.workflows.analysis import analyze_bag, table
+    from vabh_core.workflows.schedule import load_schedule
 
     cfg = _load(args.params)
     schedule = load_schedule(args.schedule, cfg)  # checked before anything is written
@@ -368,7 +368,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from vabh_core.analysis import analyze_bag, table
+    from vabh_core.workflows.analysis import analyze_bag, table
 
     r = analyze_bag(Path(args.bag), out=Path(args.out) if args.out else None,
                     cfg=_load(args.params) if args.params else None, settle_s=args.settle_s,
@@ -386,7 +386,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from vabh_core.identify_bag import identify_bag
+    from vabh_core.workflows.identify_bag import identify_bag
 
     cfg = _load(args.params) if args.params else None  # default: the run's own (the bag's)
     text = Path(args.params).read_text() if args.params else None
@@ -416,7 +416,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
               f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
               f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
               f"{m['stable_orders']:>4}")
-    from vabh_core.identify_bag import MAX_FIT_ERROR
+    from vabh_core.workflows.identify_bag import MAX_FIT_ERROR
 
     print(f"  fit error per line |H_fit - H| / |H|: median {r['fit_error_median']:.2g} (at "
           f"most {MAX_FIT_ERROR:g}), max {r['fit_error_max']:.2g}")
@@ -446,7 +446,7 @@ _delay_range = _pair(int, "samples", lambda lo, hi: 1 <= lo <= hi, "1 <= LO <= H
 
 
 def cmd_param(args: argparse.Namespace) -> int:
-    from vabh_ros.param_tool import main as param_main
+    from vabh_ros.tools.param import main as param_main
 
     return param_main(args.action, args.node, args.name, args.value)
 
@@ -454,7 +454,7 @@ def cmd_param(args: argparse.Namespace) -> int:
 def cmd_watch(args: argparse.Namespace) -> int:
     if args.params:
         _load(args.params)  # a bad params file is refused before any node
-    from vabh_ros.watch import run
+    from vabh_ros.tools.watch import run
 
     own = {k: v for k, v in (("settle_s", args.settle_s), ("method", args.method),
                              ("baseline", args.baseline),
@@ -466,13 +466,13 @@ def cmd_watch(args: argparse.Namespace) -> int:
 
 
 def cmd_lifecycle(args: argparse.Namespace) -> int:
-    from vabh_ros.lifecycle_tool import main as lifecycle_main
+    from vabh_ros.tools.lifecycle import main as lifecycle_main
 
     return lifecycle_main(args.action, args.node, args.transition)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from vabh_ros.replay import replay
+    from vabh_ros.tools.replay import replay
 
     r = replay(Path(args.bag), topics=args.topics, rate=args.rate, lockstep=args.lockstep,
                from_sample=args.from_sample, to_sample=args.to_sample,
@@ -515,8 +515,8 @@ def _bounds_options(p: argparse.ArgumentParser) -> None:
 
 def _bounds(args: argparse.Namespace, cfg: _params.Config) -> Any:
     """The margin bounds of the params file, with the command line's over them."""
-    from vabh_core.design import bounds_of
-    from vabh_core.loop import Bounds
+    from vabh_core.control.design import bounds_of
+    from vabh_core.control.loop import Bounds
 
     b = bounds_of(cfg)
     return Bounds(b.min_gain_margin_db if args.min_gain_margin_db is None

@@ -18,7 +18,7 @@ class UnstableLoopError(VabhError):
         super().__init__(reason)
         self.reason = reason
         self.max_pole_magnitude = max_pole_magnitude
-        self.design: object | None = None  # vabh_core.design.Design, where one was made
+        self.design: object | None = None  # vabh_core.control.design.Design, where one was made
 
 
 class DesignError(VabhError):

@@ -27,7 +27,7 @@ from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import Attenuation, ControllerState, FrequencyResponse
 
 from vabh_core import params as vp
-from vabh_core.bags import (
+from vabh_core.records.bags import (
     ATTENUATION,
     CLOCK,
     CLOCK_TOPIC,
@@ -46,17 +46,10 @@ from vabh_core.bags import (
     params_document,
 )
 
-from .common import (
-    CLOCK_QOS,
-    STATE_QOS,
-    STEADY,
-    QosWatch,
-    StartupError,
-    block_subscription,
-    check_overrides,
-    declare,
-    run_node,
-)
+from .blocks import block_subscription
+from .parameters import StartupError, check_overrides, declare
+from .process import STEADY, run_node
+from .qos import CLOCK_QOS, STATE_QOS, QosWatch
 
 OWN = vp.RECORDER_SPECS
 
@@ -121,7 +114,7 @@ def run_document(argv: list[str], *, own: dict | None = None) -> dict | None:
     """The run's whole params document: the ``--params-file`` files of the command line's
     ROS args merged in their order (a later file's key wins, as rcl takes them), the
     recorder's own values (``own``, its ``-p`` included) in its section, validated and
-    completed with the defaults (:func:`vabh_core.bags.params_document`); None without a
+    completed with the defaults (:func:`vabh_core.records.bags.params_document`); None without a
     file, or when they do not load (the nodes say why)."""
     import yaml
 

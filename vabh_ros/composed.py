@@ -15,9 +15,10 @@ import rclpy
 from vabh_core import params as vp
 
 from .bag_recorder import BagRecorder
-from .common import StartupError, command_line_overrides, init, spin
 from .excitation_generator import ExcitationGenerator
+from .parameters import StartupError, command_line_overrides
 from .plant_simulator import PlantSimulator
+from .process import init, spin
 from .vabh_controller import VabhController
 
 

@@ -15,18 +15,12 @@ from rosgraph_msgs.msg import Clock
 
 from vabh_core import params as vp
 from vabh_core.errors import VabhError
-from vabh_core.excitation import Excitation
+from vabh_core.signals.excitation import Excitation
 
-from .common import (
-    CLOCK_QOS,
-    STEADY,
-    BlockPublisher,
-    QosWatch,
-    check_overrides,
-    declare,
-    run_node,
-    samples_at,
-)
+from .blocks import BlockPublisher, samples_at
+from .parameters import check_overrides, declare
+from .process import STEADY, run_node
+from .qos import CLOCK_QOS, QosWatch
 
 OWN = {k: vp.EXCITATION_NODE_SPECS[k]
        for k in ("publish_samples", "lead_samples", "wait_for_subscribers")}

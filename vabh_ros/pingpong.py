@@ -17,7 +17,8 @@ import rclpy.experimental
 from rclpy.node import Node
 from vabh_msgs.msg import SignalBlock
 
-from .common import BLOCK_QOS, BLOCK_SUB_QOS, block
+from .blocks import block
+from .qos import BLOCK_QOS, BLOCK_SUB_QOS
 
 
 class Pong(Node):

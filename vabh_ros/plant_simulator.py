@@ -24,23 +24,15 @@ from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import SignalBlock
 
 from vabh_core import params as vp
-from vabh_core.bags import FORCE_TOPIC
-from vabh_core.loop import discretize_plant, plant_filter
-from vabh_core.sensors import acceleration_rng, force_rng
-from vabh_core.structures import experimental_plant
+from vabh_core.control.loop import discretize_plant, plant_filter
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records.bags import FORCE_TOPIC
+from vabh_core.signals.sensors import acceleration_rng, force_rng
 
-from .common import (
-    CLOCK_QOS,
-    BlockPublisher,
-    QosWatch,
-    block_data,
-    block_subscription,
-    check_overrides,
-    declare,
-    run_node,
-    set_time,
-    wait_for_acks,
-)
+from .blocks import BlockPublisher, block_data, block_subscription, set_time, wait_for_acks
+from .parameters import check_overrides, declare
+from .process import run_node
+from .qos import CLOCK_QOS, QosWatch
 
 OWN = vp.PLANT_SPECS
 

@@ -35,7 +35,9 @@ def _extensions() -> list[Extension]:
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, "vabh_core", "vabh"],
+    packages=[PACKAGE, *(f"{PACKAGE}.{s}" for s in ("rig", "tools")), "vabh_core",
+              *(f"vabh_core.{s}" for s in ("records", "model", "control", "signals", "rt",
+                                          "workflows")), "vabh"],
     ext_modules=_extensions(),
     package_dir={PACKAGE: ".", "vabh_core": "../vabh_core", "vabh": "../vabh"},
     data_files=[

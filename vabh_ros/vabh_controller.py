@@ -9,7 +9,7 @@ MultiThreadedExecutor served ~12 blocks/s in a spin_once loop here). The new
 controller is swapped in at the next block boundary, starting from zero state,
 and announced on ``controller_state`` (transient local) with the first sample
 it applies to. A rejected change returns the reason and leaves the running
-controller untouched. Faults follow :mod:`vabh_core.guard`: a bad input block
+controller untouched. Faults follow :mod:`vabh_core.control.guard`: a bad input block
 gets zero force and a reset filter (latched fault, resumes on the next clean
 block); a diverging loop disables the VABH; the force is saturated at
 ``force_limit_n``; a gap in ``first_sample`` resets the filter, a duplicate or
@@ -37,28 +37,17 @@ from rclpy.parameter import Parameter
 from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
-from vabh_core.controller import DiscreteVabh
-from vabh_core.design import check
+from vabh_core.control.controller import DiscreteVabh
+from vabh_core.control.design import check
+from vabh_core.control.guard import Guard
+from vabh_core.control.loop import BlockFilter, Bounds, Verdict, controller_filter, discretize_plant
 from vabh_core.errors import VabhError
-from vabh_core.guard import Guard
-from vabh_core.loop import BlockFilter, Bounds, Verdict, controller_filter, discretize_plant
-from vabh_core.structures import experimental_plant
+from vabh_core.model.structures import experimental_plant
 
-from .common import (
-    STATE_QOS,
-    STEADY,
-    BlockPublisher,
-    QosWatch,
-    StartupError,
-    block_data,
-    block_subscription,
-    check_overrides,
-    declare,
-    io_overrides,
-    refused,
-    run_node,
-    set_time,
-)
+from .blocks import BlockPublisher, block_data, block_subscription, set_time
+from .parameters import StartupError, check_overrides, declare, io_overrides, refused
+from .process import STEADY, run_node
+from .qos import STATE_QOS, QosWatch
 
 
 @dataclass
@@ -116,7 +105,7 @@ class VabhController(Node):
     # ------------------------------------------------------------------ configuration
     def _make(self, config_id: int, flat: dict, bounds: Bounds | None = None) -> Config:
         """Synthesize and check a configuration at one block against the margin bounds
-        (vabh_core.design.check; raises VabhError with the reason)."""
+        (vabh_core.control.design.check; raises VabhError with the reason)."""
         q, v = check(self.cfg.with_controller(**flat), self.plant_d,
                      bounds=self.bounds if bounds is None else bounds)
         v.raise_if_refused()

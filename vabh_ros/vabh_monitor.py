@@ -5,7 +5,7 @@ It listens beside the loop and is never part of it: ``excitation`` and
 publisher matches: vabh's loops, a DAQ driver with rclpy's default QoS or
 ``qos_profile_sensor_data``), so no publisher ever waits for it, and the
 callbacks only queue the bytes. A worker thread of its own decodes them,
-estimates each whole period (:mod:`vabh_core.monitor`), computes the model's
+estimates each whole period (:mod:`vabh_core.workflows.monitor`), computes the model's
 prediction of each new configuration and publishes; a figure is drawn by a
 third thread. A block lost on the way is a gap: that period is skipped and
 said so, never mixed.
@@ -45,24 +45,21 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from vabh_msgs.msg import Attenuation, FrequencyResponse, SignalBlock
 
 from vabh_core import params as vp
-from vabh_core.analysis import predict_closed_loop
-from vabh_core.bags import BagError, signal_block_from_cdr
 from vabh_core.errors import VabhError
-from vabh_core.monitor import Event, OnlineFRF, State, baseline_from_bag
+from vabh_core.records.bags import BagError, signal_block_from_cdr
+from vabh_core.workflows.analysis import predict_closed_loop
+from vabh_core.workflows.monitor import Event, OnlineFRF, State, baseline_from_bag
 
-from .common import (
-    OVERRIDABLE,
-    STEADY,
-    QosWatch,
+from .blocks import set_time, state_subscriptions
+from .parameters import (
     StartupError,
     check_overrides,
     command_line_overrides,
     declare,
-    run_node,
     section_overrides,
-    set_time,
-    state_subscriptions,
 )
+from .process import STEADY, run_node
+from .qos import OVERRIDABLE, QosWatch
 
 SPECS = {**vp.EXCITATION_SPECS, **vp.MONITOR_SPECS}
 SIGNAL_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -100,8 +97,8 @@ class VabhMonitor(Node):
             raise StartupError(f"{name}: {exc_}") from exc_
         self.plant_d = None
         if own["predict"] or own["baseline"] == "model":
-            from vabh_core.loop import discretize_plant
-            from vabh_core.structures import experimental_plant
+            from vabh_core.control.loop import discretize_plant
+            from vabh_core.model.structures import experimental_plant
 
             self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
             self.core.open_loop = self.plant_d.freqresp(self.core.f_hz)
@@ -325,7 +322,7 @@ class VabhMonitor(Node):
                               if self.counts["acceleration"] else "waiting for signals")
 
     def _plotter(self) -> None:
-        from vabh_core.figures import LIVE_FRF_MIN_S, live_frf
+        from vabh_core.workflows.figures import LIVE_FRF_MIN_S, live_frf
 
         while not self.stopping:
             if not self.plot_wake.wait(0.2):
@@ -355,7 +352,7 @@ class VabhMonitor(Node):
             self.pool.shutdown(wait=False, cancel_futures=True)
         summary = {**self.core.summary(), "received": self.counts, "stats": self.stats}
         if self.out_dir is not None:
-            from vabh_core.figures import live_frf
+            from vabh_core.workflows.figures import live_frf
 
             if self.plot_slot:
                 self._plot(live_frf, self.plot_slot[0])

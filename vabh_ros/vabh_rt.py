@@ -1,6 +1,6 @@
 """vabh_rt: the supervisor of the hard loop, a managed (lifecycle) node.
 
-The loop is C (:mod:`vabh_core.rtloop`): one sample per iteration at one sample
+The loop is C (:mod:`vabh_core.rt.hardloop`): one sample per iteration at one sample
 of delay, in a thread that never waits on Python or DDS. This node owns what
 is not hard: parameters, validation and synthesis, topics and diagnostics, as
 ros2_control's controller manager does around its real-time loop.
@@ -45,31 +45,25 @@ from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import ControllerState
 
 from vabh_core import params as vp
-from vabh_core import rtloop
-from vabh_core.bags import SIGNAL_TOPICS
-from vabh_core.design import check
+from vabh_core.control.design import check
+from vabh_core.control.loop import Bounds, discretize_plant
 from vabh_core.errors import VabhError
-from vabh_core.loop import Bounds, discretize_plant
-from vabh_core.structures import experimental_plant
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records.bags import SIGNAL_TOPICS
+from vabh_core.rt import hardloop
 
-from .common import (
-    CLOCK_QOS,
-    STATE_QOS,
-    STEADY,
-    BlockPublisher,
-    QosWatch,
+from .blocks import BlockPublisher, set_time, wait_for_acks
+from .parameters import (
     StartupError,
     check_overrides,
     command_line_overrides,
     declare,
-    init,
     io_overrides,
     refused,
     section_overrides,
-    set_time,
-    spin,
-    wait_for_acks,
 )
+from .process import STEADY, init, spin
+from .qos import CLOCK_QOS, STATE_QOS, QosWatch
 
 LOOP_DELAY = 1  # samples: the force of sample n acts from sample n + 1
 STATIC = set(vp.SHARED_SPECS) | set(vp.EXCITATION_SPECS) | (
@@ -103,14 +97,14 @@ class VabhRt(LifecycleNode):
         self.io.create_timer(DRAIN_S, self._tick, clock=STEADY)
         self.state_pub = self.qos.publisher(self, ControllerState, "controller_state",
                                             STATE_QOS)
-        self.loop: rtloop.HardLoop | None = None
+        self.loop: hardloop.HardLoop | None = None
         self.configs: dict[int, dict] = {}
         self.active_id = -1
         self.next_id = 0
         self.status = "unconfigured"
         self.started = False
         self._lock = threading.Lock()
-        self._pending: list[rtloop.Drained] = []
+        self._pending: list[hardloop.Drained] = []
         self._pending_n = 0
         self._ended = False
         self._wait: Any = None
@@ -127,7 +121,7 @@ class VabhRt(LifecycleNode):
     # ------------------------------------------------------------------ configurations
     def _make(self, flat: dict, bounds: Bounds | None = None) -> dict:
         """Synthesize and check a configuration at the loop's delay against the margin
-        bounds (vabh_core.design.check; raises VabhError with the reason)."""
+        bounds (vabh_core.control.design.check; raises VabhError with the reason)."""
         cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
                                           if k in vp.CONTROLLER_SPECS})
         q, v = check(cfg, self.plant_d, delay_samples=LOOP_DELAY,
@@ -142,19 +136,19 @@ class VabhRt(LifecycleNode):
 
     def _check_built(self, c: dict) -> None:
         """float32 / q31: the loop with the controller as stored keeps the bounds and the
-        attenuation (vabh_core.rtloop.check_as_built; raises VabhError with the figures)."""
+        attenuation (vabh_core.rt.hardloop.check_as_built; raises VabhError with the figures)."""
         flat = c["flat"]
         cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
                                           if k in vp.CONTROLLER_SPECS})
-        rtloop.check_as_built(cfg, c["q"], c["verdict"], self.values["arithmetic"],
-                              safety=rtloop.safety_of(flat), plant=self.plant,
+        hardloop.check_as_built(cfg, c["q"], c["verdict"], self.values["arithmetic"],
+                              safety=hardloop.safety_of(flat), plant=self.plant,
                               plant_d=self.plant_d, bounds=c["verdict"].bounds,
                               delay_samples=LOOP_DELAY)
 
     def _tuple(self, config_id: int, c: dict, apply_from: int = -1) -> tuple:
         flat = c["flat"]
-        return rtloop.controller_tuple(config_id, c["q"], enabled=flat["enabled"],
-                                       safety=rtloop.safety_of(flat), sample_rate_hz=self.fs,
+        return hardloop.controller_tuple(config_id, c["q"], enabled=flat["enabled"],
+                                       safety=hardloop.safety_of(flat), sample_rate_hz=self.fs,
                                        apply_from=apply_from,
                                        arithmetic=self.values["arithmetic"])
 
@@ -168,7 +162,7 @@ class VabhRt(LifecycleNode):
         try:
             c = self._make(self._flat())
             backend = None if v["backend"] == "twin" else v["backend"]
-            self.loop = rtloop.HardLoop(
+            self.loop = hardloop.HardLoop(
                 self.cfg, self._tuple(0, c, 0), plant_d=self.plant_d, backend=backend,
                 backend_args=v["backend_args"], pace=v["pace"], ring_capacity=v["ring_size"],
                 end_sample=int(round(v["duration_s"] * self.fs)),
@@ -179,7 +173,7 @@ class VabhRt(LifecycleNode):
             self.get_logger().error(self.status)
             return TransitionCallbackReturn.FAILURE
         if v["lock_memory"]:
-            why = rtloop._ext().lock_memory()
+            why = hardloop._ext().lock_memory()
             if why:
                 self.get_logger().warn(f"lock_memory: {why}; running without it")
         self.loop.hold(v["hold_at_sample"])
@@ -262,7 +256,7 @@ class VabhRt(LifecycleNode):
             if self.loop is not None and self.started:
                 self._drain_once(self.loop, final=False)
 
-    def _drain_once(self, loop: rtloop.HardLoop, *, final: bool) -> None:
+    def _drain_once(self, loop: hardloop.HardLoop, *, final: bool) -> None:
         done = final or loop.finished  # read first: what is drained after it is everything
         d = loop.drain()
         if len(d.sample):
@@ -282,7 +276,7 @@ class VabhRt(LifecycleNode):
         n = self._pending_n
         if not n or (n < spm and not flush):
             return
-        d = rtloop.Drained(*(np.concatenate([getattr(p, f) for p in self._pending])
+        d = hardloop.Drained(*(np.concatenate([getattr(p, f) for p in self._pending])
                              for f in ("sample", "excitation", "acceleration", "force")))
         cuts = [0, *(np.flatnonzero(np.diff(d.sample) != 1) + 1).tolist(), n]  # drops: gaps
         done = 0
@@ -297,7 +291,7 @@ class VabhRt(LifecycleNode):
                 self.pubs["control_force"].publish(first, self.fs, d.force[i:j])
                 done = j
         rest = slice(done, n)
-        self._pending = [rtloop.Drained(d.sample[rest], d.excitation[rest],
+        self._pending = [hardloop.Drained(d.sample[rest], d.excitation[rest],
                                         d.acceleration[rest], d.force[rest])]
         self._pending_n = n - done
         if done:
@@ -308,10 +302,10 @@ class VabhRt(LifecycleNode):
             wait_for_acks([p.pub for p in self.pubs.values()], ACK_S)
 
     def _event(self, kind: int, cid: int, n: int) -> None:
-        if kind == rtloop.EVENT_SWAP:
+        if kind == hardloop.EVENT_SWAP:
             self.active_id = cid
             self.publish_state(cid, n)
-        elif kind == rtloop.EVENT_DIVERGED:
+        elif kind == hardloop.EVENT_DIVERGED:
             self.status = (f"disabled: acceleration RMS beyond "
                            f"{self.values['divergence_rms_m_s2']:g} m/s^2 (loop diverging) at "
                            f"sample {n}")
@@ -321,10 +315,10 @@ class VabhRt(LifecycleNode):
             self.publish_state(cid, n)
             threading.Thread(target=lambda: self.set_parameters(
                 [Parameter("enabled", value=False)]), daemon=True).start()
-        elif kind == rtloop.EVENT_IO_ERROR:
+        elif kind == hardloop.EVENT_IO_ERROR:
             self.status = f"fault: the backend failed at sample {n}; the loop stopped"
             self.get_logger().error(self.status)
-        elif kind == rtloop.EVENT_END:
+        elif kind == hardloop.EVENT_END:
             self.get_logger().info(f"reached duration_s: {n} samples ({n / self.fs:g} s)")
 
     # ------------------------------------------------------------------ parameters

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import yaml
 
-from vabh_core import bags
-from vabh_core.controller import synthesize
-from vabh_core.loop import discretize_plant, simulate
-from vabh_core.structures import experimental_plant
-from vabh_ros import bench
+from vabh_core.control.controller import synthesize
+from vabh_core.control.loop import discretize_plant, simulate
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records import bags
+from vabh_ros import rig
 
 ROOT = Path(__file__).resolve().parents[2]
 # The loop's pace where a user's depth-10 monitor must get every block: 25 blocks/s
@@ -42,7 +42,7 @@ def started(cmd: list[str], log: Path, env: dict | None = None):
 
 
 def pytest_collection_modifyitems(config, items):
-    if bench.in_loopback_netns():
+    if rig.in_loopback_netns():
         return
     skip = pytest.mark.skip(reason="DDS tests run only inside the loopback-only namespace "
                             "(make test, tools/in_netns.sh)")
@@ -82,7 +82,7 @@ def schedule_file(tmp_path_factory) -> Path:
 
 def _bench(tmp_path_factory, small_params, schedule_file, composed):
     out = tmp_path_factory.mktemp("composed" if composed else "separate")
-    s = bench.run(small_params, schedule_file=schedule_file, out=out, composed=composed,
+    s = rig.run(small_params, schedule_file=schedule_file, out=out, composed=composed,
                   progress=False, analyze=False)
     assert "error" not in s, s
     return s

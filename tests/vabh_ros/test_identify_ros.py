@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vabh_core import bags, params, simulate
-from vabh_core.identify_bag import identify_bag
-from vabh_core.schedule import load_schedule
-from vabh_core.structures import experimental_plant
-from vabh_ros import bench
+from vabh_core import params
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records import bags
+from vabh_core.workflows import simulate
+from vabh_core.workflows.identify_bag import identify_bag
+from vabh_core.workflows.schedule import load_schedule
+from vabh_ros import rig
 
 ROOT = Path(__file__).resolve().parents[2]
 TOL_F, TOL_XI, TOL_A = 1e-3, 0.10, 0.05
@@ -49,7 +51,7 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
     # gain 0: the VABH off and stable at this delay (a configuration is checked even off)
     sched = _schedule(tmp_path, [{"name": "open loop", "set": {"enabled": False, "gain": 0.0},
                                   "settle_s": 4.0, "periods": 3}], "identify.yaml")
-    s = bench.run(pf, schedule_file=sched, out=tmp_path / "bench", progress=False,
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "bench", progress=False,
                   analyze=False)
     assert "error" not in s, s
     simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)
@@ -82,7 +84,7 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
     sched2 = _schedule(tmp_path, [
         {"name": "off", "set": {"enabled": False}, "settle_s": 0.05, "periods": 1},
         {"name": "on", "set": {"enabled": True}, "settle_s": 0.05, "periods": 1}], "on.yaml")
-    s2 = bench.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", progress=False,
+    s2 = rig.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", progress=False,
                    analyze=False)
     assert "error" not in s2 and all(e["accepted"] for e in s2["events"]["sets"]), \
         (s2.get("reason"), s2.get("error"))
@@ -99,8 +101,9 @@ def test_pools_from_a_process_with_ros_running_do_not_hang(tmp_path):
     script = tmp_path / "pool_with_ros.py"
     script.write_text(f"""
 import rclpy
-from vabh_core import params, robust, optimize as op, study
-from vabh_core.executor import Local, start_method
+from vabh_core import params
+from vabh_core.workflows import robust, optimize as op, study
+from vabh_core.workflows.cluster import Local, start_method
 
 
 def main():  # a fork server imports __main__: the script's work under this guard

@@ -14,11 +14,12 @@ import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 
-from vabh_core import bags, params
+from vabh_core import params
 from vabh_core import params as vp
-from vabh_core.controller import synthesize
-from vabh_core.loop import controller_filter
-from vabh_ros import bench
+from vabh_core.control.controller import synthesize
+from vabh_core.control.loop import controller_filter
+from vabh_core.records import bags
+from vabh_ros import rig
 
 from .conftest import MONITOR_RTF, ROOT, offline, rel_err, started
 
@@ -135,7 +136,7 @@ def monitored_run(tmp_path_factory, small_params):
                               *flag, "--idle", "3"], stdout=subprocess.PIPE, text=True)
         assert p.stdout.readline().strip() == "ready"
         mons.append(p)
-    s = bench.run(pf, schedule_file=sched, out=d / "run", progress=False, analyze=False,
+    s = rig.run(pf, schedule_file=sched, out=d / "run", progress=False, analyze=False,
                   monitors=2, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
     for p in mons:
         p.wait(timeout=60)
@@ -219,7 +220,7 @@ def test_colcon_workspace_builds_and_runs(tmp_path):
                 "vabh"):
         assert os.access(inst / "lib" / "vabh_ros" / exe, os.X_OK), exe
     assert (inst / "share" / "ament_index" / "resource_index" / "packages" / "vabh_ros").exists()
-    assert (inst / "share" / "vabh_ros" / "launch" / "bench.launch.py").exists()
+    assert (inst / "share" / "vabh_ros" / "launch" / "rig.launch.py").exists()
     params_file = inst / "share" / "vabh_ros" / "params" / "nominal.yaml"
     assert params_file.exists()
     run_env = _colcon_env(ws)

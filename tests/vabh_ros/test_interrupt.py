@@ -9,7 +9,7 @@ import threading
 
 import yaml
 
-from vabh_core import bags
+from vabh_core.records import bags
 
 from .conftest import ROOT
 

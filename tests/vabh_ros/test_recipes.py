@@ -7,14 +7,16 @@ run's params (the recorder's --params-file files), so `vabh analyze BAG` takes n
 else. The recipes with a longer schedule (params/sets_schedule.yaml, 33 s: minutes
 over ROS) are held by the recorded equivalence instead: a bench bag equals vabh
 simulate's of the same schedule sample for sample (test_loop, test_rt), and the
-simulate recipe runs as written in tests/vabh_core/test_run_params.py."""
+simulate recipe runs as written in tests/vabh_core/workflows/test_analysis.py."""
 
 import json
 import subprocess
 
 import numpy as np
 
-from vabh_core import analysis, bags, params
+from vabh_core import params
+from vabh_core.records import bags
+from vabh_core.workflows import analysis
 
 from .conftest import ROOT
 from .test_interop import _readme_block

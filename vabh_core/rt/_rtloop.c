@@ -1,6 +1,6 @@
 /* _rtloop.c -- the one seam between the hard loop (rt_loop.c) and Python.
  *
- * vabh_core._rtloop.Loop owns a vabh_rt and its thread. Python configures it,
+ * vabh_core.rt._rtloop.Loop owns a vabh_rt and its thread. Python configures it,
  * starts it, publishes controllers, drains the ring and reads statistics; the
  * loop thread never touches a Python object or the GIL. Arrays cross as
  * buffers of doubles (numpy arrays, bytes), so no numpy headers are needed.
@@ -453,7 +453,7 @@ static PyGetSetDef Loop_getset[] = {
 
 static PyTypeObject LoopType = {
     PyVarObject_HEAD_INIT(NULL, 0)
-    .tp_name = "vabh_core._rtloop.Loop",
+    .tp_name = "vabh_core.rt._rtloop.Loop",
     .tp_basicsize = sizeof(Loop),
     .tp_flags = Py_TPFLAGS_DEFAULT,
     .tp_doc = "The hard loop: one sample per iteration in a C thread (rt_loop.h).",

@@ -1,8 +1,8 @@
 /* coupled.c -- the VABH in float32 and q31 for the hard loop (see coupled.h).
  *
- * The arithmetic of vabh_core.targets' generated C, written once for any
+ * The arithmetic of vabh_core.control.targets' generated C, written once for any
  * coefficients: the same operations in the same order (build without
- * contraction: -std=c11 keeps -ffp-contract=off), so vabh_core.targets.GuardModel
+ * contraction: -std=c11 keeps -ffp-contract=off), so vabh_core.control.targets.GuardModel
  * is this code's model bit for bit.
  */
 #include "coupled.h"
@@ -73,7 +73,7 @@ static int32_t step_q31(const vabh_coupled *c, vabh_coupled_state *s, int32_t u)
     return sat32((y + ((int64_t)1 << (c->out_shift - 1))) >> c->out_shift, s);
 }
 
-/* the window's sum in the order of vabh_core.guard: add the new, drop the oldest; 1 when
+/* the window's sum in the order of vabh_core.control.guard: add the new, drop the oldest; 1 when
    the window is full and beyond the threshold */
 static int window_add(vabh_coupled_guard *g, int64_t sq, int64_t threshold)
 {

@@ -1,11 +1,11 @@
 /* coupled.h -- the VABH in a microcontroller's arithmetic, for the hard loop.
  *
- * The coupled form relative to 1 (vabh_core.realization): per section
+ * The coupled form relative to 1 (vabh_core.control.realization): per section
  * x' = x + ((E x) + B u), force = d u + sum C x, in float32 or q31 (32-bit
  * states and coefficients, 64-bit sums, a state rounded half up at its
  * section's scale and saturated), behind the per-sample guard in the same
  * arithmetic: the operations, in the order, of `vabh export --target`'s C
- * (vabh_core.targets), so the loop's force is the target's bit for bit.
+ * (vabh_core.control.targets), so the loop's force is the target's bit for bit.
  * Coefficients are data (vabh_coupled), so one build runs any design of at most
  * VABH_MAX_SECTIONS sections. No allocation, no lock, no libm.
  */

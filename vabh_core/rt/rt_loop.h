@@ -40,7 +40,7 @@ struct vabh_io {
 typedef int (*vabh_io_backend_fn)(vabh_io *io, const char *args, char *err, size_t err_len);
 #define VABH_IO_BACKEND_SYMBOL "vabh_io_backend"
 
-/* The built-in backend: the discrete modal plant of vabh_core.loop (ZOH, 2x2 per mode),
+/* The built-in backend: the discrete modal plant of vabh_core.control.loop (ZOH, 2x2 per mode),
  * a = C x + D f, then x <- A x + B f. A (n,2,2), B (n,2), C (n,2) row-major, copied. */
 int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, const double *C,
                  double D, char *err, size_t err_len);

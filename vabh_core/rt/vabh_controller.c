@@ -85,7 +85,7 @@ double vabh_step_guarded_with(const vabh_coeffs *c, vabh_guard *g, vabh_state *s
             y = y > 0 ? g->force_limit_n : -g->force_limit_n;
         }
     }
-    /* the window's sum in the order of vabh_core.guard: add the new, drop the oldest */
+    /* the window's sum in the order of vabh_core.control.guard: add the new, drop the oldest */
     sq = acceleration * acceleration;
     g->ss += sq;
     g->n += 1;

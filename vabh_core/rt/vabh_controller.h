@@ -98,7 +98,7 @@ double vabh_step(vabh_state *s, double acceleration);
 /* One sample of the controller c (same algorithm). */
 double vabh_step_with(const vabh_coeffs *c, vabh_state *s, double acceleration);
 
-/* The safety rules (vabh_core.guard), per sample. */
+/* The safety rules (vabh_core.control.guard), per sample. */
 typedef struct vabh_guard vabh_guard;
 struct vabh_guard {
     double force_limit_n;            /* |force| is clipped here */

@@ -1,0 +1,106 @@
+"""The bag shipped in bags/: old bags keep reading, and they are what the model says."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import yaml
+from mcap_ros2.reader import read_ros2_messages
+
+from vabh_core import params
+from vabh_core.control.controller import synthesize
+from vabh_core.control.loop import loop_model_from_doc, simulate
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records import bags
+from vabh_core.workflows.analysis import analyze_bag
+from vabh_core.workflows.schedule import load_schedule, segment_samples
+
+ROOT = Path(__file__).resolve().parents[3]
+BAG = ROOT / "bags" / "nominal_off_on"
+PARAMS = ROOT / "bags" / "short_multisine.yaml"
+SCHEDULE = ROOT / "bags" / "off_on.yaml"
+
+
+def rel_err(x, ref):
+    return float(np.max(np.abs(x - ref)) / np.sqrt(np.mean(ref**2)))
+
+
+def test_shipped_bag_reads_whole_and_on_simulated_time():
+    run = bags.read_run(BAG)
+    assert not run.warnings
+    cfg = params.load(PARAMS)
+    acc = run.signals["acceleration"]
+    assert acc.first_sample == 0 and not acc.gaps and acc.duplicates == 0
+    assert [s.enabled for s in run.states] == [False, True]
+    meta = yaml.safe_load((BAG / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    duration_s = meta["duration"]["nanoseconds"] * 1e-9
+    assert abs(duration_s - len(acc.data) / cfg.sample_rate_hz) <= cfg.loop_delay_s
+    assert sum(f.stat().st_size for f in BAG.iterdir()) <= 10 * 2**20
+    n = sum(1 for f in BAG.glob("*.mcap") for _ in read_ros2_messages(str(f)))
+    assert n == meta["message_count"]  # Foxglove's reader decodes every message
+
+
+def _model():
+    return loop_model_from_doc(json.loads((BAG / "loop_model.json").read_text()))
+
+
+def test_shipped_bag_is_the_loop_it_ships_with():
+    """The bag is recomputed from the plant and controllers stored beside it
+    (``loop_model.json``), so this holds on any machine whatever its BLAS: the
+    recomputation's round-off (block products through BLAS) stays below 1e-12 of
+    the RMS under the default, Haswell, Prescott and Sandybridge kernels; 1e-9
+    leaves a thousandfold margin and still catches a single wrong sample."""
+    cfg = params.load(PARAMS)
+    _, plant_d, sched, block = _model()
+    run = bags.read_run(BAG)
+    planned = np.cumsum([0] + [segment_samples(s, cfg) for s in load_schedule(SCHEDULE, cfg)])
+    # every switch landed on its planned sample (the bench holds the loop for it)
+    assert [s for s, _ in sched] == [s.effective_from_sample for s in run.states]
+    assert [s for s, _ in sched] == list(planned[:-1])
+    acc = run.signals["acceleration"].data
+    assert len(acc) == planned[-1]
+    exc = run.signals["excitation"].data[:len(acc)]
+    a_ref, f_ref = simulate(plant_d, sched, exc, block_size=block)
+    assert rel_err(acc, a_ref) < 1e-9
+    assert rel_err(run.signals["control_force"].data, f_ref) < 1e-9
+
+
+# Today's model against the stored one. The bounds are the spread measured between
+# the default, Haswell, Prescott and Sandybridge OpenBLAS kernels (frequencies 2e-10,
+# mode shapes at the shaker 4e-9) times fifty; the controller's response is further
+# from the stored one on another CPU than between kernels on one: 1.5e-10 between the
+# kernels on the CPU that stored it, 1.14e-8 under every kernel on an AMD EPYC (numpy's
+# own SIMD math, not only BLAS, differs by CPU, and the sections' poles within 2e-5 of
+# z = 1 amplify it), so its bound is 1e-7, still far below a change of the model (a
+# parameter moved by 1e-6 moves the response by more). Beyond these, a change of the
+# model fails here on purpose (then regenerate the bag, bags/README.md).
+OMEGA_REL, SHAPE_REL, CONTROLLER_REL = 1e-8, 2e-7, 1e-7
+
+
+def test_shipped_loop_model_is_todays_model():
+    cfg = params.load(PARAMS)
+    plant, _, sched, block = _model()
+    today = experimental_plant(cfg)
+    assert block == cfg.block_size and len(today.omega) == len(plant.omega)
+    assert np.max(np.abs(today.omega / plant.omega - 1)) < OMEGA_REL
+    assert np.array_equal(today.xi, plant.xi)
+    # a mode shape's sign is arbitrary; its square (the modal constant) is not
+    assert np.max(np.abs(today.b**2 / plant.b**2 - 1)) < SHAPE_REL
+    run = bags.read_run(BAG)
+    f = np.geomspace(1.0, cfg.sample_rate_hz / 2.1, 500)
+    for st, (_, q) in zip(run.states, sched, strict=True):
+        assert (q is not None) == st.enabled
+        if q is not None:
+            q_today = synthesize(cfg.with_controller(**st.parameters))
+            H, H0 = q_today.freqresp(f), q.freqresp(f)
+            assert np.max(np.abs(H / H0 - 1)) < CONTROLLER_REL
+
+
+def test_shipped_bag_analyzes_as_predicted():
+    cfg = params.load(PARAMS)
+    r = analyze_bag(BAG, cfg=cfg, settle_s=0.8)
+    assert len(r["resonances"]) >= 6
+    att = r["segments"][1]["attenuation"]
+    assert len(att) >= 6
+    for a in att:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a

@@ -1,0 +1,93 @@
+"""Real nodes, real DDS, real bags: the lockstep loop is the discrete loop of vabh_core."""
+
+import numpy as np
+
+from vabh_core import params
+from vabh_core.records import bags
+from vabh_core.workflows import simulate
+from vabh_core.workflows.schedule import load_schedule, segment_samples
+
+from ..conftest import SCHEDULE, configurations, offline, rel_err
+
+
+def _check_exact(run, cfg):
+    a_ref, f_ref = offline(cfg, run)
+    acc, force = run.signals["acceleration"].data, run.signals["control_force"].data
+    assert rel_err(acc, a_ref) < 1e-9
+    on = f_ref != 0
+    assert on.any() and rel_err(force, f_ref) < 1e-9
+    # controller off really is off
+    confs = configurations(run)
+    assert not confs[0][2]["enabled"] and np.all(force[: confs[1][1]] == 0)
+
+
+def test_bag_equals_offline_simulation(separate_run, small_params):
+    """10(a), controller on and off; (b) every change lands on a block boundary."""
+    cfg = params.load(small_params)
+    run = bags.read_run(separate_run["bag"])
+    _check_exact(run, cfg)
+    confs = configurations(run)
+    starts = [c[1] for c in confs]
+    assert starts[0] == 0 and all(s % cfg.block_size == 0 for s in starts)
+    assert [c[2]["enabled"] for c in confs] == [False, True, True, True]
+    assert confs[2][2]["abh.length_m"] == 0.8
+    assert confs[3][2]["n_cb"] == 30
+
+
+def test_rejected_set_returns_reason_and_changes_nothing(separate_run, small_params):
+    """10(c): the refused stiff wedge leaves no trace in the configurations or the force."""
+    sets = separate_run["events"]["sets"]
+    refused = [e for e in sets if not e["accepted"]]
+    assert len(refused) == 1 and refused[0]["segment"] == "too stiff"
+    assert "unstable" in refused[0]["reasons"][0]
+    run = bags.read_run(separate_run["bag"])
+    assert all(s.parameters["abh.youngs_modulus_pa"] == 210e9 for s in run.states)
+    # the offline loop knows nothing of the attempt: equality is "as if never tried"
+    _, f_ref = offline(params.load(small_params), run)
+    assert rel_err(run.signals["control_force"].data, f_ref) < 1e-9
+
+
+def test_blocks_contiguous_nothing_lost_or_duplicated(separate_run, small_params):
+    """10(d)."""
+    cfg = params.load(small_params)
+    run = bags.read_run(separate_run["bag"])
+    n = separate_run["events"]["end_sample"]
+    for topic in ("acceleration", "control_force"):
+        s = run.signals[topic]
+        assert s.first_sample == 0 and not s.gaps and s.duplicates == 0
+        assert np.all(np.diff(s.block_starts) == cfg.block_size)
+        assert len(s.data) >= n - cfg.block_size
+    e = run.signals["excitation"]
+    assert e.first_sample == 0 and not e.gaps and e.duplicates == 0
+    assert len(e.data) >= len(run.signals["acceleration"].data)
+
+
+def test_bench_equals_simulate_of_the_planned_schedule(separate_run, composed_run, small_params,
+                                                      schedule_file, tmp_path):
+    """Runs repeat: every set lands on its planned sample (the plant holds the loop at
+    each boundary), so separate processes, composed, and ``vabh simulate`` of the same
+    schedule give the same samples, bit for bit, and two runs the same bag."""
+    cfg = params.load(small_params)
+    planned = np.cumsum([0] + [segment_samples(s, cfg) for s in load_schedule(schedule_file, cfg)])
+    simulate.run(cfg, load_schedule(schedule_file, cfg), tmp_path / "sim", progress=False)
+    sim = bags.read_run(tmp_path / "sim")
+    accepted = [0] + [planned[i + 1] for i, e in enumerate(separate_run["events"]["sets"])
+                      if e["accepted"]]
+    for r in (separate_run, composed_run):
+        assert [e["effective_from_sample"] for e in r["events"]["sets"]] == list(planned[1:-1])
+        run = bags.read_run(r["bag"])
+        assert [c[1] for c in configurations(run)] == accepted
+        assert len(run.signals["acceleration"].data) == planned[-1]
+        for topic in ("acceleration", "control_force"):
+            assert np.array_equal(run.signals[topic].data, sim.signals[topic].data), topic
+        n = planned[-1]
+        assert np.array_equal(run.signals["excitation"].data[:n], sim.signals["excitation"].data)
+
+
+def test_composed_mode_same_samples(composed_run, separate_run, small_params):
+    cfg = params.load(small_params)
+    comp, sep = bags.read_run(composed_run["bag"]), bags.read_run(separate_run["bag"])
+    _check_exact(comp, cfg)
+    for topic in ("acceleration", "control_force"):
+        assert np.array_equal(comp.signals[topic].data, sep.signals[topic].data)
+    assert len(SCHEDULE) == 5

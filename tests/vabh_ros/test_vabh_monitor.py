@@ -1,0 +1,105 @@
+"""vabh_monitor as a node among a user's own: a rig publishing with rclpy's default
+QoS (a block left out), a subscriber of the monitor's attenuation with the default QoS;
+and the Foxglove layout shipped for its topics."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+from vabh_core.records import bags
+
+from .conftest import ROOT, started
+
+BIN = Path(sys.executable).parent
+USER = ROOT / "tests" / "vabh_ros" / "user_nodes"
+
+
+def test_monitor_on_a_users_rig_with_default_qos_and_a_lost_block(tmp_path):
+    doc = {"/**": {"ros__parameters": {"loop": {"sample_rate_hz": 2000.0}}},
+           "excitation_generator": {"ros__parameters": {"kind": "multisine", "f_min_hz": 2.0,
+                                                        "f_max_hz": 400.0, "period_s": 0.5}},
+           "vabh_monitor": {"ros__parameters": {"settle_s": 2.0, "predict": False,
+                                                "out_dir": str(tmp_path / "mon")}}}
+    pf = tmp_path / "rig.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "rig.json"
+    drop = 131  # samples 13100..13199: inside the on configuration's second period
+    with started([str(BIN / "vabh_monitor"), "--ros-args", "--params-file", str(pf)],
+                 tmp_path / "monitor.log") as mon:
+        r = subprocess.run([sys.executable, str(USER / "rig.py"), str(out), "--drop",
+                            str(drop)], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        mon.send_signal(signal.SIGINT)
+        mon.wait(timeout=30)
+    summary = json.loads((tmp_path / "mon" / "monitor.json").read_text())
+    # the lost block: its period skipped and said so, the others used
+    assert summary["skip_reasons"].get("gap") == 1, summary["skip_reasons"]
+    assert summary["gaps"] == {"excitation": 100, "acceleration": 100}
+    assert "skipped: gap: excitation samples 13100..13199" in \
+        (tmp_path / "monitor.log").read_text()
+    c0, c1 = summary["configs"]
+    assert c0["periods"] == 4 and c1["periods"] == 3
+    assert [round(f) for f in summary["resonances_hz"]] == [60, 200]
+    for a in c1["attenuation"]:  # the response halved: 20 log10 2 at every resonance
+        # (1e-3 dB: what 2 s leave of the start-up transient, e^-12 of it)
+        assert abs(a["attenuation_db"] - 20 * math.log10(2)) < 1e-3, a
+        assert math.isnan(a["predicted_db"])  # predict: false
+    # the user's own subscriber (default QoS) got the same figures
+    got = json.loads(out.read_text())
+    assert got["1"]["periods"] == 3
+    assert all(abs(v - 20 * math.log10(2)) < 1e-3 for v in got["1"]["measured_db"])
+    assert (tmp_path / "mon" / "frf.png").stat().st_size > 10_000
+
+
+def test_the_foxglove_layout_opens_the_monitors_topics_from_a_bag(tmp_path, small_params):
+    """Every message path of the layout names a topic the monitor (or the loop)
+    publishes and a field of its message; a bench bag with the monitor's topics
+    recorded decodes with Foxglove's own MCAP reader (mcap-ros2-support) and holds
+    them. (The Foxglove app itself is not on these machines.)"""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    layout = json.loads((ROOT / "foxglove" / "vabh_monitor.json").read_text())
+    text = json.dumps(layout["configById"])
+    paths = set(re.findall(r'"(/[a-z_/]+)\.([a-z_]+)', text))
+    assert paths
+    fields = {"/vabh_monitor/frf": bags.FREQUENCY_RESPONSE_MSG,
+              "/vabh_monitor/attenuation": bags.ATTENUATION_MSG,
+              "/acceleration": bags.SIGNAL_BLOCK_MSG, "/excitation": bags.SIGNAL_BLOCK_MSG,
+              "/control_force": bags.SIGNAL_BLOCK_MSG,
+              "/controller_state": bags.CONTROLLER_STATE_MSG}
+    for topic, field in paths:
+        assert topic in fields, topic
+        assert re.search(rf"\s{field}\n", fields[topic] + "\n"), (topic, field)
+    sched = tmp_path / "s.yaml"  # the hard loop (quick), the VABH off then on
+    sched.write_text(yaml.safe_dump([{"name": "off", "set": {"enabled": False}, "settle_s": 0.1,
+                                      "periods": 3},
+                                     {"name": "on", "set": {"enabled": True}, "settle_s": 0.1,
+                                      "periods": 3}]))
+    s = subprocess.run([sys.executable, "-m", "vabh.cli", "bench", "--loop", "rt", "--live",
+                        "--record-monitor", "--params", str(small_params), "--schedule",
+                        str(sched), "--out", str(tmp_path / "run"), "--json"],
+                       capture_output=True, text=True, timeout=600)
+    assert s.returncode == 0, s.stderr[-3000:]
+    res = json.loads(s.stdout.strip().splitlines()[-1])
+    assert res["monitor"]["max_difference_from_analysis_db"] < 1e-6
+    mcap = next((tmp_path / "run" / "bag").glob("*.mcap"))
+    seen: dict[str, object] = {}
+    with open(mcap, "rb") as fh:
+        for _schema, channel, _msg, ros in make_reader(
+                fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            seen[channel.topic] = ros
+    for topic, field in paths:
+        if topic.startswith("/vabh_monitor"):
+            assert topic in seen, (topic, sorted(seen))
+            assert hasattr(seen[topic], field)
+    assert len(seen["/vabh_monitor/frf"].magnitude_db) == len(
+        seen["/vabh_monitor/frf"].frequency_hz) > 10

@@ -1,0 +1,257 @@
+"""Replay into a fresh controller; analysis of real bench bags; cut and foreign bags."""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vabh_core import params
+from vabh_core.model.structures import experimental_plant
+from vabh_core.records import bags
+from vabh_core.workflows import simulate
+from vabh_core.workflows.analysis import analyze_bag, table
+from vabh_core.workflows.schedule import load_schedule
+from vabh_ros import rig
+from vabh_ros.tools.replay import replay
+
+from ..conftest import configurations
+
+
+def test_replay_acceleration_into_fresh_controller(separate_run, small_params, tmp_path):
+    run = bags.read_run(separate_run["bag"])
+    # the nominal VABH, from zero state at its first sample, to the next configuration
+    # (each once: a state published again, e.g. by the watchdog in a hold, is not one)
+    (_, _, off), (_, lo, on), (_, hi, _) = configurations(run)[:3]
+    assert on == {**off, "enabled": True}
+    doc = yaml.safe_load(small_params.read_text())
+    doc["vabh_controller"]["ros__parameters"]["enabled"] = True
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    with open(tmp_path / "ctrl.log", "w") as log:
+        ctrl = subprocess.Popen([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
+                                 "--params-file", str(pf)], stdout=log, stderr=log)
+    try:
+        r = replay(separate_run["bag"], topics=["acceleration"], rate=0, lockstep="control_force",
+                   from_sample=lo, to_sample=hi, out=tmp_path / "echo", timeout_s=60)
+    finally:
+        ctrl.terminate()
+        ctrl.wait(timeout=20)
+    got = np.concatenate([r["answers"][s] for s in sorted(r["answers"])])
+    want = run.signals["control_force"].data[lo:hi]
+    assert len(got) == hi - lo and np.array_equal(got, want)
+    echo = bags.read_run(tmp_path / "echo", require=("control_force",))
+    assert np.array_equal(echo.signals["control_force"].data, want)
+    assert r["compared"]["max_abs_difference"] == 0.0 and r["compared"]["samples"] == hi - lo
+    # the echo is the run as recorded over those samples (the bag's own params, its
+    # configurations, the recorded excitation and acceleration) with the fresh answers:
+    # vabh analyze takes it with nothing else, and ends with the attenuation of the
+    # configuration replayed (no configuration off in it: against the model's plant)
+    assert echo.params == run.params and echo.params is not None
+    for t in ("excitation", "acceleration"):
+        assert np.array_equal(echo.signals[t].data[:hi - lo],
+                              run.signals[t].data[lo - run.signals[t].first_sample:][:hi - lo])
+    a = analyze_bag(tmp_path / "echo")
+    seg = next(s for s in a["segments"] if s["start_sample"] >= lo)
+    assert a["params_from"] == "recorded with the run" and a["baseline"] == "model"
+    assert seg["attenuation"] or "0 whole periods" in seg["note"]
+
+
+@pytest.fixture(scope="session")
+def long_run(tmp_path_factory, small_params):
+    """Baseline then nominal VABH, settled (2 s), over 4 multisine periods: noise off."""
+    sched = tmp_path_factory.mktemp("long") / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 4},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 4}]))
+    out = tmp_path_factory.mktemp("long_run")
+    s = rig.run(small_params, schedule_file=sched, out=out, progress=False, analyze=False)
+    assert "error" not in s
+    return s
+
+
+# Measured against predicted attenuation, noise-free: the estimate is exact on the lines
+# but a resonance's attenuation is read on the 10 Hz line grid, where the prediction is
+# evaluated on the same lines; what is left is the transient that the settling leaves
+# (e^-(2 pi f xi t): 0.28 % at 79 Hz after 2 s gives 6 % of a line's amplitude in the worst
+# case, 0.5 dB).
+ATTENUATION_DB = 0.5
+
+
+def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
+    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), settle_s=2.0)
+    seg = [s for s in r["segments"] if s["attenuation"]]
+    assert len(seg) == 1 and seg[0]["periods"] == 4
+    att = seg[0]["attenuation"]
+    _check_resonances_found(att, small_params)
+    for a in att:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < ATTENUATION_DB, a
+    assert (tmp_path / "frf.png").exists() and (tmp_path / "report.md").exists()
+
+
+def test_cut_bag_reads_to_last_whole_message(long_run, tmp_path):
+    cut = tmp_path / "cut"
+    shutil.copytree(long_run["bag"], cut)
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 3])
+    full = bags.read_run(long_run["bag"])
+    run = bags.read_run(cut)
+    assert any("cut short" in w for w in run.warnings)
+    a = run.signals["acceleration"].data
+    assert 0 < len(a) < len(full.signals["acceleration"].data)
+    assert np.array_equal(a, full.signals["acceleration"].data[: len(a)])
+
+
+def test_foreign_bag_names_what_is_missing(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(tmp_path / "foreign", version=9, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conn = w.add_connection("acceleration", "std_msgs/msg/Float64", typestore=ts)
+    w.write(conn, 1, ts.serialize_cdr(ts.types["std_msgs/msg/Float64"](data=1.0),
+                                      "std_msgs/msg/Float64"))
+    w.close()
+    with pytest.raises(bags.BagError, match="missing topic.*excitation"):
+        bags.read_run(tmp_path / "foreign")
+    with pytest.raises(bags.BagError, match="acceleration has type std_msgs/msg/Float64"):
+        bags.read_run(tmp_path / "foreign", require=("acceleration",))
+
+
+def _noisy(small_params: Path, tmp_path: Path) -> Path:
+    doc = yaml.safe_load(small_params.read_text())
+    doc["plant_simulator"] = {"ros__parameters": {"sensor_noise_m_s2": 0.02, "noise_seed": 7,
+                                                  "measure_force": True,
+                                                  "force_noise_n": 0.01}}
+    pf = tmp_path / "p.yaml"
+    pf.write_text(yaml.safe_dump(doc))
+    return pf
+
+
+def _schedule(tmp_path: Path, settle_s: float, periods: int) -> Path:
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": settle_s, "periods": periods},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": settle_s, "periods": periods}]))
+    return sched
+
+
+def test_the_plant_nodes_sensor_noise_is_the_simulated_one(small_params, tmp_path):
+    """Over ROS the plant adds the same seeded noise, block by block, as `vabh simulate`
+    over the whole run: the controller acts on it and the bags agree bit for bit."""
+    pf, sched = _noisy(small_params, tmp_path), _schedule(tmp_path, 0.05, 1)
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s
+    cfg = params.load(pf)
+    simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)
+    ros, sim = bags.read_run(s["bag"]), bags.read_run(tmp_path / "sim")
+    for topic in ("acceleration", "control_force", "force"):
+        assert np.array_equal(ros.signals[topic].data, sim.signals[topic].data), topic
+    clean = yaml.safe_load(pf.read_text())
+    clean["plant_simulator"]["ros__parameters"].update(sensor_noise_m_s2=0.0,
+                                                       force_noise_n=0.0)
+    (tmp_path / "clean.yaml").write_text(yaml.safe_dump(clean))
+    c = params.load(tmp_path / "clean.yaml")
+    simulate.run(c, load_schedule(sched, c), tmp_path / "clean", progress=False)
+    ref = bags.read_run(tmp_path / "clean")
+    n = ros.signals["acceleration"].data - ref.signals["acceleration"].data
+    assert 0.015 < np.std(n) < 0.025  # the noise is there, and at its level
+
+
+def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_path):
+    """Sensor noise on: |measured - predicted| <= 0.5 dB + 3 standard errors, where the
+    standard error of each dB value comes from the spread of the averaged periods
+    (std over P periods / sqrt(P), relative to the line, base and segment combined).
+    The bag is `vabh simulate`'s: the nodes' with this noise, bit for bit (above)."""
+    pf, sched = _noisy(small_params, tmp_path), _schedule(tmp_path, 2.0, 6)
+    cfg = params.load(pf)
+    simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "bag", progress=False)
+    acc = bags.read_run(tmp_path / "bag").signals["acceleration"].data
+    assert np.std(np.diff(acc)) > 0.02  # the noise is really there (white: diff std ~ 1.4 σ)
+    r = analyze_bag(tmp_path / "bag", cfg=cfg, settle_s=2.0)
+    att = [a for seg in r["segments"] for a in seg["attenuation"]]
+    _check_resonances_found(att, pf)
+    for a in att:
+        assert a["std_error_db"] > 0
+        bound = ATTENUATION_DB + 3 * a["std_error_db"]
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < bound, a
+
+
+def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_params, tmp_path):
+    """Cut inside the VABH segment's settling: the baseline and its resonances are still
+    reported, and the cut segment says why it has no table."""
+    cut = tmp_path / "cut"
+    shutil.copytree(long_run["bag"], cut)
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(len(data) * 0.6)])
+    cfg = params.load(small_params)
+    run = bags.read_run(cut)
+    on_id, on_from, _ = configurations(run)[1]
+    left_s = (len(run.signals["acceleration"].data) - on_from) / 1e5
+    assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
+    r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
+    _check_resonances_found(r["resonances"], small_params)
+    base, cut_seg = r["segments"]
+    assert base["periods"] >= 4 and "baseline" in base["note"]  # the switch lands when it lands
+    assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
+    assert cut_seg["note"].startswith(f"config {on_id} (on): 0 whole periods of 0.1 s "
+                                      "after 2 s settling")
+    text = table(r)
+    assert cut_seg["note"] in text and "baseline resonances (Hz)" in text
+    assert cut_seg["note"] in (tmp_path / "a" / "report.md").read_text()
+
+
+def _check_resonances_found(found, params_file):
+    """What the analysis finds on the baseline are the plant's modes: each within one
+    multisine line of a natural frequency, and every lightly damped mode with lines on
+    both sides of it found (a 7.41 % mode, 65 Hz wide, has no 3 dB peak on 10 Hz
+    lines; a 17 Hz mode has no line below it when the lines start at 10 Hz)."""
+    cfg = params.load(params_file)
+    plant = experimental_plant(cfg)
+    ex = cfg.excitation
+    line_hz = 1 / ex.period_s
+    fn = plant.frequency_hz
+    f = np.array([a["frequency_hz"] for a in found])
+    assert all(np.min(np.abs(fn - x)) <= line_hz for x in f), f
+    sharp = fn[(fn >= ex.f_min_hz + 2 * line_hz) & (fn < 500) & (plant.xi < 0.05)]
+    assert len(sharp) >= 5
+    for fm in sharp:
+        assert np.min(np.abs(f - fm)) <= line_hz, (fm, f)
+
+
+def test_bench_with_an_optimum_measures_its_prediction(optimum, tmp_path):
+    """An optimum of `vabh optimize`, run over ROS: measured attenuation = predicted."""
+    from vabh_core.control.design import design
+
+    out, j = optimum
+    pf = out / "optimum.yaml"
+    # settle four time constants 1 / (xi w) of the slowest plant resonance below 500 Hz
+    # (79 Hz at 0.28 %: 0.72 s), and of the slowest closed-loop pole
+    cfg = params.load(pf)
+    d = design(cfg, delay_search=False)
+    low = d.plant.frequency_hz < 500
+    tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
+              -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
+    settle = 4 * tau
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": settle, "periods": 2},
+        {"name": "optimum", "set": {"enabled": True}, "settle_s": settle, "periods": 2}]))
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s, s
+    r = analyze_bag(s["bag"], cfg=cfg, settle_s=settle)
+    seg = [x for x in r["segments"] if x["attenuation"]]
+    assert len(seg) == 1
+    for k, v in j["optimum"]["values"].items():
+        assert seg[0]["parameters"][k] == pytest.approx(v, rel=1e-12)  # YAML/JSON round trip
+    _check_resonances_found(seg[0]["attenuation"], pf)
+    for a in seg[0]["attenuation"]:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < ATTENUATION_DB, a

@@ -1,0 +1,173 @@
+"""vabh watch as a person uses it: in tmux, beside a hard loop started by hand at real
+time, while `vabh param set` changes the VABH; what the screen shows is read back with
+capture-pane and checked against `vabh analyze` of the run's bag."""
+
+from __future__ import annotations
+
+import collections
+import json
+import os
+import re
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ..conftest import Tmux, run_cli, started, watch_params
+
+BIN = Path(sys.executable).parent
+# A settling of half a period: the first estimate is whole 1.5 periods after a change,
+# which leaves the view 1.5 periods (3 s) to show it within the issue's three. (At 1 s
+# periods a loaded machine's view once took 1.4 s beyond its 2 periods of signal.)
+FS, PERIOD_S, SETTLE_S = 5000.0, 2.0, 1.0
+N_PERIOD = int(FS * PERIOD_S)
+
+
+def _history(screen: str) -> dict[int, tuple[str, int, list[float]]]:
+    """The screen's history rows: config -> (on/off, periods, dB per resonance)."""
+    out = {}
+    for ln in screen.splitlines():
+        m = re.match(r"\s*#(\d+)\s+(on|off)\s+(\d+)\s+(.*)$", ln)
+        if m:
+            out[int(m[1])] = (m[2], int(m[3]), [float(v) for v in m[4].split()])
+    return out
+
+
+def _current(screen: str) -> tuple[int, int] | None:
+    """(config, periods) of the attenuation table on screen."""
+    m = re.search(r"attenuation, config (\d+), (\d+) period", screen)
+    return (int(m[1]), int(m[2])) if m else None
+
+
+def _num(screen: str, pattern: str) -> int:
+    m = re.search(pattern, screen)
+    assert m, (pattern, screen)
+    return int(m[1])
+
+
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
+                    "installs it as root)")
+def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
+    pf = watch_params(tmp_path, PERIOD_S, FS)
+    bag = tmp_path / "bag"
+    tmux = Tmux(tmp_path / "tmux.sock")
+    watch = [sys.executable, "-m", "vabh.cli", "watch", "--params", str(pf), "--settle-s",
+             str(SETTLE_S), "--plot", str(tmp_path / "frf.png")]
+    log = tmp_path / "watch.log"
+    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
+                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
+        # the loop starts once the recorder and the watch's monitor listen
+        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
+             # the pane's own size (a COLUMNS inherited from the caller would override it)
+             f"env -u COLUMNS -u LINES {' '.join(watch)} 2> {log}; sleep 600")
+        try:
+            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
+                          "-p", "pace:=realtime", "-p", "samples_per_message:=250",
+                          "-p", "wait_for_subscribers:=2"], tmp_path / "rt.log") as rt:
+                screens = _session(tmux, tmp_path)
+                rt.send_signal(signal.SIGINT)
+                rt.wait(timeout=30)
+            # the loop has stopped: the monitor estimates what is whole, the screen settles
+            final = _settled(tmux)
+        finally:
+            tmux("kill-server")
+    (tmp_path / "screens.txt").write_text("\n\n=====\n\n".join([*screens, final]))
+    hist = _history(final)
+    skipped = _skipped(log)
+    assert sorted(hist) == [0, 1, 2, 3], final
+    r = run_cli("analyze", str(bag), "--params", str(pf), "--settle-s", str(SETTLE_S),
+                "--json")
+    assert r.returncode == 0, r.stderr
+    ref = json.loads(r.stdout.strip().splitlines()[-1])
+    compared = 0
+    for seg in ref["segments"]:
+        on, periods, values = hist[seg["config"]]
+        assert on == ("on" if seg["enabled"] else "off")
+        if seg["config"] == 0:
+            assert all(v == 0.0 for v in values)
+            continue
+        # the watch's monitor subscribes best effort (it never holds the loop back): under
+        # load it may lose samples, and then it must say so, skipping those periods
+        lost = skipped.get(seg["config"], 0)
+        assert seg["periods"] >= 2 and 1 <= periods <= seg["periods"] <= periods + lost, \
+            (seg, hist, skipped)
+        assert len(values) == len(seg["attenuation"])
+        for v, a in zip(values, seg["attenuation"], strict=True):
+            assert abs(v - a["attenuation_db"]) < 0.2, (seg["config"], v, a)
+            compared += 1
+    assert compared >= 12
+    assert (tmp_path / "frf.png").stat().st_size > 10_000
+
+
+def _settled(tmux: Tmux, quiet_s: float = 3.0, timeout_s: float = 60.0) -> str:
+    """The screen once its history has stayed the same for ``quiet_s`` (a loaded machine's
+    monitor may take longer to estimate its last periods); the last screen after
+    ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    s = tmux.screen()
+    hist, since = _history(s), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - since < quiet_s:
+        time.sleep(0.2)
+        s = tmux.screen()
+        if _history(s) != hist:
+            hist, since = _history(s), time.monotonic()
+    return s
+
+
+def _skipped(log: Path) -> dict[int, int]:
+    """Periods the watch's monitor (node ``vabh_watch``) said it skipped, per configuration,
+    from the watch's standard error and the run's ROS log files."""
+    texts = [log.read_text()] if log.exists() else []
+    ros_logs = Path(os.environ.get("ROS_LOG_DIR", "/nonexistent"))
+    texts += [f.read_text(errors="replace") for f in ros_logs.glob("*.log")]
+    mine = "\n".join(ln for t in texts for ln in t.splitlines() if "[vabh_watch]" in ln)
+    seen = set(re.findall(r"config (\d+): period (\d+)\.\.\d+ skipped", mine))
+    return dict(collections.Counter(int(c) for c, _ in seen))
+
+
+def _session(tmux: Tmux, tmp_path: Path) -> list[str]:
+    """Baseline, then three sets by `vabh param set`; after each, the screen must show
+    the new configuration's attenuation, estimated over its own periods after settling,
+    within three periods of the change. Returns the screens seen at each step."""
+    screens = []
+
+    def wait_for(cond, what: str) -> str:
+        return tmux.wait_for(cond, what, 60.0,
+                             lambda: f"\n{(tmp_path / 'watch.log').read_text()[-2000:]}")
+
+    s = wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 2, "the baseline")
+    screens.append(s)
+    latency, set_s, behind = [], [], []
+    for cid, (name, value) in enumerate((("enabled", "true"), ("gain", "0.5"),
+                                         ("abh.length_m", "0.8")), start=1):
+        t0 = time.monotonic()
+        r = run_cli("param", "set", "vabh_rt", name, value)
+        assert r.returncode == 0, r.stdout + r.stderr
+        set_s.append(time.monotonic() - t0)
+        s = wait_for(lambda s, c=cid: (_current(s) or (-1,))[0] == c,
+                     f"config {cid}'s first estimate")
+        latency.append(time.monotonic() - t0)
+        screens.append(s)
+        start = _num(s, rf"config {cid}\s+VABH on\s+from sample (\d+)")
+        periods = _num(s, rf"attenuation, config {cid}, (\d+) period")
+        # the estimate is of the configuration's own whole periods, right after its
+        # settling, and on screen within three periods of the change, counted in the
+        # samples the monitor had received (its last heartbeat's, at most 1 s old)
+        # (a period the best-effort monitor lost in between is skipped, and said so)
+        whole, rest = divmod(_num(s, r"estimated to sample (\d+)") - start - int(FS * SETTLE_S),
+                             N_PERIOD)
+        assert rest == 0 and whole >= periods, (start, periods, s)
+        assert whole == periods or _skipped(tmp_path / "watch.log").get(cid, 0), s
+        behind.append(_num(s, r"signal to sample (\d+)") - start)
+        assert behind[-1] <= 3 * N_PERIOD, (behind, start, s)
+        assert f"{name}={value}" in s.replace("True", "true") or name == "enabled"
+        s = wait_for(lambda s, c=cid: _history(s).get(c, ("", 0, []))[1] >= 2,
+                     f"config {cid}'s second period")
+        screens.append(s)
+    print(f"wall seconds of each `vabh param set`: {set_s}; from each set to its first "
+          f"estimate on screen: {latency}; signal received by then, in periods after the "
+          f"configuration's first sample: {[b / N_PERIOD for b in behind]}")
+    return screens

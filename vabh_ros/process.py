@@ -1,0 +1,105 @@
+"""A node's process: ROS initialized without its signal handlers, spun until
+SIGINT/SIGTERM, its exit code."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+import rclpy.executors
+import rclpy.experimental
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from vabh_core import params as vp
+
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when sim time stops
+
+
+class Stopper:
+    """SIGINT/SIGTERM set a flag so the loop ends and the node cleans up."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        signal.signal(signal.SIGINT, self._set)
+        signal.signal(signal.SIGTERM, self._set)
+
+    def _set(self, *_: object) -> None:
+        self.stop = True
+
+
+def init() -> Stopper:
+    rclpy.init(args=sys.argv, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    return Stopper()
+
+
+def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = (),
+         until: Any = None) -> None:
+    """Spin ``nodes`` on one EventsExecutor in a spin_once loop (its spin() ignores
+    signals, ROS_NOTES) until stopped, or until ``until()`` is true; ``background``
+    nodes (configuration, parameter services) get a SingleThreadedExecutor in a
+    thread of their own."""
+    ex = rclpy.experimental.EventsExecutor()
+    for n in nodes:
+        ex.add_node(n)
+    bg = thread = None
+    if background:
+        bg = rclpy.executors.SingleThreadedExecutor()
+        for n in background:
+            bg.add_node(n)
+        thread = threading.Thread(target=_spin_bg, args=(bg, stopper), daemon=True)
+        thread.start()
+    try:
+        while rclpy.ok() and not stopper.stop and not (until is not None and until()):
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        stopper.stop = True
+        if thread is not None and bg is not None:
+            thread.join(timeout=5.0)
+            bg.shutdown()
+        ex.shutdown()
+
+
+def _spin_bg(ex, stopper: Stopper) -> None:
+    while rclpy.ok() and not stopper.stop:
+        try:
+            ex.spin_once(timeout_sec=0.05)
+        except Exception:  # shutdown raced with the wait: nothing left to serve
+            return
+
+
+
+def run_node(factory, *, split_io: bool = False,
+             overrides: list[Parameter] | None = None) -> int:
+    """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code.
+    ``overrides``: the node's parameter overrides (default: the ``-p`` of the command
+    line, :func:`command_line_overrides`)."""
+    from .parameters import StartupError, command_line_overrides
+
+    stopper = init()
+    try:
+        node = factory(parameter_overrides=command_line_overrides(factory.NAME)
+                       if overrides is None else overrides)
+    except (StartupError, vp.ParamsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        if split_io:  # message path on node.io, parameters on node
+            spin([node.io], stopper, background=[node])
+        else:
+            spin([node], stopper, until=getattr(node, "finished", None))
+        close = getattr(node, "close", None)
+        if close:
+            close()
+    finally:
+        if split_io:
+            node.io.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
