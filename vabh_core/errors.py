@@ -25,6 +25,10 @@ class DesignError(VabhError):
     """A controller cannot be synthesized from the given parameters."""
 
 
+class RecordError(VabhError):
+    """A record of a run (a bag, an MCAP file) cannot be read or written as asked."""
+
+
 class IdentificationError(VabhError):
     """A recorded run cannot support a modal model (topics, periods, gaps, coherence, fit)."""
 

@@ -10,7 +10,8 @@
                (:class:`~mcap_scan.TruncatedError`)
 =============  ================================================================
 
-Depends on :mod:`vabh_core.errors` only.
+Their errors derive from :class:`vabh_core.errors.RecordError`. Depends on
+:mod:`vabh_core.errors` only.
 """
 
 __all__ = ["bags", "mcap_fast", "mcap_scan"]

@@ -23,7 +23,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StorageP
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
-from ..errors import VabhError
+from ..errors import RecordError
 
 Array = np.ndarray
 
@@ -90,7 +90,7 @@ string parameters
 """
 
 
-class BagError(VabhError):
+class BagError(RecordError):
     """A bag cannot be read, or lacks what is needed."""
 
 

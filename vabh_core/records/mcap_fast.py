@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import RecordError
 from .mcap_scan import MAGIC, OP_CHANNEL, OP_FOOTER, OP_SCHEMA, _zstd
 
 Array = np.ndarray
@@ -35,7 +36,7 @@ _MSG_HEADER = 9 + 2 + 4 + 8 + 8  # record op + length, channel, sequence, log an
 _CDR_LE = b"\x00\x01"
 
 
-class NotIndexedError(Exception):
+class NotIndexedError(RecordError):
     """The file has no summary or chunk indexes (or is not whole): read it sequentially."""
 
 

@@ -16,12 +16,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from ..errors import RecordError
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
 
 
-class TruncatedError(Exception):
-    pass
+class TruncatedError(RecordError):
+    """A record runs past the end of its file or chunk (the file was cut short)."""
 
 
 def _string(buf: memoryview, pos: int) -> tuple[str, int]:
