@@ -37,7 +37,7 @@ setup(
     version="0.1.0",
     packages=[PACKAGE, *(f"{PACKAGE}.{s}" for s in ("rig", "tools")), "vabh_core",
               *(f"vabh_core.{s}" for s in ("records", "model", "control", "signals", "rt",
-                                          "workflows")), "vabh"],
+                                          "workflows")), "vabh", "vabh.cli"],
     ext_modules=_extensions(),
     package_dir={PACKAGE: ".", "vabh_core": "../vabh_core", "vabh": "../vabh"},
     data_files=[

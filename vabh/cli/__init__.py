@@ -28,7 +28,7 @@ from typing import Any
 from vabh_core import params as _params
 from vabh_core.errors import VabhError
 
-DEFAULT_PARAMS = Path(__file__).resolve().parent.parent / "params" / "nominal.yaml"
+DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "params" / "nominal.yaml"
 
 
 def _load(path: str | None) -> _params.Config:
