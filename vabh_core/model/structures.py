@@ -340,10 +340,25 @@ def experimental_plant(cfg: Config) -> PlantModal:
         return PlantModal(2 * np.pi * np.array(p.modal_frequencies_hz),
                           np.array(p.modal_damping_ratios),
                           np.sqrt(np.array(p.modal_constants_per_kg)))
-    m = experimental_model(cfg)
-    omega, Phi = normal_modes(m.M, m.K, f_max_hz=cfg.plant.f_max_hz)
-    match = plant_damping(cfg, omega / (2 * np.pi))
-    return PlantModal(omega, match.xi, Phi[m.dofs["shaker"]], match)
+    key = repr((cfg.beam, p))  # all it depends on (frozen dataclasses)
+    plant = _PLANTS.get(key)
+    if plant is None:
+        m = experimental_model(cfg)
+        omega, Phi = normal_modes(m.M, m.K, f_max_hz=cfg.plant.f_max_hz)
+        match = plant_damping(cfg, omega / (2 * np.pi))
+        plant = PlantModal(omega, match.xi, Phi[m.dofs["shaker"]], match)
+        for a in (plant.omega, plant.xi, plant.b):
+            a.setflags(write=False)  # shared by every caller of the same rig
+        if len(_PLANTS) >= _PLANTS_KEPT:
+            _PLANTS.pop(next(iter(_PLANTS)))
+        _PLANTS[key] = plant
+    return plant
+
+
+# The FE plant of the last rigs asked for: a study, the paper or an optimization asks for
+# the same rig's plant once per case, and its eigensolution is most of a case's time.
+_PLANTS: dict[str, PlantModal] = {}
+_PLANTS_KEPT = 16
 
 
 def plant_damping(cfg: Config, f_model_hz: Array) -> DampingMatch:
