@@ -255,16 +255,14 @@ double vabh_step_guarded(vabh_guard *g, vabh_state *s, double acceleration)
 # The guard's C that this export and vabh_core.control.targets' write alike (the window kept in
 # vabh_core.control.guard's order), put into their templates by a format field: plain C braces.
 def guard_clear_c(zero: str) -> str:
-    """C of ``vabh_guard_clear``, its sums zeroed with the literal ``zero``."""
+    """C of ``vabh_guard_clear``, its sums zeroed with the literal ``zero``: constant time
+    (no entry of the window is read before it is written again, so none is zeroed)."""
     return f"""void vabh_guard_clear(vabh_guard *g)
 {{
-    long k;
+    /* O(1): an entry of the window is read only once written since (g->n counts them) */
     g->n = 0;
     g->pos = 0;
     g->ss = {zero};
-    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {{
-        g->window[k] = {zero};
-    }}
 }}"""
 
 

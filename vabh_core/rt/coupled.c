@@ -22,13 +22,10 @@ void vabh_coupled_reset(const vabh_coupled *c, vabh_coupled_state *s)
 
 void vabh_coupled_guard_clear(vabh_coupled_guard *g)
 {
-    long k;
+    /* O(1): an entry of the window is read only once written since (g->n counts them) */
     g->n = 0;
     g->pos = 0;
     g->ss = 0;
-    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {
-        g->window[k] = 0;
-    }
 }
 
 static float step_f32(const vabh_coupled *c, vabh_coupled_state *s, float u)

@@ -253,7 +253,10 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
     }
     rt->have_staged = 1; /* the first controller applies from sample 0 */
     vabh_guard_init(&rt->guard);
-    vabh_coupled_guard_clear(&rt->cguard); /* touched here, never faulted in by the loop */
+    vabh_coupled_guard_clear(&rt->cguard);
+    /* the windows touched here, never faulted in by the loop; a clear there is O(1) */
+    memset(rt->guard.window, 0, sizeof rt->guard.window);
+    memset(rt->cguard.window, 0, sizeof rt->cguard.window);
     vabh_coupled_reset(NULL, &rt->cstate);
     rt->back = 0;
     rt->mine = 1;

@@ -42,13 +42,10 @@ double vabh_step(vabh_state *s, double acceleration)
 
 void vabh_guard_clear(vabh_guard *g)
 {
-    long k;
+    /* O(1): an entry of the window is read only once written since (g->n counts them) */
     g->n = 0;
     g->pos = 0;
     g->ss = 0.0;
-    for (k = 0; k < VABH_WINDOW_CAPACITY; ++k) {
-        g->window[k] = 0.0;
-    }
 }
 
 void vabh_guard_init(vabh_guard *g)
