@@ -19,7 +19,14 @@ from typing import Any
 
 import numpy as np
 from rosbags.interfaces import Connection
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import (
+    CompressionFormat,
+    CompressionMode,
+    Reader,
+    ReaderError,
+    StoragePlugin,
+    Writer,
+)
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -367,6 +374,8 @@ def _messages_fast(path: Path, topics: tuple[str, ...] | None
     files = _mcap_files(path, info)
     if not files:
         raise NotIndexedError(f"{path}: not an MCAP bag")
+    if not all(f.is_file() for f in files):
+        raise NotIndexedError(f"{path}: a file its metadata lists is not there")
     conns: dict[str, str] = {}
     per_topic: dict[str, list[Any]] = {}
     msgs: list[tuple[str, str, bytes]] = []
@@ -418,7 +427,7 @@ def _messages_scan(path: Path) -> tuple[dict[str, str], list[tuple[str, str, byt
     for f in files:
         try:
             channels, raw, truncated = scan(f)
-        except ValueError as exc:
+        except RecordError as exc:
             raise BagError(str(exc)) from exc
         conns.update(dict(channels.values()))
         msgs += [(channels[c][0], channels[c][1], d) for c, _, d in raw if c in channels]
@@ -446,12 +455,12 @@ def read_run(path: str | Path, *, require: tuple[str, ...] = SIGNAL_TOPICS,
     signals: dict[str, Signal] = {}
     from .mcap_fast import NotIndexedError
 
-    try:
+    try:  # whole MCAP files by their indexes; else rosbags; else record by record
         conns, signals, msgs, custom = _messages_fast(path, only)
-    except (NotIndexedError, OSError, ValueError, struct.error, IndexError):
+    except NotIndexedError:
         try:
             conns, msgs, custom = _messages_rosbags(path)
-        except Exception:  # noqa: BLE001 - any failure of the indexed reader: scan instead
+        except (ReaderError, FileNotFoundError):  # rosbags' "cannot open or read this bag"
             conns, msgs, cut = _scan_or_fail(path, require)
             warnings.append(f"bag cut short or not closed: read {len(msgs)} whole messages "
                             + ("up to the cut" if cut else "(no index or metadata)"))

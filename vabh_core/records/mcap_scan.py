@@ -49,7 +49,7 @@ def _chunk(rec: memoryview, handle: Callable[[int, memoryview], None], path: str
     try:
         compression, pos = _string(rec, 8 + 8 + 8 + 4)
         if compression not in ("", "zstd"):
-            raise ValueError(f"{path}: compressed chunks ({compression}) are not supported")
+            raise RecordError(f"{path}: compressed chunks ({compression}) are not supported")
         (n,) = struct.unpack_from("<Q", rec, pos)
     except struct.error:
         return False
@@ -77,10 +77,13 @@ def _zstd() -> Any:  # the zstd rosbags writes with (compression.zstd from 3.14 
 
 def scan(path: str | Path) -> tuple[dict[int, tuple[str, str]], list[tuple[int, int, bytes]],
                                     bool]:
-    """Channels {id: (topic, schema name)}, messages [(channel, log_time_ns, data)], truncated."""
+    """Channels {id: (topic, schema name)}, messages [(channel, log_time_ns, data)], truncated.
+
+    Raises :class:`~vabh_core.errors.RecordError` for a file that is not MCAP or whose
+    chunks are compressed otherwise than with zstd."""
     data = memoryview(Path(path).read_bytes())
     if bytes(data[:8]) != MAGIC:
-        raise ValueError(f"{path}: not an MCAP file")
+        raise RecordError(f"{path}: not an MCAP file")
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     messages: list[tuple[int, int, bytes]] = []
@@ -97,13 +100,11 @@ def scan(path: str | Path) -> tuple[dict[int, tuple[str, str]], list[tuple[int, 
             cid, _seq, log_time, _pub = struct.unpack_from("<HIQQ", rec, 0)
             messages.append((cid, log_time, bytes(rec[22:])))
 
-    truncated = False
     pos, end = 8, len(data)
     while pos < end:
         if bytes(data[pos:]) == MAGIC:  # closing magic of a whole file
-            break
+            return channels, messages, False
         if pos + 9 > end:
-            truncated = True
             break
         op = data[pos]
         (length,) = struct.unpack_from("<Q", data, pos + 1)
@@ -111,14 +112,12 @@ def scan(path: str | Path) -> tuple[dict[int, tuple[str, str]], list[tuple[int, 
         whole = pos + 9 + length <= end
         if op == OP_CHUNK:
             if not _chunk(rec, handle, str(path)) or not whole:
-                truncated = True
                 break
-        elif whole:
-            if op == OP_FOOTER:
-                break
-            handle(op, rec)
-        else:
-            truncated = True
+        elif not whole:
             break
+        elif op == OP_FOOTER:
+            return channels, messages, False
+        else:
+            handle(op, rec)
         pos += 9 + length
-    return channels, messages, truncated
+    return channels, messages, True  # it ends before its footer: cut short

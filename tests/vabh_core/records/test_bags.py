@@ -1,9 +1,12 @@
-"""The bag shipped in bags/: old bags keep reading, and they are what the model says."""
+"""Bags: the one shipped in bags/ keeps reading and is what the model says; read_run reads
+a whole bag by its indexes, a bag cut short up to its last whole message, and raises a bug."""
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 
@@ -11,9 +14,11 @@ from vabh_core import params
 from vabh_core.control.controller import synthesize
 from vabh_core.control.loop import loop_model_from_doc, simulate
 from vabh_core.model.structures import experimental_plant
-from vabh_core.records import bags
+from vabh_core.records import bags, mcap_fast
 from vabh_core.workflows.analysis import analyze_bag
 from vabh_core.workflows.schedule import load_schedule, segment_samples
+
+from .conftest import BLOCK, write_bag
 
 ROOT = Path(__file__).resolve().parents[3]
 BAG = ROOT / "bags" / "nominal_off_on"
@@ -104,3 +109,64 @@ def test_shipped_bag_analyzes_as_predicted():
     assert len(att) >= 6
     for a in att:
         assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.5, a
+
+
+def _blocks_of(messages, topic):
+    return sum(t == topic for t, *_ in messages)
+
+
+def test_a_bag_cut_short_reads_to_its_last_whole_message(written, tmp_path):
+    """A bag cut short, with its metadata.yaml (rosbags refuses it) and without (a recorder
+    killed): every signal up to its last whole block, every whole state, a warning; cut
+    before its first whole message, a BagError that says so."""
+    full = bags.read_run(written.path)
+    data = written.mcap.read_bytes()
+    cut = tmp_path / "cut"
+    for n in range(1000, len(data), 4000):
+        for metadata in (True, False):
+            shutil.rmtree(cut, ignore_errors=True)
+            shutil.copytree(written.path, cut)
+            (cut / written.mcap.name).write_bytes(data[:n])
+            if not metadata:
+                (cut / "metadata.yaml").unlink()
+            whole = written.messages[:written.whole_before(n)]
+            if not whole:
+                with pytest.raises(bags.BagError, match="before its first whole message"):
+                    bags.read_run(cut)
+                continue
+            blocks = {t: _blocks_of(whole, t) for t in bags.SIGNAL_TOPICS}
+            # cut before a topic's first block: asking for none, that topic has no signal
+            run = bags.read_run(cut, require=bags.SIGNAL_TOPICS if all(blocks.values()) else ())
+            assert any("cut short" in w for w in run.warnings), (n, metadata)
+            for t, k in blocks.items():
+                got = run.signals[t].data if k else np.zeros(0)
+                assert t in run.signals or not k
+                assert np.array_equal(got, full.signals[t].data[:BLOCK * k])
+            assert run.states == full.states[:_blocks_of(whole, bags.STATE_TOPIC)]
+
+
+def test_a_whole_bag_is_read_by_its_indexes(tmp_path, monkeypatch):
+    w = write_bag(tmp_path / "bag")
+    ref = bags.read_run(w.path)
+
+    def refused(path):
+        raise AssertionError("read by rosbags")
+
+    monkeypatch.setattr(bags, "_messages_rosbags", refused)
+    run = bags.read_run(w.path)
+    assert not run.warnings and run.states == ref.states
+    for t in bags.SIGNAL_TOPICS:
+        assert np.array_equal(run.signals[t].data, ref.signals[t].data)
+
+
+def test_a_bug_in_the_fast_reader_is_raised_not_read_around(tmp_path, monkeypatch):
+    """Only NotIndexedError sends read_run to the next reader: an IndexError in the fast
+    reader is a bug, and read_run raises it instead of reading the bag another way."""
+    w = write_bag(tmp_path / "bag")
+
+    def broken(*args, **kwargs):
+        raise IndexError("a bug in the fast reader")
+
+    monkeypatch.setattr(mcap_fast, "read", broken)
+    with pytest.raises(IndexError, match="a bug in the fast reader"):
+        bags.read_run(w.path)
