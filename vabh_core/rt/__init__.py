@@ -7,6 +7,12 @@
 ``_rtloop``   the C extension, the one seam (built from this folder's C sources)
 ============  =================================================================
 
+The C, one primitive a file (as realtime_tools'): ``triple_buffer.h`` (controllers
+in, wait-free), ``spsc_ring.h`` (samples and events out), ``thread_settings.h``
+(memory lock, SCHED_FIFO, affinity), ``vabh_io.h`` (a backend's four functions),
+``twin.h`` (the plant twin), ``coupled.h`` (float32 / q31), ``rt_loop.h`` (the loop),
+``_rtloop.c`` (the seam).
+
 Depends on :mod:`vabh_core.control`, :mod:`vabh_core.signals`,
 :mod:`vabh_core.records` and the layers below.
 """

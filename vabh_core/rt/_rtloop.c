@@ -15,6 +15,8 @@
 
 #include "coupled.h"
 #include "rt_loop.h"
+#include "thread_settings.h"
+#include "twin.h"
 
 typedef struct {
     PyObject_HEAD

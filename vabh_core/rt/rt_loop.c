@@ -1,24 +1,27 @@
-/* rt_loop.c -- the hard loop (see rt_loop.h). C11: <stdatomic.h>, POSIX clocks and threads. */
-#define _GNU_SOURCE
+/* rt_loop.c -- the hard loop (see rt_loop.h). C11: <stdatomic.h>, POSIX clocks.
+ * Its hand-offs are the primitives triple_buffer.h and spsc_ring.h. */
+#define _POSIX_C_SOURCE 200809L
 #include "rt_loop.h"
 
-#include <errno.h>
 #include <math.h>
-#include <pthread.h>
-#include <sched.h>
 #include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/mman.h>
 #include <time.h>
 
 #include "coupled.h"
+#include "spsc_ring.h"
+#include "triple_buffer.h"
 #include "vabh_controller.h"
 
-#define N_SLOTS 3
-#define FRESH 4 /* bit of `middle`: the slot there has not been taken */
-#define EVENT_CAPACITY 256
+#define EVENT_CAPACITY 256 /* a power of two, as every ring's */
+
+/* one sample out through the ring */
+typedef struct sample_entry {
+    int64_t sample;
+    double excitation, acceleration, force;
+} sample_entry;
 
 typedef struct slot {
     vabh_coeffs q;
@@ -35,20 +38,14 @@ struct vabh_rt {
     vabh_rt_config cfg;
     vabh_io io;
     double *excitation;
-    /* ring of samples: written by the loop, read by the consumer */
-    long cap, mask;
-    int64_t *r_sample;
-    double *r_exc, *r_acc, *r_force;
-    _Atomic long head, tail;
-    /* events: the same, small */
-    vabh_rt_event events[EVENT_CAPACITY];
-    _Atomic long ev_head, ev_tail;
-    /* controllers: a triple buffer, then the loop's own staged and active copies */
-    slot slots[N_SLOTS];
-    _Atomic int middle;
-    int back;    /* the writer's slot */
-    int mine;    /* the loop's slot of the triple buffer */
-    slot staged, active;
+    /* out of the loop, to the consumer: samples (sample_entry) and events (vabh_rt_event) */
+    vabh_ring samples, events;
+    /* controllers: a triple buffer; the newest taken is staged (the loop's slot of the
+     * buffer, not copied) until it applies, then copied to the loop's own active one */
+    slot slots[3];
+    vabh_triple tb;
+    const slot *staged;
+    slot active;
     int have_staged;
     vabh_state state;
     vabh_guard guard;
@@ -143,13 +140,12 @@ static int same_coupled(const vabh_coupled *a, const vabh_coupled *b)
 
 static void push_event(vabh_rt *rt, int kind, uint32_t id, int64_t n)
 {
-    long h = atomic_load_explicit(&rt->ev_head, memory_order_relaxed);
-    long t = atomic_load_explicit(&rt->ev_tail, memory_order_acquire);
-    if (h - t >= EVENT_CAPACITY) {
+    vabh_rt_event *e = vabh_ring_claim(&rt->events);
+    if (e == NULL) {
         return; /* the consumer is far behind: the statistics still count it */
     }
-    rt->events[h % EVENT_CAPACITY] = (vabh_rt_event){kind, id, n};
-    atomic_store_explicit(&rt->ev_head, h + 1, memory_order_release);
+    *e = (vabh_rt_event){kind, id, n};
+    vabh_ring_commit(&rt->events);
 }
 
 /* activate() for a controller in float32 / q31: its own state and guard (the limits are
@@ -178,10 +174,10 @@ static void activate_coupled(vabh_rt *rt, int64_t n, int limits_only)
 static void activate(vabh_rt *rt, int64_t n)
 {
     slot *a = &rt->active;
-    int limits_only = n > 0 && rt->staged.config_id == a->config_id
-                      && rt->staged.arithmetic == a->arithmetic
-                      && (a->arithmetic == VABH_ARITH_FLOAT64 || same_coupled(&rt->staged.c, &a->c));
-    copy_slot(a, &rt->staged);
+    const slot *s = rt->staged;
+    int limits_only = n > 0 && s->config_id == a->config_id && s->arithmetic == a->arithmetic
+                      && (a->arithmetic == VABH_ARITH_FLOAT64 || same_coupled(&s->c, &a->c));
+    copy_slot(a, s);
     rt->have_staged = 0;
     if (a->arithmetic != VABH_ARITH_FLOAT64) {
         activate_coupled(rt, n, limits_only);
@@ -210,13 +206,10 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
                         char *err, size_t err_len)
 {
     vabh_rt *rt;
-    long cap = 1;
+    slot *first_slot;
     if (cfg->sample_rate_hz <= 0 || cfg->excitation_len < 1 || cfg->ring_capacity < 1) {
         snprintf(err, err_len, "bad loop configuration (sample rate, excitation or ring size)");
         return NULL;
-    }
-    while (cap < cfg->ring_capacity) {
-        cap <<= 1;
     }
     rt = calloc(1, sizeof *rt);
     if (rt == NULL) {
@@ -225,26 +218,21 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
     }
     rt->cfg = *cfg;
     rt->io = io;
-    rt->cap = cap;
-    rt->mask = cap - 1;
     rt->excitation = malloc(sizeof(double) * (size_t)cfg->excitation_len);
-    rt->r_sample = malloc(sizeof(int64_t) * (size_t)cap);
-    rt->r_exc = malloc(sizeof(double) * (size_t)cap);
-    rt->r_acc = malloc(sizeof(double) * (size_t)cap);
-    rt->r_force = malloc(sizeof(double) * (size_t)cap);
-    if (!rt->excitation || !rt->r_sample || !rt->r_exc || !rt->r_acc || !rt->r_force) {
-        snprintf(err, err_len, "out of memory for a ring of %ld samples", cap);
+    /* the rings zeroed: every page the loop will touch touched here, none faulted in there */
+    if (!rt->excitation
+            || vabh_ring_init(&rt->samples, sizeof(sample_entry), cfg->ring_capacity) != 0
+            || vabh_ring_init(&rt->events, sizeof(vabh_rt_event), EVENT_CAPACITY) != 0) {
+        snprintf(err, err_len, "out of memory for a ring of %ld samples", cfg->ring_capacity);
         vabh_rt_destroy(rt);
         return NULL;
     }
     memcpy(rt->excitation, cfg->excitation, sizeof(double) * (size_t)cfg->excitation_len);
     rt->cfg.excitation = rt->excitation;
-    /* touch everything the loop will touch, so that no page is faulted in on its path */
-    memset(rt->r_sample, 0, sizeof(int64_t) * (size_t)cap);
-    memset(rt->r_exc, 0, sizeof(double) * (size_t)cap);
-    memset(rt->r_acc, 0, sizeof(double) * (size_t)cap);
-    memset(rt->r_force, 0, sizeof(double) * (size_t)cap);
-    if (fill_slot(&rt->staged, first) != 0) {
+    vabh_triple_init(&rt->tb);
+    first_slot = &rt->slots[vabh_triple_front(&rt->tb)];
+    rt->staged = first_slot;
+    if (fill_slot(first_slot, first) != 0) {
         snprintf(err, err_len, "the first controller has %d sections (at most %d) or a window of "
                  "%ld samples (at most %d)", first->n_sections, VABH_MAX_SECTIONS,
                  first->window_len, VABH_WINDOW_CAPACITY);
@@ -258,9 +246,6 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
     memset(rt->guard.window, 0, sizeof rt->guard.window);
     memset(rt->cguard.window, 0, sizeof rt->cguard.window);
     vabh_coupled_reset(NULL, &rt->cstate);
-    rt->back = 0;
-    rt->mine = 1;
-    atomic_store(&rt->middle, 2);
     if (io.open != NULL && io.open(io.ctx, err, err_len) != 0) {
         rt->io.close = NULL; /* never opened */
         vabh_rt_destroy(rt);
@@ -280,21 +265,17 @@ void vabh_rt_destroy(vabh_rt *rt)
         rt->io.close(rt->io.ctx);
     }
     free(rt->excitation);
-    free(rt->r_sample);
-    free(rt->r_exc);
-    free(rt->r_acc);
-    free(rt->r_force);
+    vabh_ring_free(&rt->samples);
+    vabh_ring_free(&rt->events);
     free(rt);
 }
 
 int vabh_rt_publish(vabh_rt *rt, const vabh_rt_coeffs *c)
 {
-    int old;
-    if (fill_slot(&rt->slots[rt->back], c) != 0) {
+    if (fill_slot(&rt->slots[vabh_triple_back(&rt->tb)], c) != 0) {
         return -1;
     }
-    old = atomic_exchange_explicit(&rt->middle, rt->back | FRESH, memory_order_acq_rel);
-    rt->back = old & ~FRESH;
+    vabh_triple_publish(&rt->tb);
     return 0;
 }
 
@@ -311,17 +292,13 @@ static void pause_briefly(void)
     nanosleep(&d, NULL);
 }
 
-/* Take a controller the writer published (wait-free: one exchange, one copy). */
+/* Take a controller the writer published (wait-free: one exchange, no copy). */
 static void take_published(vabh_rt *rt)
 {
-    int m = atomic_load_explicit(&rt->middle, memory_order_acquire);
-    if (!(m & FRESH)) {
-        return;
+    if (vabh_triple_take(&rt->tb)) {
+        rt->staged = &rt->slots[vabh_triple_front(&rt->tb)];
+        rt->have_staged = 1;
     }
-    m = atomic_exchange_explicit(&rt->middle, rt->mine, memory_order_acq_rel);
-    rt->mine = m & ~FRESH;
-    copy_slot(&rt->staged, &rt->slots[rt->mine]);
-    rt->have_staged = 1;
 }
 
 static void record_lateness(vabh_rt_stats *st, double late_us)
@@ -357,7 +334,7 @@ int64_t vabh_rt_run(vabh_rt *rt)
     }
     while (!atomic_load_explicit(&rt->stop, memory_order_relaxed)) {
         double a, u, t_c0 = 0.0, dt_ns;
-        long h;
+        sample_entry *out;
         int64_t hold;
         /* the clock costs ~70 ns a read here: free pace times one sample in 64 */
         const int timed = realtime || (n & 63) == 0;
@@ -400,7 +377,7 @@ int64_t vabh_rt_run(vabh_rt *rt)
             t_c0 = now_s();
         }
         take_published(rt);
-        if (rt->have_staged && (rt->staged.apply_from <= n || n == 0)) {
+        if (rt->have_staged && (rt->staged->apply_from <= n || n == 0)) {
             activate(rt, n);
         }
         if (rt->io.read(rt->io.ctx, n, &a) != 0) {
@@ -437,26 +414,20 @@ int64_t vabh_rt_run(vabh_rt *rt)
             }
         }
         /* out through the ring: free pace waits for room, realtime drops and counts */
-        h = atomic_load_explicit(&rt->head, memory_order_relaxed);
-        while (h - atomic_load_explicit(&rt->tail, memory_order_acquire) >= rt->cap) {
+        while ((out = vabh_ring_claim(&rt->samples)) == NULL) {
             if (realtime || atomic_load_explicit(&rt->stop, memory_order_relaxed)) {
                 break;
             }
             inc(&rt->st.ring_waits);
             pause_briefly();
         }
-        if (!realtime && h - atomic_load_explicit(&rt->tail, memory_order_acquire) >= rt->cap) {
-            break; /* stopped while waiting for room: this sample is not delivered, nor counted */
-        }
-        if (h - atomic_load_explicit(&rt->tail, memory_order_acquire) < rt->cap) {
-            long i = h & rt->mask;
-            rt->r_sample[i] = n;
-            rt->r_exc[i] = rt->excitation[n % P];
-            rt->r_acc[i] = a;
-            rt->r_force[i] = u;
-            atomic_store_explicit(&rt->head, h + 1, memory_order_release);
-        } else {
+        if (out != NULL) {
+            *out = (sample_entry){n, rt->excitation[n % P], a, u};
+            vabh_ring_commit(&rt->samples);
+        } else if (realtime) {
             inc(&rt->st.ring_drops);
+        } else {
+            break; /* stopped while waiting for room: this sample is not delivered, nor counted */
         }
         n += 1;
         atomic_store_explicit(&rt->sample, n, memory_order_release);
@@ -484,193 +455,31 @@ int64_t vabh_rt_run(vabh_rt *rt)
 long vabh_rt_drain(vabh_rt *rt, long max, int64_t *sample, double *excitation,
                    double *acceleration, double *force)
 {
-    long t = atomic_load_explicit(&rt->tail, memory_order_relaxed);
-    long h = atomic_load_explicit(&rt->head, memory_order_acquire);
-    long k, n = h - t < max ? h - t : max;
+    const long ready = vabh_ring_count(&rt->samples);
+    long k, n = ready < max ? ready : max;
     for (k = 0; k < n; ++k) {
-        long i = (t + k) & rt->mask;
-        sample[k] = rt->r_sample[i];
-        excitation[k] = rt->r_exc[i];
-        acceleration[k] = rt->r_acc[i];
-        force[k] = rt->r_force[i];
+        const sample_entry *e = vabh_ring_at(&rt->samples, k);
+        sample[k] = e->sample;
+        excitation[k] = e->excitation;
+        acceleration[k] = e->acceleration;
+        force[k] = e->force;
     }
-    atomic_store_explicit(&rt->tail, t + n, memory_order_release);
+    vabh_ring_release(&rt->samples, n);
     return n;
 }
 
 int vabh_rt_events(vabh_rt *rt, vabh_rt_event *out, int max)
 {
-    long t = atomic_load_explicit(&rt->ev_tail, memory_order_relaxed);
-    long h = atomic_load_explicit(&rt->ev_head, memory_order_acquire);
-    int k = 0;
-    while (t < h && k < max) {
-        out[k++] = rt->events[t % EVENT_CAPACITY];
-        t += 1;
+    const long ready = vabh_ring_count(&rt->events);
+    int k, n = ready < max ? (int)ready : max;
+    for (k = 0; k < n; ++k) {
+        out[k] = *(const vabh_rt_event *)vabh_ring_at(&rt->events, k);
     }
-    atomic_store_explicit(&rt->ev_tail, t, memory_order_release);
-    return k;
+    vabh_ring_release(&rt->events, n);
+    return n;
 }
 
 void vabh_rt_get_stats(const vabh_rt *rt, vabh_rt_stats *out)
 {
     memcpy(out, &rt->st, sizeof *out);
-}
-
-int vabh_rt_lock_memory(char *err, size_t err_len)
-{
-    if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0) {
-        snprintf(err, err_len, "mlockall: %s", strerror(errno));
-        return -1;
-    }
-    return 0;
-}
-
-int vabh_rt_fifo(int priority, char *err, size_t err_len)
-{
-    struct sched_param p;
-    int e;
-    memset(&p, 0, sizeof p);
-    p.sched_priority = priority;
-    e = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p);
-    if (e != 0) {
-        snprintf(err, err_len, "SCHED_FIFO %d: %s", priority, strerror(e));
-        return -1;
-    }
-    return 0;
-}
-
-int vabh_rt_affinity(int cpu, char *err, size_t err_len)
-{
-    cpu_set_t set;
-    int e;
-    CPU_ZERO(&set);
-    CPU_SET(cpu, &set);
-    e = pthread_setaffinity_np(pthread_self(), sizeof set, &set);
-    if (e != 0) {
-        snprintf(err, err_len, "CPU affinity %d: %s", cpu, strerror(e));
-        return -1;
-    }
-    return 0;
-}
-
-/* ---------------------------------------------------------------- the plant twin */
-typedef struct twin {
-    int n;
-    double *A, *B, *C, *x;
-    double D, f;
-    double noise;      /* RMS of the acceleration sensor's white noise (0: none) */
-    uint64_t rng[4];   /* xoshiro256** state */
-    double spare;      /* Box-Muller's second normal */
-    int has_spare;
-} twin;
-
-/* xoshiro256** (Blackman & Vigna 2018), seeded by splitmix64: a fixed cost per sample,
- * no allocation, no lock. */
-static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-static uint64_t xoshiro(uint64_t *s)
-{
-    const uint64_t r = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
-    s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3];
-    s[2] ^= t; s[3] = rotl(s[3], 45);
-    return r;
-}
-
-static double normal(twin *w)
-{
-    double u1, u2, r;
-    if (w->has_spare) {
-        w->has_spare = 0;
-        return w->spare;
-    }
-    u1 = ((double)(xoshiro(w->rng) >> 11) + 1.0) * 0x1.0p-53; /* (0, 1]: log is finite */
-    u2 = (double)(xoshiro(w->rng) >> 11) * 0x1.0p-53;
-    r = sqrt(-2.0 * log(u1));
-    w->spare = r * sin(6.283185307179586 * u2);
-    w->has_spare = 1;
-    return r * cos(6.283185307179586 * u2);
-}
-
-static int twin_read(void *ctx, int64_t n, double *acceleration)
-{
-    twin *w = ctx;
-    const double f = w->f;
-    double acc[4] = {0.0, 0.0, 0.0, 0.0}; /* four partial sums: no single chain of adds */
-    int k;
-    (void)n;
-    for (k = 0; k < w->n; ++k) {
-        const double *A = w->A + 4 * k, *B = w->B + 2 * k, *C = w->C + 2 * k;
-        double x0 = w->x[2 * k], x1 = w->x[2 * k + 1];
-        acc[k & 3] += C[0] * x0 + C[1] * x1;
-        w->x[2 * k] = A[0] * x0 + A[1] * x1 + B[0] * f;
-        w->x[2 * k + 1] = A[2] * x0 + A[3] * x1 + B[1] * f;
-    }
-    *acceleration = w->D * f + ((acc[0] + acc[1]) + (acc[2] + acc[3]));
-    if (w->noise > 0.0) /* the sensor's: the controller and the ring see it */
-        *acceleration += w->noise * normal(w);
-    return 0;
-}
-
-static int twin_write(void *ctx, int64_t n, double force)
-{
-    (void)n;
-    ((twin *)ctx)->f = force;
-    return 0;
-}
-
-static void twin_close(void *ctx) { (void)ctx; }
-
-int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, const double *C,
-                 double D, char *err, size_t err_len)
-{
-    twin *w = calloc(1, sizeof *w);
-    size_t n = (size_t)(n_modes > 0 ? n_modes : 1);
-    if (w == NULL || n_modes < 1) {
-        snprintf(err, err_len, "plant twin: %s", n_modes < 1 ? "no mode" : "out of memory");
-        free(w);
-        return -1;
-    }
-    w->n = n_modes;
-    w->A = malloc(sizeof(double) * 4 * n);
-    w->B = malloc(sizeof(double) * 2 * n);
-    w->C = malloc(sizeof(double) * 2 * n);
-    w->x = calloc(2 * n, sizeof(double));
-    if (!w->A || !w->B || !w->C || !w->x) {
-        snprintf(err, err_len, "plant twin: out of memory");
-        free(w->A); free(w->B); free(w->C); free(w->x); free(w);
-        return -1;
-    }
-    memcpy(w->A, A, sizeof(double) * 4 * n);
-    memcpy(w->B, B, sizeof(double) * 2 * n);
-    memcpy(w->C, C, sizeof(double) * 2 * n);
-    w->D = D;
-    io->ctx = w;
-    io->open = NULL;
-    io->read = twin_read;
-    io->write = twin_write;
-    io->close = twin_close;
-    return 0;
-}
-
-void vabh_twin_noise(vabh_io *io, double rms, uint64_t seed)
-{
-    twin *w = io->ctx;
-    int k;
-    w->noise = rms;
-    w->has_spare = 0;
-    for (k = 0; k < 4; ++k) { /* splitmix64 */
-        uint64_t z = (seed += 0x9e3779b97f4a7c15ULL);
-        z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-        z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-        w->rng[k] = z ^ (z >> 31);
-    }
-}
-
-void vabh_twin_free(vabh_io *io)
-{
-    twin *w = io->ctx;
-    if (w != NULL) {
-        free(w->A); free(w->B); free(w->C); free(w->x); free(w);
-        io->ctx = NULL;
-    }
 }

@@ -8,10 +8,11 @@
  * the backend holds from sample n + 1 on: one sample of delay. e is the
  * excitation, one precomputed period repeated.
  *
- * Hand-offs: a new controller arrives through a triple buffer (the writer never
- * waits, the loop never waits) and applies from a given sample with a zero
- * state; samples (e_n, a_n, u_n) leave through a preallocated single-producer,
- * single-consumer ring. Everything is allocated by vabh_rt_create.
+ * Hand-offs: a new controller arrives through a triple buffer (triple_buffer.h: the
+ * writer never waits, the loop never waits) and applies from a given sample with a
+ * zero state; samples (e_n, a_n, u_n) and events leave through preallocated
+ * single-producer, single-consumer rings (spsc_ring.h). Everything is allocated by
+ * vabh_rt_create; nothing the loop does at a swap grows with the divergence window.
  */
 #ifndef VABH_RT_LOOP_H
 #define VABH_RT_LOOP_H
@@ -19,34 +20,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "vabh_io.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-/* The loop's I/O: a user's DAQ implements these four (see README, "A backend for your DAQ"). */
-typedef struct vabh_io vabh_io;
-struct vabh_io {
-    void *ctx;
-    /* Open the device; 0 on success, else a reason in err. */
-    int (*open)(void *ctx, char *err, size_t err_len);
-    /* The acceleration of sample n (m/s^2); 0 on success. */
-    int (*read)(void *ctx, int64_t n, double *acceleration);
-    /* The force on the structure held from sample n on (N); 0 on success. */
-    int (*write)(void *ctx, int64_t n, double force);
-    void (*close)(void *ctx);
-};
-
-/* A shared library backend exports this: fill io from args; 0 on success, else err. */
-typedef int (*vabh_io_backend_fn)(vabh_io *io, const char *args, char *err, size_t err_len);
-#define VABH_IO_BACKEND_SYMBOL "vabh_io_backend"
-
-/* The built-in backend: the discrete modal plant of vabh_core.control.loop (ZOH, 2x2 per mode),
- * a = C x + D f, then x <- A x + B f. A (n,2,2), B (n,2), C (n,2) row-major, copied. */
-int vabh_twin_io(vabh_io *io, int n_modes, const double *A, const double *B, const double *C,
-                 double D, char *err, size_t err_len);
-/* The twin's acceleration sensor: white Gaussian noise of RMS rms, seeded (xoshiro256**). */
-void vabh_twin_noise(vabh_io *io, double rms, uint64_t seed);
-void vabh_twin_free(vabh_io *io);
+/* The loop's I/O (vabh_io.h): a user's DAQ, or the built-in plant twin (twin.h). */
 
 enum { VABH_PACE_FREE = 0, VABH_PACE_REALTIME = 1 };
 enum { VABH_EVENT_SWAP = 1, VABH_EVENT_DIVERGED = 2, VABH_EVENT_IO_ERROR = 3,
@@ -137,10 +117,7 @@ int vabh_rt_events(vabh_rt *rt, vabh_rt_event *out, int max);
 /* A copy of the statistics (read while the loop runs: each figure whole). */
 void vabh_rt_get_stats(const vabh_rt *rt, vabh_rt_stats *out);
 
-/* Options of the loop thread: each returns 0, or -1 and a reason (the caller warns). */
-int vabh_rt_lock_memory(char *err, size_t err_len);
-int vabh_rt_fifo(int priority, char *err, size_t err_len);
-int vabh_rt_affinity(int cpu, char *err, size_t err_len);
+/* Options of the loop thread: thread_settings.h. */
 
 #ifdef __cplusplus
 }

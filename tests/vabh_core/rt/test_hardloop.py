@@ -2,12 +2,10 @@
 seam to Python, its hand-offs and its pacing, checked against vabh_core's own loop."""
 
 import re
-import shutil
 import subprocess
 import sysconfig
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,11 +18,9 @@ from vabh_core.rt import hardloop
 from vabh_core.workflows import simulate as vs
 from vabh_core.workflows.schedule import Segment, segment_samples
 
-RT = Path(hardloop.__file__).parent
-CC = shutil.which("cc") or shutil.which("gcc")
+from .cbuild import CC, FLAGS, RT
+
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
-FLAGS = ["-std=c11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
-         "-DVABH_MAX_SECTIONS=401", "-DVABH_WINDOW_CAPACITY=262144"]
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +41,8 @@ def _first(cfg, q, *, enabled=True):
 
 def test_c_sources_build_with_warnings_as_errors(tmp_path):
     inc = sysconfig.get_paths()["include"]
-    for src in ("rt_loop.c", "vabh_controller.c", "_rtloop.c", "coupled.c"):
+    for src in ("rt_loop.c", "vabh_controller.c", "_rtloop.c", "coupled.c", "twin.c",
+                "thread_settings.c"):
         subprocess.run([CC, *FLAGS, "-fPIC", f"-I{RT}", f"-I{inc}", "-c", str(RT / src), "-o",
                         str(tmp_path / (src + ".o"))], check=True)
 
