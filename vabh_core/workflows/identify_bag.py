@@ -278,6 +278,33 @@ def identify_bag(bag: str | Path, cfg: Config | None, *, params_text: str | None
     return result
 
 
+def summary(result: dict) -> str:
+    """The text report of ``vabh identify``: the FRF it fitted, its notes and bands, each
+    mode with its standard errors, the fit error and what the lines cannot resolve.
+
+    Parameters
+    ----------
+    result : dict
+        :func:`identify_bag`'s result.
+    """
+    r = result
+    lines = [f"identify: {r['method']} FRF, {r['lines']} lines in {r['band_hz'][0]:g}-"
+             f"{r['band_hz'][1]:g} Hz ({r['periods_or_averages']} periods/averages), hold "
+             f"{r['hold']}"]
+    lines += [f"  {n}" for n in r["notes"]]
+    lines += [f"  band {b['own_hz'][0]:.4g}-{b['own_hz'][1]:.4g} Hz: {b['why']}"
+              for b in r["bands"]]
+    lines.append("  mode   f (Hz)        xi (%)        A (1/kg)         stable orders")
+    lines += [f"  {i + 1:>4}  {m['frequency_hz']:9.3f} ±{m['frequency_std_hz']:<7.2g} "
+              f"{100 * m['damping_ratio']:6.3f} ±{100 * m['damping_std']:<6.2g} "
+              f"{m['modal_constant_per_kg']:9.5g} ±{m['modal_constant_std']:<7.2g} "
+              f"{m['stable_orders']:>4}" for i, m in enumerate(r["modes"])]
+    lines.append(f"  fit error per line |H_fit - H| / |H|: median {r['fit_error_median']:.2g} "
+                 f"(at most {MAX_FIT_ERROR:g}), max {r['fit_error_max']:.2g}")
+    lines += [f"  {n}" for n in r["resolution"]["notes"]]
+    return "\n".join(lines)
+
+
 def check_fit(result: dict) -> None:
     """Refuse a fit whose median error per line exceeds :data:`MAX_FIT_ERROR`."""
     fit = result["fit_error_median"]

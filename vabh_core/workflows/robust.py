@@ -276,10 +276,11 @@ def _q(values: list[float], qs: tuple[float, ...] = (0.05, 0.5, 0.95)) -> dict[s
     return {f"q{int(100 * q):02d}": float(np.quantile(v, q)) for q in qs} if len(v) else {}
 
 
-def summary(res: RobustResult) -> dict[str, Any]:
+def to_json(res: RobustResult) -> dict[str, Any]:
     """Probability of instability with its 95 % Clopper-Pearson interval, quantiles of each
     margin (over the stable samples) and of each resonance's attenuation, the worst sample,
-    and how many samples the controllers would refuse (unstable or below the bounds)."""
+    and how many samples the controllers would refuse (unstable or below the bounds): the
+    figures of ``robust.json`` and of :func:`summary`."""
     k, n = res.unstable, res.n
     ci = binomtest(k, n).proportion_ci(0.95, method="exact")
     stable = [r for r in res.rows if r["stable"]]
@@ -306,6 +307,32 @@ def summary(res: RobustResult) -> dict[str, Any]:
 
 def _nominal(v: float | None, unit: str = "") -> str:
     return "-" if v is None else f"{v:.4g}{unit}"
+
+
+def summary(s: dict[str, Any], *, where: str, out: Path | None = None) -> str:
+    """The text report of ``vabh robust``: the draws, the probability of instability, the
+    quantiles beside the nominal plant's values, the controllers' verdict and the worst
+    sample (its params file in ``out``, when given).
+
+    Parameters
+    ----------
+    s : dict
+        :func:`to_json` of the run.
+    where : str
+        Where the samples were evaluated (the executor's ``describe()``).
+    out : Path, optional
+        The folder :func:`write` wrote ``worst.yaml`` into.
+    """
+    lo, hi = s["probability_unstable_ci95"]
+    d_lo, d_hi = s["delay_range_samples"]
+    worst = f"  worst sample {s['worst']['sample']} ({s['why_worst']})"
+    return "\n".join([
+        f"robust: {s['samples']} plant samples (seed {s['seed']}) on {where}; "
+        f"delay {d_lo}-{d_hi} samples",
+        f"  unstable: {s['unstable']} of {s['samples']}, probability "
+        f"{s['probability_unstable']:.3g} (95 % interval {lo:.3g} to {hi:.3g})",
+        *text_lines(s),
+        worst if out is None else f"{worst}: {out / 'worst.yaml'}"])
 
 
 def text_lines(s: dict[str, Any]) -> list[str]:

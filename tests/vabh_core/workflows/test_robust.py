@@ -238,7 +238,7 @@ def test_the_robust_optimum_holds_on_fresh_samples_the_nominal_one_is_reported_b
     runs = {name: robust.run(params.load(tmp_path / name / "optimum.yaml"), n=30, seed=1234,
                              spread=fresh, executor=Local(2), chunk=5, progress=False)
             for name in ("nom", "rob")}
-    probs = {name: robust.summary(r)["probability_unstable"] for name, r in runs.items()}
+    probs = {name: robust.to_json(r)["probability_unstable"] for name, r in runs.items()}
     assert probs["rob"] == 0.0 and probs["nom"] >= probs["rob"]
     miss = {name: np.mean([not r["stable"] or r["gain_margin_db"] < 2.0 for r in run.rows])
             for name, run in runs.items()}
