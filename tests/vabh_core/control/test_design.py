@@ -180,7 +180,7 @@ def test_study_and_robust_give_design_s_verdict_and_study_names_each_frequency(n
     res = robust.run(cfg.with_controller(gain=2.0), n=2, seed=1, executor=Local(1),
                      progress=False)
     assert res.nominal["refused"] == bad["refused"] and not res.nominal["accepted"]
-    s = robust.summary(res)
+    s = robust.to_json(res)
     assert s["refused"] == sum(not row["accepted"] for row in res.rows)
     for row in res.rows:  # each sample's verdict: its own margins against the bounds
         vio = Bounds().violations(row["gain_margin_db"], row["delay_margin_s"])
