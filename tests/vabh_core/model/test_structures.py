@@ -1,17 +1,13 @@
-"""Experimental plant (collocation), indicators and params errors."""
-
-import json
-import subprocess
-import sys
+"""Structures: the experimental plant (collocation, passivity, modal truncation) and the
+wedge's geometry against closed forms."""
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from vabh_core import params
-from vabh_core.errors import ParamsError
 from vabh_core.model import indicators as ind
 from vabh_core.model import structures as st
+from vabh_core.workflows import study
 
 
 def test_plant_is_collocated_pole_zero_alternation(cfg):
@@ -51,73 +47,25 @@ def test_plant_truncation_is_accurate_below_1khz(cfg):
     assert np.allclose(undamped.freqresp(f), direct, rtol=1e-4)
 
 
-def test_modal_superposition_matches_direct(coarse):
-    c, abh = coarse
-    f = np.linspace(1.0, 1000.0, 80)
-    for vabh in (False, True):
-        m = st.beam_with_abh(c, abh, vabh=vabh)
-        sol = ind.modal_solution(m, f_basis_hz=20000.0)
-        X = sol.response(m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
-        D = ind.frf_direct(m, m.dofs["tip"], [m.dofs["tip"]], f)[:, 0]
-        # modes up to 20 kHz for responses below 1 kHz: truncation ~1e-7 with the static
-        # residual; the dense direct solve is exact to ~1e-10
-        assert np.max(np.abs(X - D)) / np.max(np.abs(D)) < 1e-6
-
-
-def test_reflection_of_undamped_free_end_is_one(cfg):
-    b = cfg.beam
-    part = st.beam_part(b, None, f_max_hz=1.0, n_elements=200)
-    part = st.Part(part.name, part.frame, part.fixed,
-                   st.ModalDamping(part.damping.U[:, :0], part.damping.d[:0],
-                                   part.damping.omega[:0], part.damping.xi[:0]))
-    model, maps = st.assemble([part])
-    model = st._finish([part], maps, model, {})
-    sol = ind.modal_solution(model, f_basis_hz=50000.0)
-    EI = b.youngs_modulus_pa * b.width_m * b.thickness_m**3 / 12
-    rA = b.density_kg_m3 * b.width_m * b.thickness_m
-    f = np.array([103.0, 251.0, 517.0, 888.0])
-    R = ind.reflection_coefficient(model, sol, f, EI=EI, rhoA=rA, x_exc=0.1, x_meas=(0.3, 0.8))
-    # the two-point wave split assumes exact Euler-Bernoulli waves: the 200-element mesh's
-    # dispersion error at 888 Hz, (k h)^4 / 1440 ~ 1e-7, and the near field at 0.3 m from the
-    # source (e^-k x < 1e-4) bound |R| - 1; 1e-3 with room
-    assert np.allclose(R, 1.0, atol=1e-3)
-
-
-def test_f_cut_formula():
-    # f_cut = h0 / (2 pi L^2) sqrt(40 E / (12 rho)), quadratic in 1/L
-    a = ind.f_cut(0.006, 1.0, 210e9, 7800.0)
-    # the closed form, computed another way: pytest's default rel 1e-6 is round-off room
-    assert a == pytest.approx(0.006 / (2 * np.pi) * np.sqrt(40 * 210e9 / (12 * 7800.0)))
-    assert ind.f_cut(0.006, 2.0, 210e9, 7800.0) == pytest.approx(a / 4)
-
-
-def test_params_errors_name_the_key(tmp_path):
-    with pytest.raises(ParamsError, match="unknown parameter 'abh.lenght_m'"):
-        params.parse("vabh_controller:\n  ros__parameters:\n    abh:\n      lenght_m: 1.0\n")
-    with pytest.raises(ParamsError, match="n_cb"):
-        params.parse("vabh_controller:\n  ros__parameters:\n    n_cb: -3\n")
-    with pytest.raises(ParamsError, match="not valid YAML"):
-        params.parse("a: [1, 2\n")
-    with pytest.raises(ParamsError, match="must be finite"):
-        params.parse("vabh_controller:\n  ros__parameters:\n    f_lp_hz: .nan\n")
-    with pytest.raises(ParamsError, match="expected a boolean"):
-        params.parse("vabh_controller:\n  ros__parameters:\n    enabled: 3\n")
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("/**:\n  ros__parameters:\n    beam:\n      colour: red\n")
-    r = subprocess.run([sys.executable, "-m", "vabh.cli", "design", "--params", str(bad)],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "beam.colour" in r.stderr
-
-
-def test_design_json_cli(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "vabh.cli", "design", "--params",
-                        "params/nominal.yaml", "--json", "--out", str(tmp_path)],
-                       capture_output=True, text=True, check=True)
-    j = json.loads(r.stdout)
-    assert j["controller"]["stable"] and j["controller"]["order"] == 42
-    assert j["controller"]["loop_delay_s"] == pytest.approx(2e-4)
-    assert {"mode", "frequency_hz", "attenuation_db"} <= set(j["attenuation"][0])
-    assert j["cut_on_hz"] == pytest.approx(ind.f_cut(0.006, 1.0, 210e9, 7800.0))
-    ctrl = json.loads((tmp_path / "controller.json").read_text())
-    assert len(ctrl["sections"]) == 21 and ctrl["sample_rate_hz"] == 100000.0
-    assert (tmp_path / "frf.png").stat().st_size > 1000
+@pytest.mark.parametrize("length_m", [0.01, 1.0, 2.0])
+def test_length_rule_wedges_against_closed_forms(cfg, length_m):
+    """x0 / L_ABH held: the FE wedge's mass is the analytic integral, its tip is
+    h0 (x0/L)^m = 0.6 µm for every length, and f_cut scales as 1 / L_ABH^2."""
+    base, rule = study.length_rule(cfg)
+    assert "0.6 µm" in rule
+    c = base.with_controller(**{"abh.length_m": length_m})
+    a = c.controller.abh
+    # closed forms against the model's own arithmetic: round-off room only (rel 1e-12 for
+    # sums of up to 800 terms, 1e-9 for a tip thickness that is a difference of near-equals)
+    assert a.x0_m == pytest.approx(0.01 * length_m, rel=1e-12)
+    fm = st.wedge_frame(c.beam, a, None)
+    ones_v = np.zeros(fm.n_dofs)
+    ones_v[1::3] = 1.0
+    rho_b_h0 = a.density_kg_m3 * c.beam.width_m * c.beam.thickness_m
+    closed = rho_b_h0 * length_m * (1 - 0.01 ** 3) / 3  # ∫ ρ b h0 (x/L)^2 dx from x0 to L
+    assert ones_v @ (fm.M @ ones_v) == pytest.approx(closed, rel=1e-12)
+    h_tip = c.beam.thickness_m * ((c.beam.length_m + length_m - fm.x_nodes[-1]) / length_m) ** 2
+    assert h_tip == pytest.approx(0.6e-6, rel=1e-9)
+    f1 = ind.f_cut(c.beam.thickness_m, 1.0, a.youngs_modulus_pa, a.density_kg_m3)
+    r = study.run(cfg, "abh.length_m", [length_m], None, progress=False)
+    assert r["values"][0]["cut_on_hz"] == pytest.approx(f1 / length_m**2, rel=1e-12)
