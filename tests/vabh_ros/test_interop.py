@@ -120,7 +120,7 @@ def monitored_run(tmp_path_factory, small_params):
     recorded too. A KEEP_LAST 10 subscriber gets every block only while it never
     falls 10 blocks behind: the loop is paced to 25 blocks/s, so a Python monitor
     may stall 0.4 s on a loaded 2-core machine (at 100 blocks/s one lost 6 blocks
-    in a clean-clone run; README, "Topics and QoS")."""
+    in a clean-clone run; docs/ros/topics-and-qos.md)."""
     d = tmp_path_factory.mktemp("monitored")
     doc = yaml.safe_load(small_params.read_text())
     doc["plant_simulator"] = {"ros__parameters": {"real_time_factor": MONITOR_RTF}}
@@ -235,22 +235,23 @@ def test_colcon_workspace_builds_and_runs(tmp_path):
     check_answers(got, params.load(params_file))
 
 
-def _readme_block(heading: str) -> str:
-    text = (ROOT / "README.md").read_text()
+def _doc_block(page: str, heading: str) -> str:
+    """The first fenced block after ``heading`` in the docs page ``page`` (repository path)."""
+    text = (ROOT / page).read_text()
     after = text[text.index(heading):]
     start = after.index("```\n") + 4
     return after[start:after.index("```", start)]
 
 
 def test_readme_by_hand_recipe_as_written(tmp_path):
-    """The README's recipe, line for line, in a folder of its own (params and .venv
-    linked in): the four console scripts with the same params files, no bench; the
+    """The recipe of docs/ros/nodes-by-hand.md, line for line, in a folder of its own
+    (params and .venv linked in): the four console scripts with the same params files, no bench; the
     recorder's -p bag_path wins over by_hand.yaml's, the plant's -p duration_s too (the
     one line the test adds, for time), the plant exits by itself, the bag closes, is
     vabh_core's discrete loop, and `vabh analyze` reads it."""
     for name in ("params", ".venv"):
         (tmp_path / name).symlink_to(ROOT / name)
-    script = _readme_block("### The four nodes by hand")
+    script = _doc_block("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
     assert "-p bag_path:=out/hand1/bag" in script
     script = script.replace("--ros-args $F     #", "--ros-args $F -p duration_s:=0.3  #")
     r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,

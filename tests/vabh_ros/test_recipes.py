@@ -1,4 +1,4 @@
-"""The README's ROS recipes run as written, each ending with attenuation figures
+"""The ROS recipes of docs/ run as written, each ending with attenuation figures
 (issue 26, item 6): the four nodes by hand (12 s simulated: one settling second and
 one whole 10 s period of params/nominal.yaml), and the hard loop at realtime pace on
 the shipped one-segment schedule (11 s). Both run the VABH from the start, so the
@@ -19,7 +19,7 @@ from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
 from .conftest import ROOT
-from .test_interop import _readme_block
+from .test_interop import _doc_block
 
 
 def _rows(stdout: str) -> list[tuple[float, ...]]:
@@ -38,7 +38,7 @@ def _folder(tmp_path):
 
 def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
     _folder(tmp_path)
-    script = _readme_block("### The four nodes by hand")
+    script = _doc_block("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
     r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
                        text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -57,7 +57,8 @@ def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
 
 def test_readme_realtime_recipe_as_written_ends_with_attenuation(tmp_path):
     _folder(tmp_path)
-    line = next(ln for ln in (ROOT / "README.md").read_text().splitlines()
+    page = ROOT / "docs" / "guides" / "hard-loop-and-daq-backend.md"
+    line = next(ln for ln in page.read_text().splitlines()
                 if "--pace realtime --schedule" in ln and ln.startswith(".venv/bin/vabh"))
     assert "params/realtime_schedule.yaml" in line
     r = subprocess.run(["bash", "-c", line], cwd=tmp_path, capture_output=True, text=True,

@@ -116,7 +116,8 @@ def test_input_faults_zero_force_reset_latch_and_recover(controller):
 
 
 def test_a_set_is_held_to_the_margin_bounds_and_0_turns_a_bound_off(controller):
-    """The README's sets over the parameter service: L_ABH = 2 m is refused by its margins
+    """The sets of docs/guides/bench-and-simulate.md over the parameter service: L_ABH = 2 m
+    is refused by its margins
     (the reason is vabh_core's verdict: each margin, its value, bound and crossing), the
     stiff wedge as unstable, and the running controller is untouched; 0 turns a bound off,
     and a bound the running configuration misses is refused."""

@@ -25,7 +25,7 @@ from vabh_core.workflows.cluster import Local
 from vabh_core.workflows.schedule import Segment
 
 ROOT = Path(__file__).resolve().parents[3]
-LONG = {"abh.length_m": 2.0}  # the README's first set
+LONG = {"abh.length_m": 2.0}  # the first set of docs/guides/bench-and-simulate.md
 STIFF = {"abh.youngs_modulus_pa": 2.1e13}  # its second
 
 
@@ -95,9 +95,9 @@ def test_a_refusal_names_each_margin_its_value_bound_and_frequency_and_they_are_
         v.raise_if_refused()
 
 
-def test_the_readme_sequence_is_refused_in_either_order_and_0_turns_a_bound_off(nominal):
+def test_the_documented_sequence_is_refused_in_either_order_and_0_turns_a_bound_off(nominal):
     cfg, pd = nominal
-    readme = (ROOT / "README.md").read_text()
+    page = (ROOT / "docs" / "guides" / "bench-and-simulate.md").read_text()
     for first, second in ((LONG, STIFF), (STIFF, LONG)):
         running = {}  # a refused set leaves the nominal configuration running
         for step in (first, second):
@@ -109,8 +109,8 @@ def test_the_readme_sequence_is_refused_in_either_order_and_0_turns_a_bound_off(
                 assert v.stable and "gain_margin" in v.violated
                 gm, f = _named(v.reason(), "gain", "dB")
                 assert f"gain margin\n#   {gm:.3g} dB at {f:.4g} Hz, below the bound 6 dB " \
-                    "(min_gain_margin_db)" in readme  # the README says what it does
-    # without bounds, the README's order is accepted step by step (as it was: 0.84 dB left)
+                    "(min_gain_margin_db)" in page  # the page says what it does
+    # without bounds, the page's order is accepted step by step (as it was: 0.84 dB left)
     off = Bounds(0.0, 0.0)
     assert vd.check(cfg.with_controller(**LONG), pd, bounds=off)[1].accepted
     v = vd.check(cfg.with_controller(**LONG, **STIFF), pd, bounds=off)[1]

@@ -1,6 +1,6 @@
 """A bag carries its run's params (issue 26, item 6): what vabh simulate writes is read
 back by analyze and identify with nothing else; a --params that disagrees is named; a
-bag recorded before bags carried them says what is missing. The README's recipes
+bag recorded before bags carried them says what is missing. The recipes of docs/
 that need no ROS run here as written (in a folder of their own, the repository's
 params, bags and .venv linked in)."""
 
@@ -22,10 +22,10 @@ from vabh_core.workflows import analysis
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def readme_command(start: str) -> list[str]:
-    """The README's command line that starts with ``start`` (its continuation lines
-    joined, its comment dropped), as argv."""
-    lines = (ROOT / "README.md").read_text().splitlines()
+def doc_command(page: str, start: str) -> list[str]:
+    """The command line of the docs page ``page`` (repository path) that starts with
+    ``start`` (its continuation lines joined, its comment dropped), as argv."""
+    lines = (ROOT / page).read_text().splitlines()
     i = next(k for k, line in enumerate(lines) if line.startswith(start))
     text = lines[i]
     while text.rstrip().endswith("\\"):
@@ -53,7 +53,8 @@ def attenuation_rows(stdout: str) -> list[tuple[float, float, float]]:
 
 def test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_is_missing(
         tmp_path):
-    argv = readme_command(".venv/bin/vabh analyze bags/nominal_off_on")
+    argv = doc_command("docs/guides/bench-and-simulate.md",
+                       ".venv/bin/vabh analyze bags/nominal_off_on")
     r = run_as_written(argv, tmp_path)
     assert r.returncode == 0, r.stderr
     rows = attenuation_rows(r.stdout)
@@ -73,7 +74,8 @@ def test_simulate_rt_recipe_as_written_carries_its_params_and_analyzes_alone(tmp
     on ends with its attenuation table (the model's prediction within 0.1 dB: a twin);
     the bag's own params let `vabh analyze BAG` and `vabh identify BAG` take nothing else,
     and a --params that disagrees is named and not used."""
-    argv = readme_command(".venv/bin/vabh simulate --loop rt --schedule")
+    argv = doc_command("docs/guides/hard-loop-and-daq-backend.md",
+                       ".venv/bin/vabh simulate --loop rt --schedule")
     assert "params/sets_schedule.yaml" in argv
     r = run_as_written(argv, tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]

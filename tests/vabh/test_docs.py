@@ -1,0 +1,201 @@
+"""The README and docs/ hold together: every relative link (and its anchor) resolves,
+every `vabh` command line a page shows is run as written by a named test or, where
+none runs it, parsed by `vabh`'s own parser, and the README stays short, with its two
+commands first."""
+
+from __future__ import annotations
+
+import ast
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+import vabh_core
+from vabh.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)")
+SHELLS = ("", "sh", "bash", "shell", "console")
+# Shell operators that end one command on a line.
+ENDS = {"|", "&", ";", "&&", "||", ">", "2>", ">>"}
+
+# The command lines that a test runs as written, read from their page (page, command as
+# it parses, comment dropped) -> the test ids that run it. Every other `vabh` line of
+# docs/ is parsed by build_parser() (test_every_other_command_parses).
+RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh analyze bags/nominal_off_on --params bags/short_multisine.yaml "
+     "--out out/shipped"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_is_missing",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh simulate --loop rt --schedule params/sets_schedule.yaml --out out/rt_sim"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_simulate_rt_recipe_as_written_carries_its_params_and_analyzes_alone",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh bench --loop rt --pace realtime --schedule params/realtime_schedule.yaml "
+     "--out out/rt3"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_readme_realtime_recipe_as_written_ends_with_attenuation",),
+    ("docs/ros/nodes-by-hand.md",
+     ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_readme_by_hand_recipe_as_written_ends_with_attenuation",
+        "tests/vabh_ros/test_interop.py::test_readme_by_hand_recipe_as_written"),
+}
+
+
+def _rel(path: Path) -> str:
+    return str(path.relative_to(ROOT))
+
+
+def _split(text: str) -> tuple[list[str], list[tuple[str, str]]]:
+    """The lines of ``text`` outside fenced blocks, and each block's (language, body)."""
+    prose, blocks, lang, body = [], [], None, []
+    for line in text.splitlines():
+        if line.lstrip().startswith("```"):
+            if lang is None:
+                lang, body = line.strip()[3:].strip(), []
+            else:
+                blocks.append((lang, "\n".join(body)))
+                lang = None
+        elif lang is None:
+            prose.append(line)
+        else:
+            body.append(line)
+    return prose, blocks
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    text = heading.lstrip("#").strip().lower()
+    return "".join(c for c in text if c.isalnum() or c in " -_").replace(" ", "-")
+
+
+def _anchors(path: Path) -> set[str]:
+    prose, _ = _split(path.read_text())
+    return {_slug(line) for line in prose if re.match(r"#+ ", line)}
+
+
+def _links() -> list[tuple[str, str]]:
+    out = []
+    for page in PAGES:
+        prose, _ = _split(page.read_text())
+        for line in prose:
+            line = re.sub(r"`[^`]*`", "", line)  # code spans hold no links
+            out += [(_rel(page), target) for target in LINK.findall(line)]
+    return out
+
+
+@pytest.mark.parametrize(("page", "target"), _links(), ids=lambda x: x)
+def test_every_relative_link_resolves(page, target):
+    if re.match(r"[a-z]+:", target):  # http(s), mailto: not ours to check
+        return
+    path, _, anchor = target.partition("#")
+    dest = (ROOT / page).parent / path if path else ROOT / page
+    assert dest.resolve().exists(), f"{page}: link {target} names no file"
+    assert ROOT in dest.resolve().parents, f"{page}: {target} leaves the repository"
+    if anchor and dest.suffix == ".md":
+        assert anchor in _anchors(dest), f"{page}: link {target}: no heading #{anchor} there"
+
+
+def _commands() -> list[tuple[str, str, list[str]]]:
+    """(page, command, argv) of every `vabh` command line in a shell block of a page:
+    continuation lines joined, the comment dropped, cut at a shell operator."""
+    out = []
+    for page in PAGES:
+        for lang, body in _split(page.read_text())[1]:
+            if lang not in SHELLS:
+                continue
+            for line in re.sub(r"\\\n\s*", " ", body).splitlines():
+                try:
+                    words = shlex.split(line, comments=True)
+                except ValueError:
+                    continue
+                for i, w in enumerate(words):
+                    if w.endswith("bin/vabh") or (w == "vabh" and words[i - 1:i] == ["vabh_ros"]):
+                        argv = words[i:]
+                        cut = next((k for k, a in enumerate(argv) if a in ENDS), len(argv))
+                        argv = argv[:cut]
+                        out.append((_rel(page), " ".join(argv), argv))
+                        break
+    return out
+
+
+COMMANDS = _commands()
+
+
+def test_the_pages_show_vabh_commands():
+    pages = {p for p, _, _ in COMMANDS}
+    assert len(COMMANDS) > 60 and {"README.md", "docs/guides/design.md"} <= pages
+
+
+def test_each_command_run_by_a_test_is_on_its_page_and_its_test_reads_that_page():
+    shown = {(p, c) for p, c, _ in COMMANDS}
+    for (page, command), test_ids in RUN_BY_TEST.items():
+        assert (page, command) in shown, f"{page} no longer shows `{command}`: update RUN_BY_TEST"
+        for test_id in test_ids:
+            path, _, name = test_id.partition("::")
+            source = (ROOT / path).read_text()
+            defined = {n.name for n in ast.walk(ast.parse(source))
+                       if isinstance(n, ast.FunctionDef)}
+            assert name in defined, f"{test_id} does not exist"
+            assert page in source.replace('" / "', "/").replace('ROOT / "', ""), \
+                f"{test_id} does not read {page}"
+
+
+def _synopsis(argv: list[str]) -> list[str]:
+    """A synopsis line as one command: optional groups ``[...]`` taken, ``a|b`` as ``a``,
+    ``...`` dropped, a placeholder in capitals (``N``) as 1."""
+    out = []
+    for word in argv:
+        word = word.strip("[]")
+        if word in ("...", ""):
+            continue
+        if "|" in word and not word.startswith("-"):
+            word = word.split("|")[0]
+        out.append("1" if re.fullmatch(r"[A-Z]", word) else word)
+    return out
+
+
+OTHERS = [(p, c, a) for p, c, a in COMMANDS if (p, c) not in RUN_BY_TEST]
+
+
+@pytest.mark.parametrize(("page", "command", "argv"), OTHERS,
+                         ids=[f"{p}:{c}" for p, c, _ in OTHERS])
+def test_every_other_command_parses(page, command, argv):
+    """Not run here (a bench, a cluster, a node to reach): `vabh`'s own parser takes it
+    as written (a synopsis with its optional groups in)."""
+    try:
+        build_parser().parse_args(_synopsis(argv[1:]))
+    except SystemExit as e:
+        pytest.fail(f"{page}: `{command}` does not parse (exit {e.code})")
+
+
+def test_no_page_runs_a_bare_vabh():
+    """`make setup` installs the command in .venv/bin, not on PATH: a line that starts
+    with a bare `vabh` fails for a new user as written."""
+    bare = [(_rel(p), ln) for p in PAGES for lang, b in _split(p.read_text())[1]
+            if lang in SHELLS for ln in b.splitlines() if ln.lstrip().startswith("vabh ")]
+    assert not bare, bare
+
+
+def test_the_readme_is_short_and_starts_with_the_two_commands():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    first = text.index("```")
+    assert text.index("make demo") > first and text.index("make test") > first
+    assert text.index("make test") < text.index("\n## ")
+
+
+def test_the_architecture_page_maps_every_layer_and_module():
+    page = (ROOT / "docs" / "dev" / "architecture.md").read_text()
+    assert "tests/vabh_core/test_layers.py" in page
+    for layer in vabh_core.__all__:
+        mod = __import__(f"vabh_core.{layer}", fromlist=["__all__"])
+        modules = getattr(mod, "__all__", []) if hasattr(mod, "__path__") else []
+        for name in [layer, *modules]:
+            assert f"`{name}`" in page, f"docs/dev/architecture.md does not name {name}"
