@@ -23,6 +23,30 @@ typedef struct sample_entry {
     double excitation, acceleration, force;
 } sample_entry;
 
+/* The statistics as the loop keeps them: every field atomic, written by the loop alone
+ * (a relaxed load and store, no read-modify-write), read field by field by anyone
+ * (vabh_rt_get_stats: each figure whole). */
+typedef struct loop_stats {
+    _Atomic int64_t samples, late, ring_drops, ring_waits, swaps;
+    _Atomic int64_t input_faults, saturated, state_saturated;
+    _Atomic int diverged;
+    _Atomic int64_t late_hist[VABH_LATE_BINS], late_overflow;
+    _Atomic double late_min_us, late_max_us, late_sum_us;
+    _Atomic int64_t compute_hist[VABH_COMPUTE_BINS], compute_overflow;
+    _Atomic double compute_max_ns, wall_s;
+} loop_stats;
+
+static void inc(_Atomic int64_t *x)
+{
+    atomic_store_explicit(x, atomic_load_explicit(x, memory_order_relaxed) + 1,
+                          memory_order_relaxed);
+}
+
+static void put(_Atomic int64_t *x, int64_t v) { atomic_store_explicit(x, v, memory_order_relaxed); }
+static void put_d(_Atomic double *x, double v) { atomic_store_explicit(x, v, memory_order_relaxed); }
+static int64_t get(_Atomic int64_t *x) { return atomic_load_explicit(x, memory_order_relaxed); }
+static double get_d(_Atomic double *x) { return atomic_load_explicit(x, memory_order_relaxed); }
+
 typedef struct slot {
     vabh_coeffs q;
     uint32_t config_id;
@@ -54,11 +78,9 @@ struct vabh_rt {
     /* control */
     _Atomic int stop, paused, finished;
     _Atomic int64_t hold, sample, end;
-    /* statistics: written by the loop only, read whole by anyone */
-    vabh_rt_stats st;
+    /* statistics: written by the loop only, read by anyone */
+    loop_stats st;
 };
-
-static void inc(int64_t *x) { atomic_store_explicit((_Atomic int64_t *)x, *x + 1, memory_order_relaxed); }
 
 static double now_s(void)
 {
@@ -251,7 +273,7 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
         vabh_rt_destroy(rt);
         return NULL;
     }
-    rt->st.late_min_us = INFINITY;
+    put_d(&rt->st.late_min_us, INFINITY);
     atomic_store(&rt->end, cfg->end_sample);
     return rt;
 }
@@ -283,8 +305,8 @@ void vabh_rt_stop(vabh_rt *rt) { atomic_store(&rt->stop, 1); }
 void vabh_rt_pause(vabh_rt *rt, int paused) { atomic_store(&rt->paused, paused); }
 void vabh_rt_hold(vabh_rt *rt, int64_t sample) { atomic_store(&rt->hold, sample); }
 void vabh_rt_end(vabh_rt *rt, int64_t sample) { atomic_store(&rt->end, sample); }
-int64_t vabh_rt_sample(const vabh_rt *rt) { return atomic_load(&((vabh_rt *)rt)->sample); }
-int vabh_rt_finished(const vabh_rt *rt) { return atomic_load(&((vabh_rt *)rt)->finished); }
+int64_t vabh_rt_sample(vabh_rt *rt) { return atomic_load(&rt->sample); }
+int vabh_rt_finished(vabh_rt *rt) { return atomic_load(&rt->finished); }
 
 static void pause_briefly(void)
 {
@@ -301,7 +323,7 @@ static void take_published(vabh_rt *rt)
     }
 }
 
-static void record_lateness(vabh_rt_stats *st, double late_us)
+static void record_lateness(loop_stats *st, double late_us)
 {
     long bin = (long)late_us;
     if (bin < VABH_LATE_BINS) {
@@ -309,13 +331,13 @@ static void record_lateness(vabh_rt_stats *st, double late_us)
     } else {
         inc(&st->late_overflow);
     }
-    if (late_us < st->late_min_us) {
-        st->late_min_us = late_us;
+    if (late_us < get_d(&st->late_min_us)) {
+        put_d(&st->late_min_us, late_us);
     }
-    if (late_us > st->late_max_us) {
-        st->late_max_us = late_us;
+    if (late_us > get_d(&st->late_max_us)) {
+        put_d(&st->late_max_us, late_us);
     }
-    st->late_sum_us += late_us;
+    put_d(&st->late_sum_us, get_d(&st->late_sum_us) + late_us);
 }
 
 int64_t vabh_rt_run(vabh_rt *rt)
@@ -409,8 +431,8 @@ int64_t vabh_rt_run(vabh_rt *rt)
             } else {
                 inc(&rt->st.compute_overflow);
             }
-            if (dt_ns > rt->st.compute_max_ns) {
-                rt->st.compute_max_ns = dt_ns;
+            if (dt_ns > get_d(&rt->st.compute_max_ns)) {
+                put_d(&rt->st.compute_max_ns, dt_ns);
             }
         }
         /* out through the ring: free pace waits for room, realtime drops and counts */
@@ -431,23 +453,19 @@ int64_t vabh_rt_run(vabh_rt *rt)
         }
         n += 1;
         atomic_store_explicit(&rt->sample, n, memory_order_release);
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.samples, n, memory_order_relaxed);
+        put(&rt->st.samples, n);
         /* the guards' counts (one of them counts: the arithmetic is the loop's) */
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.input_faults,
-                              rt->guard.input_faults + rt->cguard.input_faults,
-                              memory_order_relaxed);
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.saturated,
-                              rt->guard.saturated + rt->cguard.saturated, memory_order_relaxed);
-        atomic_store_explicit((_Atomic int64_t *)&rt->st.state_saturated,
-                              rt->cstate.saturated_total, memory_order_relaxed);
-        rt->st.diverged = rt->active.arithmetic == VABH_ARITH_FLOAT64 ? rt->guard.diverged
-                                                                       : rt->cguard.diverged;
+        put(&rt->st.input_faults, rt->guard.input_faults + rt->cguard.input_faults);
+        put(&rt->st.saturated, rt->guard.saturated + rt->cguard.saturated);
+        put(&rt->st.state_saturated, rt->cstate.saturated_total);
+        atomic_store_explicit(&rt->st.diverged, rt->active.arithmetic == VABH_ARITH_FLOAT64
+                              ? rt->guard.diverged : rt->cguard.diverged, memory_order_relaxed);
         if ((n & 1023) == 0) {
-            rt->st.wall_s = now_s() - start;
+            put_d(&rt->st.wall_s, now_s() - start);
         }
     }
     (void)t0;
-    rt->st.wall_s = now_s() - start;
+    put_d(&rt->st.wall_s, now_s() - start);
     atomic_store(&rt->finished, 1);
     return n;
 }
@@ -479,7 +497,30 @@ int vabh_rt_events(vabh_rt *rt, vabh_rt_event *out, int max)
     return n;
 }
 
-void vabh_rt_get_stats(const vabh_rt *rt, vabh_rt_stats *out)
+void vabh_rt_get_stats(vabh_rt *rt, vabh_rt_stats *out)
 {
-    memcpy(out, &rt->st, sizeof *out);
+    loop_stats *st = &rt->st;
+    int k;
+    out->samples = get(&st->samples);
+    out->late = get(&st->late);
+    out->ring_drops = get(&st->ring_drops);
+    out->ring_waits = get(&st->ring_waits);
+    out->swaps = get(&st->swaps);
+    out->input_faults = get(&st->input_faults);
+    out->saturated = get(&st->saturated);
+    out->state_saturated = get(&st->state_saturated);
+    out->diverged = atomic_load_explicit(&st->diverged, memory_order_relaxed);
+    for (k = 0; k < VABH_LATE_BINS; ++k) {
+        out->late_hist[k] = get(&st->late_hist[k]);
+    }
+    out->late_overflow = get(&st->late_overflow);
+    out->late_min_us = get_d(&st->late_min_us);
+    out->late_max_us = get_d(&st->late_max_us);
+    out->late_sum_us = get_d(&st->late_sum_us);
+    for (k = 0; k < VABH_COMPUTE_BINS; ++k) {
+        out->compute_hist[k] = get(&st->compute_hist[k]);
+    }
+    out->compute_overflow = get(&st->compute_overflow);
+    out->compute_max_ns = get_d(&st->compute_max_ns);
+    out->wall_s = get_d(&st->wall_s);
 }

@@ -106,16 +106,16 @@ void vabh_rt_stop(vabh_rt *rt);
 void vabh_rt_pause(vabh_rt *rt, int paused);
 void vabh_rt_hold(vabh_rt *rt, int64_t sample);  /* free pace: wait before it (0: none) */
 void vabh_rt_end(vabh_rt *rt, int64_t sample);   /* stop before it (0: never) */
-int64_t vabh_rt_sample(const vabh_rt *rt);        /* the next sample the loop computes */
-int vabh_rt_finished(const vabh_rt *rt);
+int64_t vabh_rt_sample(vabh_rt *rt);        /* the next sample the loop computes */
+int vabh_rt_finished(vabh_rt *rt);
 
 /* The consumer side of the ring: up to max samples into the arrays; returns the count. */
 long vabh_rt_drain(vabh_rt *rt, long max, int64_t *sample, double *excitation,
                    double *acceleration, double *force);
 /* Swap and fault events, oldest first; returns the count. */
 int vabh_rt_events(vabh_rt *rt, vabh_rt_event *out, int max);
-/* A copy of the statistics (read while the loop runs: each figure whole). */
-void vabh_rt_get_stats(const vabh_rt *rt, vabh_rt_stats *out);
+/* A copy of the statistics (read while the loop runs: each figure whole, an atomic). */
+void vabh_rt_get_stats(vabh_rt *rt, vabh_rt_stats *out);
 
 /* Options of the loop thread: thread_settings.h. */
 

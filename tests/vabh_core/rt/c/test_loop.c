@@ -49,10 +49,17 @@ static vabh_rt_coeffs controller(uint32_t id, double d, double force_limit, int6
 
 static void *run(void *rt) { vabh_rt_run(rt); return NULL; }
 
+/* the statistics read while the loop runs: the samples counted never go back, nor pass
+ * the loop's own count */
 static void wait_for(vabh_rt *rt, int64_t sample)
 {
+    static vabh_rt_stats st;
     const struct timespec d = {0, 1000000};
+    int64_t seen = 0;
     while (vabh_rt_sample(rt) < sample && !vabh_rt_finished(rt)) {
+        vabh_rt_get_stats(rt, &st);
+        CHECK(st.samples >= seen && st.samples <= vabh_rt_sample(rt));
+        seen = st.samples;
         nanosleep(&d, NULL);
     }
 }
@@ -106,7 +113,7 @@ int main(void)
     CHECK(ev[2].kind == VABH_EVENT_END && ev[2].config_id == 1 && ev[2].sample == END);
     CHECK(vabh_rt_events(rt, ev, 8) == 0);
     {
-        vabh_rt_stats st;
+        static vabh_rt_stats st;
         vabh_rt_get_stats(rt, &st);
         CHECK(st.samples == END && st.swaps == 2 && st.ring_drops == 0 && st.saturated > 0);
     }
