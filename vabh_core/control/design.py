@@ -1,9 +1,10 @@
 """One VABH design: plant, controller, discrete loop, margins, predicted attenuation.
 
 This is what ``vabh design`` prints and what the controller nodes synthesize
-on a parameter change. :func:`check` is the one configuration path (synthesis,
-stability, margins against their bounds, verdict) of both controllers,
-``vabh simulate`` and the schedule checks; :func:`design` adds the
+on a parameter change. :func:`check` is the one judgement of a configuration
+(synthesis, stability, margins against their bounds, verdict): both controllers and
+``vabh simulate`` take it through :func:`vabh_core.control.configuration.configure`,
+which raises a refused set's reason; :func:`design` reports a refused set instead, adds the
 attenuation and the largest stable delay to the same verdict, and raises
 :class:`~vabh_core.errors.UnstableLoopError` (with the design it could make
 as ``.design``: its margins and largest stable delay) when the loop with its

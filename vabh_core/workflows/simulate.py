@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..control.configuration import configure
 from ..control.controller import DiscreteVabh
-from ..control.design import bounds_of, check
+from ..control.design import bounds_of
 from ..control.loop import Bounds, DiscretePlant, discretize_plant, loop_model_doc, simulate
 from ..errors import MarginError, UnstableLoopError, VabhError
 from ..model.structures import PlantModal, experimental_plant
@@ -33,8 +34,8 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
          plant: PlantModal | None = None
          ) -> tuple[list[ControllerState], list[DiscreteVabh | None], list[dict]]:
     """Configurations of the schedule: states, controllers and the result of each set,
-    checked as the controllers check them (:func:`vabh_core.control.design.check`) at the loop's
-    ``delay`` (samples; default one block) against the margin ``bounds`` (default the
+    checked as the controllers check them (:func:`vabh_core.control.configuration.configure`)
+    at the loop's ``delay`` (samples; default one block) against the margin ``bounds`` (default the
     params' :func:`~vabh_core.control.design.bounds_of`, as the nodes take them); ``arithmetic``
     float32 or q31 (the hard loop's): an enabled one also as stored in it, as vabh_rt
     checks it (:func:`vabh_core.rt.hardloop.check_as_built`; ``plant``: the modal plant, to
@@ -51,17 +52,15 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
     for i, seg in enumerate(schedule):
         trial = {**flat, **{k: CONTROLLER_SPECS[k].check(k, v) for k, v in seg.set.items()}}
         try:
-            q, v = check(cfg.with_controller(**trial), plant_d, delay_samples=delay,
-                         bounds=bounds)
-            v.raise_if_refused()
-            if trial["enabled"] and arithmetic != "float64":
+            c = configure(cfg, plant_d, trial, config_id=len(states), delay_samples=delay,
+                          bounds=bounds)
+            if c.enabled and arithmetic != "float64":
                 from ..rt.hardloop import check_as_built, safety_of
 
                 plant = experimental_plant(cfg) if plant is None else plant
-                check_as_built(cfg.with_controller(**trial), q, v, arithmetic,
-                               safety=safety_of(trial), plant=plant, plant_d=plant_d,
-                               bounds=v.bounds, delay_samples=delay)
-            m = v.margins
+                check_as_built(cfg.with_controller(**trial), c.controller, c.verdict,
+                               arithmetic, safety=safety_of(trial), plant=plant,
+                               plant_d=plant_d, bounds=c.verdict.bounds, delay_samples=delay)
             accepted, reason = True, ""
         except (UnstableLoopError, MarginError) as exc:
             if i == 0:
@@ -75,10 +74,9 @@ def plan(cfg: Config, schedule: list[Segment], plant_d: DiscretePlant | None = N
                        "reasons": [reason] if reason else [], "effective_from_sample": start})
         if accepted:
             flat = trial
-            states.append(ControllerState(len(states), bool(flat["enabled"]), dict(flat),
-                                          q.order, start, m.gain_margin_db, m.phase_margin_deg,
-                                          m.delay_margin_s))
-            ctrls.append(q if flat["enabled"] else None)
+            states.append(ControllerState(c.config_id, c.enabled, c.controller_values(),
+                                          c.controller.order, start, *c.margin_values()))
+            ctrls.append(c.controller if c.enabled else None)
         start += segment_samples(seg, cfg)
     return states, ctrls, events
 
