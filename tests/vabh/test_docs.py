@@ -8,6 +8,8 @@ from __future__ import annotations
 import ast
 import re
 import shlex
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -199,3 +201,29 @@ def test_the_architecture_page_maps_every_layer_and_module():
         modules = getattr(mod, "__all__", []) if hasattr(mod, "__path__") else []
         for name in [layer, *modules]:
             assert f"`{name}`" in page, f"docs/dev/architecture.md does not name {name}"
+
+
+def test_the_guide_s_daq_backend_builds_as_written_against_the_loop_s_header(tmp_path):
+    """docs/guides/hard-loop-and-daq-backend.md: its C backend and its cc line, as written,
+    against vabh_core/rt's header (the card's own calls and gains stubbed: they are the
+    reader's); the library exports the symbol the loop looks up."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    page = ROOT / "docs" / "guides" / "hard-loop-and-daq-backend.md"
+    blocks = _split(page.read_text())[1]
+    source = next(b for lang, b in blocks if lang == "c")
+    line = next(ln for lang, b in blocks if lang in SHELLS for ln in b.splitlines()
+                if ln.startswith("cc "))
+    (tmp_path / "my_daq.c").write_text(source + "\n")
+    (tmp_path / "card.h").write_text("double read_adc_volts(void);\nvoid write_dac_volts(double);\n"
+                                     "#define SENSITIVITY 1.0\n#define FORCE_GAIN 1.0\n")
+    (tmp_path / "vabh_core").symlink_to(ROOT / "vabh_core")
+    argv = [*shlex.split(line), "-include", "card.h", "-Werror=implicit-function-declaration",
+            "-Werror=incompatible-pointer-types"]
+    r = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lib = tmp_path / argv[argv.index("-o") + 1]
+    symbols = subprocess.run(["nm", "-D", "--defined-only", lib], capture_output=True,
+                             text=True, check=True).stdout
+    assert " T vabh_io_backend" in symbols
