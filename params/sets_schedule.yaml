@@ -1,4 +1,4 @@
-# A run with runtime sets (the README's `vabh bench|simulate --schedule`, block loop or
+# A run with runtime sets (docs/guides/bench-and-simulate.md's `vabh bench|simulate --schedule`, block loop or
 # --loop rt): the plant alone, the nominal VABH, then its wedge at 50 % damping, each one settling
 # second and one whole period of params/nominal.yaml's 10 s multisine (33 s simulated).
 - {name: plant, set: {enabled: false}, settle_s: 1.0, periods: 1}
