@@ -80,8 +80,8 @@ def precision_warning(t: Target, precision: str) -> str | None:
     what = {"float64": "double-precision", "float32": "floating-point"}[precision]
     fpu = "single precision only" if t.name == "cortex-m4f" else "none"
     return (f"{t.name} has no {what} FPU (FPU: {fpu}): {precision} runs in software routines "
-            f"(__aeabi_*), tens of instructions per operation; use "
-            f"--precision {t.precision}")
+            f"(__aeabi_*), tens of instructions per operation; its hardware's precision is "
+            f"{t.precision}")
 
 
 def build_line(t: Target) -> str:

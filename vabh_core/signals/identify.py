@@ -326,18 +326,18 @@ def identify(f_hz: Array, H: Array, *, band_hz: tuple[float, float] | None = Non
     if not chosen:
         raise IdentificationError(f"no mode is stable over {PERSIST} orders up to order "
                                   f"{max_order} in {lo:g}-{hi:g} Hz (noise, or raise "
-                                  "--max-order)")
+                                  "max_order)")
     why = (f"per band, the lowest order holding the most modes stable over {PERSIST} "
            f"orders; stable: frequency {100 * STABLE['frequency']:g} %, damping "
            f"{100 * STABLE['damping']:g} %, modal constant "
            f"{100 * STABLE['modal_constant']:g} % between orders n-2 and n")
     if n_modes is not None:
         if len(chosen) < n_modes:
-            raise IdentificationError(f"--modes {n_modes}: {len(chosen)} stable modes up to "
+            raise IdentificationError(f"n_modes {n_modes}: {len(chosen)} stable modes up to "
                                       f"order {max_order}")
         chosen = sorted(sorted(chosen, key=lambda q: -q.modal_constant / q.damping_ratio)
                         [:n_modes], key=lambda q: q.frequency_hz)
-        why += f"; the {n_modes} of highest peak A / (2 xi) kept (--modes)"
+        why += f"; the {n_modes} of highest peak A / (2 xi) kept (n_modes)"
     om = np.array([2 * np.pi * q.frequency_hz for q in chosen])
     xi = np.array([q.damping_ratio for q in chosen])
     A, r_lo, r_hi, H_fit, A_std = lsfd(f, h, om, xi, weight=w, zoh_hz=zoh_hz)

@@ -68,7 +68,7 @@ def find_resonances(f: Array, H: Array, *, f_max_hz: float) -> Array:
 def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config | None = None,
                 run: Run | None = None, settle_s: float | None = None, f_max_hz: float = 500.0,
                 method: str = "auto", nperseg: int = 2**15, window: str = "hann",
-                baseline: str = "auto", params_source: str = "--params") -> dict:
+                baseline: str = "auto", params_source: str = "the params given") -> dict:
     """Segments, FRFs and attenuation per mode of a recorded run (see module doc).
 
     ``cfg``: the params given (``params_source`` names them in what is said); the run's
@@ -139,7 +139,7 @@ def analyze_bag(bag: str | Path, *, out: str | Path | None = None, cfg: Config |
     if model_base:
         result["baseline_note"] = (
             "baseline: the model's plant (the params' plant, open loop, on the same lines): "
-            + ("--baseline model" if baseline == "model" else
+            + ("the baseline asked for (model)" if baseline == "model" else
                "the run has no configuration with the VABH off and a whole period"))
     if base is None and (not model_base or not any(s.periods for s in segs)):
         result["warnings"].append("no baseline segment (controller off) with a whole period")
@@ -180,7 +180,7 @@ def _differences(given: Config, own: Config, fields_: dict[str, str]) -> list[st
     return out
 
 
-def run_config(run: Run, given: Config | None, *, source: str = "--params",
+def run_config(run: Run, given: Config | None, *, source: str = "the params given",
                method: str = "auto", bag: str = "the bag") -> tuple[Config, list[str], str]:
     """The params an analysis of ``run`` takes, what it says of them, and where they come
     from.

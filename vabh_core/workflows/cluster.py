@@ -120,13 +120,13 @@ class Dask:
         try:
             from distributed import Client
         except ImportError as exc:  # pragma: no cover - a dependency of vabh
-            raise SchedulerError("--scheduler needs dask.distributed installed") from exc
+            raise SchedulerError("a Dask scheduler needs dask.distributed installed") from exc
         self.address = address
         self._scattered: dict[int, tuple[Any, Any]] = {}  # id(shared): (shared, future)
         try:
             self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            raise SchedulerError(f"--scheduler {address}: not reachable within {timeout_s:g} s "
+            raise SchedulerError(f"Dask scheduler {address}: not reachable within {timeout_s:g} s "
                                  f"({type(exc).__name__}: {exc})") from None
 
     def map(self, fn: Callable[..., Any], jobs: Sequence[Any], *, shared: Any = None,

@@ -137,15 +137,15 @@ def multisine_frf_periods(force: Array, acc: Array, *, n_period: int, lines: Arr
     if share < MIN_LINE_POWER:
         raise IdentificationError(
             f"only {100 * share:.0f} % of the force's power is at the multisine's lines: "
-            "the excitation is not the periodic multisine of --params (period_s, f_min_hz, "
-            "f_max_hz), or the force is mostly noise; give the run's params, or use --method h1")
+            "the excitation is not the periodic multisine of the params (period_s, f_min_hz, "
+            "f_max_hz), or the force is mostly noise; give the run's params, or use method h1")
     spread = float(np.median(np.std(X, axis=0, ddof=1) / np.abs(X.mean(axis=0))))
     if spread > MAX_REL_ERR:
         raise IdentificationError(
             f"the force is not periodic with the multisine's period ({n_period} samples): "
             f"its lines change by {100 * spread:.0f} % from period to period (at most "
-            f"{100 * MAX_REL_ERR:g} %); it is not the periodic multisine of --params, or the "
-            "force is mostly noise: give the run's params, or use --method h1")
+            f"{100 * MAX_REL_ERR:g} %); it is not the periodic multisine of the params, or the "
+            "force is mostly noise: give the run's params, or use method h1")
     H = Y.mean(axis=0) / X.mean(axis=0)
     Hp = Y / X
     std = np.std(Hp, axis=0, ddof=1) / np.sqrt(len(Hp))
@@ -220,7 +220,7 @@ def estimate_frf(run: Run, cfg: Config, *, method: str = "auto", band_hz: tuple[
                 f"(at least {MIN_COHERENCE:g}): noise, or a force that does not drive the "
                 "acceleration")
     else:
-        raise IdentificationError(f"--method {method!r}: auto, multisine or h1")
+        raise IdentificationError(f"method {method!r}: auto, multisine or h1")
     frf.notes = notes + frf.notes
     return frf, fs
 
@@ -315,7 +315,7 @@ def check_fit(result: dict) -> None:
             f"{fit:.2g} (at most {MAX_FIT_ERROR:g}) with {len(result['modes'])} mode(s); "
             + ("the run has no configuration with the VABH off: record one; "
                if closed else "")
-            + "a narrower --band, a higher --max-order or no --modes may fit better; "
+            + "a narrower band, a higher max_order or no n_modes may fit better; "
             "nothing written")
 
 
@@ -344,7 +344,7 @@ def resolution(f_hz: Array, H: Array, ident: Identification) -> dict:
     notes += [f"resonance near {m['frequency_hz']:.4g} Hz (a peak of the measured FRF) not "
               f"identified: the lines resolve a mode there only with damping >= "
               f"{100 * m['least_damping_ratio']:.2g} %; finer lines (a longer period_s) or a "
-              "--band around it" for m in missed]
+              "band around it" for m in missed]
     return {"line_spacing_hz": df, "narrow_modes": narrow, "unidentified_peaks": missed,
             "notes": notes}
 
@@ -467,8 +467,8 @@ def read_any(bag: str | Path, *, force_topic: str | None, acc_topic: str,
     topics = _topics(Path(bag))
     if topics.get(acc_topic) == FLOAT64_MULTI_ARRAY:
         if not force_topic or not sample_rate_hz:
-            raise IdentificationError(f"{acc_topic} is a {FLOAT64_MULTI_ARRAY}: give "
-                                      "--force-topic and --sample-rate (it carries neither "
+            raise IdentificationError(f"{acc_topic} is a {FLOAT64_MULTI_ARRAY}: give the "
+                                      "force topic and the sample rate (it carries neither "
                                       "the sample index nor the rate)")
         return read_daq(Path(bag), (force_topic, acc_topic), sample_rate_hz), True
     req = tuple(t for t in (acc_topic, force_topic) if t)

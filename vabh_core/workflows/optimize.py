@@ -191,12 +191,12 @@ class Problem:
                  robust_quantile: float = 1.0, robust_seed: int = 1,
                  spread: Any = None) -> None:
         if objective not in OBJECTIVES:
-            raise ParamsError(f"--objective {objective!r}: one of {', '.join(OBJECTIVES)}")
+            raise ParamsError(f"objective {objective!r}: one of {', '.join(OBJECTIVES)}")
         if not 0 <= band_hz[0] < band_hz[1]:
-            raise ParamsError(f"--band {band_hz[0]}:{band_hz[1]}: need 0 <= F1 < F2")
+            raise ParamsError(f"band {band_hz[0]}:{band_hz[1]} Hz: need 0 <= F1 < F2")
         names = [f.name for f in free]
         if len(set(names)) != len(names) or not names:
-            raise ParamsError("--free: give each free parameter once, at least one")
+            raise ParamsError("free parameters: give each once, at least one")
         self.cfg, self.free, self.objective, self.band_hz = cfg, free, objective, band_hz
         self.delay = cfg.block_size
         fs = cfg.sample_rate_hz
@@ -215,7 +215,7 @@ class Problem:
         self.n_period = len(period)
         inb = (self.f_lines >= band_hz[0]) & (self.f_lines <= band_hz[1])
         if not inb.any():
-            raise ParamsError(f"--band {band_hz[0]}:{band_hz[1]}: no multisine line in it")
+            raise ParamsError(f"band {band_hz[0]}:{band_hz[1]} Hz: no multisine line in it")
         self.inb = inb
         self.P_lines = self.plant_d.freqresp(self.f_lines)
         self.zd_lines = np.exp(-2j * np.pi * self.f_lines * self.delay / fs)
@@ -237,7 +237,7 @@ class Problem:
         if not n:
             return
         if not 0 < quantile <= 1:
-            raise ParamsError(f"--robust-quantile {quantile!r}: in (0, 1]")
+            raise ParamsError(f"robust quantile {quantile!r}: in (0, 1]")
         fs = self.cfg.sample_rate_hz
         self.spread.check(self.plant, fs)
         smp = draw(self.plant, self.spread, n, seed=seed, block=self.delay)

@@ -63,24 +63,24 @@ class Spread:
             a = np.broadcast_to(np.asarray(v, float), (m,)) if np.ndim(v) == 0 or \
                 len(np.atleast_1d(v)) == m else None
             if a is None:
-                raise ParamsError(f"--{opt}-spread: {len(np.atleast_1d(v))} values for {m} "
+                raise ParamsError(f"{opt} spread: {len(np.atleast_1d(v))} values for {m} "
                                   "plant modes")
             if not (np.all(np.isfinite(a)) and np.all(a >= 0) and np.all(a < 1)):
-                raise ParamsError(f"--{opt}-spread: {np.max(a)!r} must be in [0, 1): a "
+                raise ParamsError(f"{opt} spread: {np.max(a)!r} must be in [0, 1): a "
                                   f"spread of 1 or more makes a {name} zero or negative")
         f_hi = plant.frequency_hz * (1 + np.broadcast_to(np.asarray(self.frequency), (m,)))
         cross = (plant.frequency_hz < fs / 2) & (f_hi >= fs / 2)
         if cross.any():
             k = int(np.argmax(cross))
-            raise ParamsError(f"--frequency-spread: moves the mode at "
+            raise ParamsError(f"frequency spread: moves the mode at "
                               f"{plant.frequency_hz[k]:.6g} Hz to {f_hi[k]:.6g} Hz, past "
                               f"Nyquist ({fs / 2:g} Hz)")
         xi_hi = plant.xi * (1 + np.broadcast_to(np.asarray(self.damping), (m,)))
         if np.any(xi_hi >= 1):
-            raise ParamsError("--damping-spread: makes a damping ratio reach 1 (critical)")
+            raise ParamsError("damping spread: makes a damping ratio reach 1 (critical)")
         lo, hi = self.delay_samples
         if lo < 0 or hi < lo:
-            raise ParamsError(f"--delay-samples {lo}:{hi}: need 1 <= LO <= HI")
+            raise ParamsError(f"delay samples {lo}:{hi}: need 1 <= LO <= HI")
 
 
 @dataclass
@@ -119,8 +119,8 @@ def spread_from_identify(path: str | Path, plant: PlantModal, *,
     f_id = np.array([m["frequency_hz"] for m in modes])
     if len(f_id) != len(plant.omega) or not np.allclose(f_id, plant.frequency_hz,
                                                         rtol=1e-9):
-        raise ParamsError(f"--identified {path}: its {len(f_id)} modes are not the params' "
-                          f"plant ({len(plant.omega)} modes): give its plant.yaml as --params")
+        raise ParamsError(f"identified model {path}: its {len(f_id)} modes are not the params' "
+                          f"plant ({len(plant.omega)} modes): give its plant.yaml as the params")
     k, cap = IDENTIFY_SIGMAS, IDENTIFY_CAP
     rel = lambda key, val: tuple(min(cap, k * m[key] / m[val]) for m in modes)  # noqa: E731
     sp = (rel("frequency_std_hz", "frequency_hz"), rel("damping_std", "damping_ratio"),

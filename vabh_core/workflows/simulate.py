@@ -107,14 +107,14 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
     controller's, float64, float32 or q31 (default: the params' ``vabh_rt: arithmetic``).
     """
     if loop not in ("block", "rt"):
-        raise VabhError(f"--loop {loop!r}: block or rt")
+        raise VabhError(f"loop {loop!r}: block or rt")
     fs, B = cfg.sample_rate_hz, cfg.block_size
     delay = B if loop == "block" else 1
     n = sum(segment_samples(s, cfg) for s in schedule)
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, fs)
     if loop == "block" and arithmetic not in (None, "float64"):
-        raise VabhError(f"--arithmetic {arithmetic}: the hard loop's (--loop rt); the block "
+        raise VabhError(f"arithmetic {arithmetic}: the hard loop's (loop rt); the block "
                         "loop runs float64")
     arith = "float64" if loop == "block" else str(
         arithmetic or cfg.raw.get("vabh_rt", {}).get("arithmetic", "float64"))
@@ -134,9 +134,9 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
                "states": len(states)}
     sensors_p = cfg.raw["plant_simulator"]
     if loop == "rt" and (sensors_p["sensor_noise_m_s2"] > 0 or sensors_p["measure_force"]):
-        raise VabhError("--loop rt: plant_simulator's sensor_noise_m_s2 and measure_force are "
-                        "the block loop's plant; the hard loop's twin takes vabh_rt: "
-                        "sensor_noise_m_s2 and noise_seed (it measures no force)")
+        raise VabhError("the hard loop (loop rt): plant_simulator's sensor_noise_m_s2 and "
+                        "measure_force are the block loop's plant; the hard loop's twin takes "
+                        "vabh_rt: sensor_noise_m_s2 and noise_seed (it measures no force)")
     if loop == "rt":
         from ..rt.hardloop import run_schedule
 

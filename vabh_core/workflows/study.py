@@ -97,7 +97,7 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
                           f"(one of {known})")
     values = PAPER_VALUES.get(param) if values is None else values
     if values is None:
-        raise VabhError(f"no default values for {param!r}; pass --values")
+        raise VabhError(f"no default values for {param!r}; give the values to study")
     values = [spec.check(param, v) for v in values]  # refused as a params file refuses it
     plant = experimental_plant(cfg)
     plant_d = discretize_plant(plant, cfg.sample_rate_hz)

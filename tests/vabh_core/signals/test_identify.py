@@ -305,7 +305,7 @@ def test_a_daq_bag_of_float64_multi_arrays(tmp_path):
                 d = run.signals[sig].data[i:i + per_msg]
                 w.write(conns[topic], t_ns, ts.serialize_cdr(M(layout=L(dim=[], data_offset=0),
                                                                data=d), M.__msgtype__))
-    with pytest.raises(IdentificationError, match="--sample-rate"):
+    with pytest.raises(IdentificationError, match="the force topic and the sample rate"):
         identify_bag(daq, params.parse(text), acc_topic="/daq/accel", force_topic="/daq/force")
     r_daq = identify_bag(daq, params.parse(text), acc_topic="/daq/accel",
                          force_topic="/daq/force", sample_rate_hz=fs, hold="zoh")

@@ -56,9 +56,9 @@ def test_draws_are_seeded_bounded_and_the_nominal_sample_is_vabh_designs(nominal
 
 
 @pytest.mark.parametrize(("spread", "match"), [
-    (robust.Spread(damping=1.0), "--damping-spread"),
-    (robust.Spread(modal_constant=1.2), "--constant-spread"),
-    (robust.Spread(frequency=-0.1), "--frequency-spread"),
+    (robust.Spread(damping=1.0), "damping spread"),
+    (robust.Spread(modal_constant=1.2), "constant spread"),
+    (robust.Spread(frequency=-0.1), "frequency spread"),
 ])
 def test_a_spread_out_of_the_physical_range_is_refused(nominal, spread, match):
     with pytest.raises(ParamsError, match=match):
