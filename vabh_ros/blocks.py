@@ -1,21 +1,26 @@
 """The loop's messages: SignalBlock built, published from one reused message, read,
-stamped on the run's simulated time; controller_state subscribed the two ways a
-publisher can offer it."""
+stamped on the run's simulated time; controller_state built from a configuration and
+subscribed the two ways a publisher can offer it."""
 
 from __future__ import annotations
 
 import copy
+import json
+import math
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from vabh_msgs.msg import SignalBlock
+from vabh_msgs.msg import ControllerState, SignalBlock
 
 from .qos import BLOCK_QOS, BLOCK_SUB_QOS, OVERRIDABLE, STATE_QOS, STATE_SUB_QOS, QosWatch
+
+if TYPE_CHECKING:
+    from vabh_core.control.configuration import Configuration
 
 
 def block_subscription(node: Node, topic: str, callback: Any, watch: QosWatch, *,
@@ -42,6 +47,24 @@ def block(first_sample: int, sample_rate: float, data: np.ndarray) -> SignalBloc
     m.sample_rate = float(sample_rate)
     m.data = data.astype(np.float64, copy=False)
     return m
+
+
+def controller_state(c: Configuration, effective_from_sample: int, sample_rate: float,
+                     status: str, *, order: int | None = None) -> ControllerState:
+    """The ``controller_state`` message of configuration ``c`` (both controller nodes'):
+    stamped at the sample it takes effect from, its controller values as JSON, its margins
+    (NaN where infinite), ``order`` (default the controller's) and ``status``."""
+    s = ControllerState()
+    set_time(s.header.stamp, effective_from_sample / sample_rate)
+    s.config_id = c.config_id
+    s.enabled = c.enabled
+    s.parameters = json.dumps(c.controller_values())
+    s.order = c.controller.order if order is None else order
+    s.gain_margin_db, s.phase_margin_deg, s.delay_margin_s = (
+        math.nan if v is None else float(v) for v in c.margin_values())
+    s.effective_from_sample = int(effective_from_sample)
+    s.status = status
+    return s
 
 
 class BlockPublisher:
@@ -95,8 +118,6 @@ def state_subscriptions(node: Node, callback: Any) -> list[Any]:
     matches (it cannot serve the first). A message may come on both: the callback is
     idempotent (a state is known by its ``config_id``). The first's refusal of a
     volatile publisher is expected and silenced."""
-    from vabh_msgs.msg import ControllerState
-
     quiet = SubscriptionEventCallbacks(incompatible_qos=lambda _i: None,
                                        use_default_callbacks=False)
     return [node.create_subscription(ControllerState, "controller_state", callback, qos,

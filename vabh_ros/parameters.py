@@ -5,6 +5,7 @@ sections as overrides."""
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -100,6 +101,16 @@ def refused(node: Node, exc: Exception, flat: dict, changes: dict) -> Any:
         reason = f"{exc} {vp.settings_text(flat, changes)}"
     node.get_logger().warn(f"parameter change refused: {reason}")
     return SetParametersResult(successful=False, reason=reason)
+
+
+def disabled(node: Node, reason: str) -> None:
+    """A controller node's divergence guard has turned its configuration off: the reason
+    logged as an error, and the ``enabled`` parameter set to False to follow, from a
+    thread of its own (the caller may be the node's own callback), so that enabling again
+    is an ordinary change."""
+    node.get_logger().error(reason)
+    threading.Thread(target=lambda: node.set_parameters([Parameter("enabled", value=False)]),
+                     daemon=True).start()
 
 
 

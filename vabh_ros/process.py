@@ -76,7 +76,10 @@ def _spin_bg(ex, stopper: Stopper) -> None:
 
 def run_node(factory, *, split_io: bool = False,
              overrides: list[Parameter] | None = None) -> int:
-    """Console-script body: build the node, spin until SIGINT/SIGTERM, exit code.
+    """Console-script body: build the node, spin until SIGINT/SIGTERM, close it (its
+    ``close()``, if it has one, however the spin ends), exit code.
+    ``split_io``: the message path on ``node.io``, spun here, the node's parameters and
+    lifecycle on a thread of their own (vabh_controller, vabh_rt).
     ``overrides``: the node's parameter overrides (default: the ``-p`` of the command
     line, :func:`command_line_overrides`)."""
     from .parameters import StartupError, command_line_overrides
@@ -94,10 +97,10 @@ def run_node(factory, *, split_io: bool = False,
             spin([node.io], stopper, background=[node])
         else:
             spin([node], stopper, until=getattr(node, "finished", None))
+    finally:
         close = getattr(node, "close", None)
         if close:
             close()
-    finally:
         if split_io:
             node.io.destroy_node()
         node.destroy_node()

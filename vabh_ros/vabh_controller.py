@@ -23,41 +23,28 @@ left, so the run stays exact; one that does not is a gap and restarts from zero.
 
 from __future__ import annotations
 
-import json
-import math
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from vabh_msgs.msg import ControllerState, SignalBlock
 
 from vabh_core import params as vp
-from vabh_core.control.controller import DiscreteVabh
-from vabh_core.control.design import check
+from vabh_core.control.configuration import Configuration, configure
 from vabh_core.control.guard import Guard
-from vabh_core.control.loop import BlockFilter, Bounds, Verdict, controller_filter, discretize_plant
+from vabh_core.control.loop import BlockFilter, Bounds, controller_filter, discretize_plant
 from vabh_core.errors import VabhError
 from vabh_core.model.structures import experimental_plant
 
-from .blocks import BlockPublisher, block_data, block_subscription, set_time
-from .parameters import StartupError, check_overrides, declare, io_overrides, refused
+from .blocks import BlockPublisher, block_data, block_subscription, controller_state
+from .parameters import StartupError, check_overrides, declare, disabled, io_overrides, refused
 from .process import STEADY, run_node
 from .qos import STATE_QOS, QosWatch
 
-
-@dataclass
-class Config:
-    config_id: int
-    flat: dict
-    controller: DiscreteVabh | None
-    filter: BlockFilter | None
-    margins: tuple[float | None, float | None, float | None]
-    verdict: Verdict | None = None
+Running = tuple[Configuration, BlockFilter | None]  # a configuration and its filter (None: off)
 
 
 class VabhController(Node):
@@ -76,10 +63,10 @@ class VabhController(Node):
         self.plant_d = discretize_plant(experimental_plant(self.cfg), self.fs)
         self._lock = threading.Lock()
         try:
-            self.active = self._make(0, flat)
+            self.active, self.filter = self._make(0, flat)
         except VabhError as exc:
             raise StartupError(f"vabh_controller: initial configuration refused: {exc}") from exc
-        self._pending: Config | None = None
+        self._pending: Running | None = None
         self._effective = 0
         self.status = "ok"
         self.n_blocks = 0
@@ -103,17 +90,12 @@ class VabhController(Node):
         self.publish_state()
 
     # ------------------------------------------------------------------ configuration
-    def _make(self, config_id: int, flat: dict, bounds: Bounds | None = None) -> Config:
-        """Synthesize and check a configuration at one block against the margin bounds
-        (vabh_core.control.design.check; raises VabhError with the reason)."""
-        q, v = check(self.cfg.with_controller(**flat), self.plant_d,
-                     bounds=self.bounds if bounds is None else bounds)
-        v.raise_if_refused()
-        m = v.margins
-        ctrl = q if flat["enabled"] else None
-        return Config(config_id, dict(flat), q,
-                      controller_filter(ctrl) if ctrl is not None else None,
-                      (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s), v)
+    def _make(self, config_id: int, flat: dict, bounds: Bounds | None = None) -> Running:
+        """The configuration at one block against the margin bounds, and its filter
+        (vabh_core.control.configuration.configure; raises VabhError with the reason)."""
+        c = configure(self.cfg, self.plant_d, flat, config_id=config_id,
+                      bounds=self.bounds if bounds is None else bounds)
+        return c, controller_filter(c.controller) if c.enabled else None
 
     def on_set(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
@@ -130,8 +112,8 @@ class VabhController(Node):
         changes = {k: v for k, v in changes.items()
                    if k not in vp.SAFETY_SPECS and k not in vp.MARGIN_SPECS}
         with self._lock:
-            base = (self._pending or self.active)
-            flat = dict(base.flat)
+            base = self._pending[0] if self._pending is not None else self.active
+            flat = dict(base.values)
         try:
             bounds = Bounds.of({**self.bounds.__dict__, **marg})
             for name, value in changes.items():
@@ -140,7 +122,7 @@ class VabhController(Node):
                     raise vp.ParamsError(f"unknown parameter {name!r}")
                 flat[name] = spec.check(name, value)
             new = self._make(base.config_id + 1, flat, bounds) if changes else None
-            if new is None and marg and base.verdict is not None:
+            if new is None and marg:
                 # new bounds alone: the configuration that runs must keep them
                 base.verdict.with_bounds(bounds).raise_if_refused()
         except VabhError as exc:
@@ -181,13 +163,12 @@ class VabhController(Node):
         with self._lock:
             pending, swapped = self._pending, self._pending is not None
             if pending is not None:
-                self.active, self._pending = pending, None
+                (self.active, self.filter), self._pending = pending, None
                 self._effective = first
                 self.guard.reset_window()
-        c = self.active
         if self.expected is not None and first > self.expected:
             self.gaps += 1  # continuity lost: restart the filter from zero state
-            self._fault(f"gap: samples {self.expected}..{first - 1} missing", c)
+            self._fault(f"gap: samples {self.expected}..{first - 1} missing")
         self.expected = first + len(a)
         if self.watchdog_tripped:  # the stall is over; a gap (above) has reset the filter
             self.watchdog_tripped = False
@@ -197,12 +178,12 @@ class VabhController(Node):
                 self.publish_diagnostics()
         reason = self.guard.input_fault(a, first)
         if reason is not None:
-            self._fault(reason, c)
+            self._fault(reason)
             y = np.zeros(len(a))
-        elif c.filter is None:
+        elif self.filter is None:
             y = np.zeros(len(a))
         else:
-            y = self.guard.limit(-c.filter.step(a))
+            y = self.guard.limit(-self.filter.step(a))
             rms = self.guard.diverged(a)
             if rms is not None:
                 self._disable(f"disabled: acceleration RMS {rms:.3g} m/s^2 over "
@@ -217,10 +198,10 @@ class VabhController(Node):
         self.pub.publish(first, m.sample_rate, y)
         self.n_blocks += 1
 
-    def _fault(self, reason: str, c: Config) -> None:
+    def _fault(self, reason: str) -> None:
         """Latch an input fault: zero force for this block, filter back to zero state."""
-        if c.filter is not None:
-            c.filter.reset()
+        if self.filter is not None:
+            self.filter.reset()
         self.guard.latch(reason)
         self.status = f"fault: {reason}"
         self.get_logger().error(self.status)
@@ -228,16 +209,11 @@ class VabhController(Node):
 
     def _disable(self, reason: str, first: int) -> None:
         with self._lock:
-            c = self.active
-            flat = {**c.flat, "enabled": False}
-            self.active = Config(c.config_id + 1, flat, c.controller, None, c.margins,
-                                 c.verdict)
+            self.active = self.active.with_values(self.active.config_id + 1, enabled=False)
+            self.filter = None
             self._effective = first
         self.status = reason
-        self.get_logger().error(reason)
-        # the parameter follows, so that enabling again is an ordinary change
-        threading.Thread(target=lambda: self.set_parameters(
-            [Parameter("enabled", value=False)]), daemon=True).start()
+        disabled(self, reason)  # the parameter follows
 
     def check_watchdog(self) -> None:
         if (self.watchdog_s > 0 and self.n_blocks and not self.watchdog_tripped
@@ -259,30 +235,19 @@ class VabhController(Node):
 
     # ------------------------------------------------------------------ status
     def publish_state(self) -> None:
-        c = self.active
-        s = ControllerState()
-        set_time(s.header.stamp, self._effective / self.fs)
-        s.config_id = c.config_id
-        s.enabled = bool(c.flat["enabled"])
-        s.parameters = json.dumps(c.flat)
-        s.order = c.controller.order if c.controller is not None else 0
-        nan = math.nan
-        s.gain_margin_db, s.phase_margin_deg, s.delay_margin_s = (
-            nan if v is None else float(v) for v in c.margins)
-        s.effective_from_sample = int(self._effective)
-        s.status = self.status
-        self.state_pub.publish(s)
+        self.state_pub.publish(controller_state(self.active, self._effective, self.fs,
+                                                self.status))
 
     def publish_diagnostics(self) -> None:
         c = self.active
+        gm, pm, dm = c.margin_values()
         st = DiagnosticStatus(name="vabh_controller", hardware_id="vabh")
         st.level = DiagnosticStatus.OK if self.status == "ok" else DiagnosticStatus.ERROR
         st.message = self.status
         st.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ("config_id", c.config_id), ("enabled", c.flat["enabled"]),
-            ("order", c.controller.order if c.controller else 0),
-            ("gain_margin_db", c.margins[0]), ("phase_margin_deg", c.margins[1]),
-            ("delay_margin_s", c.margins[2]), ("faults", self.guard.input_faults),
+            ("config_id", c.config_id), ("enabled", c.values["enabled"]),
+            ("order", c.controller.order), ("gain_margin_db", gm), ("phase_margin_deg", pm),
+            ("delay_margin_s", dm), ("faults", self.guard.input_faults),
             ("saturated_samples", self.guard.saturated), ("gaps", self.gaps),
             ("duplicates", self.duplicates), ("blocks", self.n_blocks))]
         self.qos.publish([st])

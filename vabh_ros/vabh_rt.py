@@ -29,8 +29,6 @@ pace: nothing is lost unseen.
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 import threading
 from typing import Any
@@ -40,29 +38,29 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from vabh_msgs.msg import ControllerState
 
 from vabh_core import params as vp
-from vabh_core.control.design import check
+from vabh_core.control.configuration import Configuration, configure
 from vabh_core.control.loop import Bounds, discretize_plant
 from vabh_core.errors import VabhError
 from vabh_core.model.structures import experimental_plant
 from vabh_core.records.bags import SIGNAL_TOPICS
 from vabh_core.rt import hardloop
 
-from .blocks import BlockPublisher, set_time, wait_for_acks
+from .blocks import BlockPublisher, controller_state, set_time, wait_for_acks
 from .parameters import (
     StartupError,
     check_overrides,
     command_line_overrides,
     declare,
+    disabled,
     io_overrides,
     refused,
     section_overrides,
 )
-from .process import STEADY, init, spin
+from .process import STEADY, run_node
 from .qos import CLOCK_QOS, STATE_QOS, QosWatch
 
 LOOP_DELAY = 1  # samples: the force of sample n acts from sample n + 1
@@ -98,7 +96,7 @@ class VabhRt(LifecycleNode):
         self.state_pub = self.qos.publisher(self, ControllerState, "controller_state",
                                             STATE_QOS)
         self.loop: hardloop.HardLoop | None = None
-        self.configs: dict[int, dict] = {}
+        self.configs: dict[int, Configuration] = {}
         self.active_id = -1
         self.next_id = 0
         self.status = "unconfigured"
@@ -119,35 +117,29 @@ class VabhRt(LifecycleNode):
             self.trigger_activate()
 
     # ------------------------------------------------------------------ configurations
-    def _make(self, flat: dict, bounds: Bounds | None = None) -> dict:
-        """Synthesize and check a configuration at the loop's delay against the margin
-        bounds (vabh_core.control.design.check; raises VabhError with the reason)."""
-        cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
-                                          if k in vp.CONTROLLER_SPECS})
-        q, v = check(cfg, self.plant_d, delay_samples=LOOP_DELAY,
-                     bounds=Bounds.of(self.values) if bounds is None else bounds)
-        v.raise_if_refused()
-        m = v.margins
-        c = {"flat": dict(flat), "q": q, "order": q.order, "verdict": v,
-             "margins": (m.gain_margin_db, m.phase_margin_deg, m.delay_margin_s)}
-        if flat["enabled"]:
+    def _make(self, config_id: int, flat: dict, bounds: Bounds | None = None) -> Configuration:
+        """The configuration (controller and safety values) at the loop's delay against the
+        margin bounds (vabh_core.control.configuration.configure), then as the loop stores
+        it (:meth:`_check_built`); raises VabhError with the reason."""
+        c = configure(self.cfg, self.plant_d, flat, config_id=config_id,
+                      delay_samples=LOOP_DELAY,
+                      bounds=Bounds.of(self.values) if bounds is None else bounds)
+        if c.enabled:
             self._check_built(c)
         return c
 
-    def _check_built(self, c: dict) -> None:
+    def _check_built(self, c: Configuration) -> None:
         """float32 / q31: the loop with the controller as stored keeps the bounds and the
         attenuation (vabh_core.rt.hardloop.check_as_built; raises VabhError with the figures)."""
-        flat = c["flat"]
-        cfg = self.cfg.with_controller(**{k: v for k, v in flat.items()
-                                          if k in vp.CONTROLLER_SPECS})
-        hardloop.check_as_built(cfg, c["q"], c["verdict"], self.values["arithmetic"],
-                              safety=hardloop.safety_of(flat), plant=self.plant,
-                              plant_d=self.plant_d, bounds=c["verdict"].bounds,
+        cfg = self.cfg.with_controller(**c.controller_values())
+        hardloop.check_as_built(cfg, c.controller, c.verdict, self.values["arithmetic"],
+                              safety=hardloop.safety_of(dict(c.values)), plant=self.plant,
+                              plant_d=self.plant_d, bounds=c.verdict.bounds,
                               delay_samples=LOOP_DELAY)
 
-    def _tuple(self, config_id: int, c: dict, apply_from: int = -1) -> tuple:
-        flat = c["flat"]
-        return hardloop.controller_tuple(config_id, c["q"], enabled=flat["enabled"],
+    def _tuple(self, config_id: int, c: Configuration, apply_from: int = -1) -> tuple:
+        flat = dict(c.values)
+        return hardloop.controller_tuple(config_id, c.controller, enabled=flat["enabled"],
                                        safety=hardloop.safety_of(flat), sample_rate_hz=self.fs,
                                        apply_from=apply_from,
                                        arithmetic=self.values["arithmetic"])
@@ -160,7 +152,7 @@ class VabhRt(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         v = self.values
         try:
-            c = self._make(self._flat())
+            c = self._make(0, self._flat())
             backend = None if v["backend"] == "twin" else v["backend"]
             self.loop = hardloop.HardLoop(
                 self.cfg, self._tuple(0, c, 0), plant_d=self.plant_d, backend=backend,
@@ -182,7 +174,7 @@ class VabhRt(LifecycleNode):
         self.status = "ok"
         self.lifecycle = "inactive"
         self.get_logger().info(f"configured: {v['pace']} pace, {self.fs:g} Hz, one sample of "
-                               f"delay, backend {v['backend']}, order {c['order']}, "
+                               f"delay, backend {v['backend']}, order {c.controller.order}, "
                                f"arithmetic {v['arithmetic']}")
         return TransitionCallbackReturn.SUCCESS
 
@@ -309,12 +301,9 @@ class VabhRt(LifecycleNode):
             self.status = (f"disabled: acceleration RMS beyond "
                            f"{self.values['divergence_rms_m_s2']:g} m/s^2 (loop diverging) at "
                            f"sample {n}")
-            self.get_logger().error(self.status)
-            c = self.configs[cid]
-            self.configs[cid] = {**c, "flat": {**c["flat"], "enabled": False}}
+            self.configs[cid] = self.configs[cid].with_values(enabled=False)
             self.publish_state(cid, n)
-            threading.Thread(target=lambda: self.set_parameters(
-                [Parameter("enabled", value=False)]), daemon=True).start()
+            disabled(self, self.status)  # the parameter follows
         elif kind == hardloop.EVENT_IO_ERROR:
             self.status = f"fault: the backend failed at sample {n}; the loop stopped"
             self.get_logger().error(self.status)
@@ -349,13 +338,13 @@ class VabhRt(LifecycleNode):
         if any(k in vp.MARGIN_SPECS for k in changes) and not any(
                 k in vp.CONTROLLER_SPECS for k in changes):
             try:  # new bounds alone: the newest configuration must keep them
-                self.configs[self.next_id - 1]["verdict"].with_bounds(bounds).raise_if_refused()
+                self.configs[self.next_id - 1].verdict.with_bounds(bounds).raise_if_refused()
             except VabhError as exc:
                 return refused(self, exc, {**flat, **changes}, changes)
         if any(k in vp.CONTROLLER_SPECS for k in changes):
             try:
-                c = self._make(flat, bounds)
                 cid = self.next_id
+                c = self._make(cid, flat, bounds)
                 loop.publish(self._tuple(cid, c))
             except VabhError as exc:
                 return refused(self, exc, flat, changes)
@@ -363,9 +352,9 @@ class VabhRt(LifecycleNode):
             self.next_id += 1
         elif any(k in vp.SAFETY_SPECS for k in changes):
             cid = max(self.active_id, 0)
-            c = {**self.configs[cid], "flat": {**self.configs[cid]["flat"], **changes}}
+            c = self.configs[cid].with_values(**changes)
             try:
-                if c["flat"]["enabled"]:  # q31 is scaled by the limits: stored anew
+                if c.enabled:  # q31 is scaled by the limits: stored anew
                     self._check_built(c)
                 loop.publish(self._tuple(cid, c))  # same config: the limits only
             except VabhError as exc:
@@ -377,18 +366,8 @@ class VabhRt(LifecycleNode):
     # ------------------------------------------------------------------ status
     def publish_state(self, cid: int, sample: int) -> None:
         c = self.configs[cid]
-        s = ControllerState()
-        set_time(s.header.stamp, sample / self.fs)
-        s.config_id = cid
-        s.enabled = bool(c["flat"]["enabled"])
-        s.parameters = json.dumps({k: v for k, v in c["flat"].items()
-                                   if k in vp.CONTROLLER_SPECS})
-        s.order = c["order"] if s.enabled else 0
-        s.gain_margin_db, s.phase_margin_deg, s.delay_margin_s = (
-            math.nan if v is None else float(v) for v in c["margins"])
-        s.effective_from_sample = int(sample)
-        s.status = self.status
-        self.state_pub.publish(s)
+        self.state_pub.publish(controller_state(
+            c, sample, self.fs, self.status, order=c.controller.order if c.enabled else 0))
 
     def loop_figures(self) -> dict:
         loop = self.loop  # read once: cleanup may set it to None meanwhile
@@ -435,29 +414,11 @@ def waiting_text(matched: int, needed: int) -> str:
 
 
 def main() -> int:
-    stopper = init()
     # the controller's and the excitation's sections of the same file; vabh_rt's and -p win
     overrides = {p.name: p for p in section_overrides(
         sys.argv, ("vabh_controller", "excitation_generator", "vabh_rt"), vp.RT_NODE_SPECS)}
     overrides.update({p.name: p for p in command_line_overrides(VabhRt.NAME)})
-    try:
-        node = VabhRt(parameter_overrides=list(overrides.values()))
-    except (StartupError, vp.ParamsError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        import rclpy
-
-        rclpy.try_shutdown()
-        return 2
-    try:
-        spin([node.io], stopper, background=[node])  # messages here, parameters beside
-    finally:
-        node.close()
-        node.io.destroy_node()
-        node.destroy_node()
-        import rclpy
-
-        rclpy.try_shutdown()
-    return 0
+    return run_node(VabhRt, split_io=True, overrides=list(overrides.values()))
 
 
 if __name__ == "__main__":
