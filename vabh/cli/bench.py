@@ -73,6 +73,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if code is not None:
         return code
     from vabh_core.workflows.analysis import table
+    from vabh_core.workflows.schedule import set_lines
     from vabh_ros import rig
 
     os.environ[rig.FRESH_PROCESS] = "1"  # no participant in this process yet
@@ -90,8 +91,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(s, default=str))
     else:
-        print(rig.summary_line(s))
-        _print_sets(s["events"].get("sets", []))
+        print("\n".join([rig.summary_line(s), *set_lines(s["events"].get("sets", []))]))
         if "analysis" in s:  # the delay before the table, what it lacks and where after
             before, after = rig.analysis_lines(s)
             print("\n".join([*before, table(s["analysis"]), *after]))
@@ -133,14 +133,6 @@ def _bits(text: str | None) -> float | None:
         raise VabhError(f"--link-rate {text}: expected bits/s, e.g. 10M or 800k") from exc
 
 
-def _print_sets(sets: list[dict]) -> None:
-    """Each runtime set of a run: accepted from which sample, or refused and why."""
-    for e in sets:
-        verdict = "accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"])
-        print(f"  set {e['set']} ({e['segment']}): {verdict}, from sample "
-              f"{e['effective_from_sample']}")
-
-
 # ----------------------------------------------------------------------------- simulate
 def add_simulate(sub: Any) -> None:
     sm = sub.add_parser("simulate", help="the bench's schedule offline (no ROS), same bag")
@@ -159,7 +151,7 @@ def add_simulate(sub: Any) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     from vabh_core.workflows import simulate
-    from vabh_core.workflows.analysis import analyze_bag, table
+    from vabh_core.workflows.analysis import analyze_bag
     from vabh_core.workflows.schedule import load_schedule
 
     cfg = load(args.params)
@@ -175,7 +167,5 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(s, default=str))
         return 0
-    print(f"simulate: {s['simulated_s']:.2f} s simulated; bag {out / 'bag'}")
-    _print_sets(s["events"]["sets"])
-    print(table(s["analysis"]))
+    print(simulate.summary(s))
     return 0

@@ -105,3 +105,11 @@ def segment_samples(seg: Segment, cfg: vp.Config) -> int:
     n_period = int(round(cfg.excitation.period_s * fs))
     n_settle = -(-int(round(seg.settle_s * fs)) // cfg.block_size) * cfg.block_size
     return n_settle + seg.periods * n_period
+
+
+def set_lines(sets: list[dict]) -> list[str]:
+    """Each runtime set of a run (its events' ``sets``, offline or over ROS): accepted
+    from which sample, or refused and why; one line each."""
+    return [f"  set {e['set']} ({e['segment']}): "
+            + ("accepted" if e["accepted"] else "refused: " + "; ".join(e["reasons"]))
+            + f", from sample {e['effective_from_sample']}" for e in sets]

@@ -171,3 +171,20 @@ def run(cfg: Config, schedule: list[Segment], bag: Path, *, progress: bool = Tru
             if f_meas is not None:
                 w.write_block(FORCE_TOPIC, i, fs, f_meas[i:i + B])
     return {**summary, "rms_acceleration": float(np.sqrt(np.mean(acc**2)))}
+
+
+def summary(result: dict) -> str:
+    """The text report of ``vabh simulate``: what was simulated and where its bag is, each
+    runtime set's verdict, then the analysis's attenuation table.
+
+    Parameters
+    ----------
+    result : dict
+        :func:`run`'s result with its ``analysis``
+        (:func:`~vabh_core.workflows.analysis.analyze_bag` of the bag).
+    """
+    from .analysis import table
+    from .schedule import set_lines
+
+    return "\n".join([f"simulate: {result['simulated_s']:.2f} s simulated; bag {result['bag']}",
+                      *set_lines(result["events"]["sets"]), table(result["analysis"])])
