@@ -15,15 +15,30 @@
    one period late, the lateness figures (cyclictest's: min, mean, p99, max,
    overflow), compute time per sample, ring drops.
 
+0. The loop's C without Python (bench/rt_loop_bench.c, built here from the loop's
+   sources): the C loop alone (vabh_rt_run, plant twin, free pace) against a bare loop
+   of the same guarded step and twin compiled in the same run, their rates' ratio
+   (median of interleaved rounds; the forces of both are checked equal); and at
+   realtime pace with a new configuration published every ``--swap-ms`` (applied half
+   an interval later, away from the publisher's wake-up), the samples of the 100 us
+   after each swap that started more than one period behind (against the same count at
+   anchors a quarter interval after each swap: the machine's own lateness).
+   ``--sources DIR`` measures another revision's sources the same way, e.g. before a
+   change: ``git archive REV vabh_core/rt | tar -x -C /tmp/before``, then
+   ``--sources /tmp/before/vabh_core/rt``; ``--c-only``: this part alone.
+
 These machines are shared VMs, not real-time systems: the figures are what they
 give. Run inside a loopback-only namespace (part 2 speaks DDS):
 
     tools/in_netns.sh .venv/bin/python bench/rt.py [--realtime-s 60] [--bench-s 2]
+    .venv/bin/python bench/rt.py --c-only [--sources DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -38,12 +53,91 @@ from vabh_core.model.structures import experimental_plant
 from vabh_core.rt import hardloop
 
 ROOT = Path(__file__).resolve().parents[1]
+RT_SOURCES = ROOT / "vabh_core" / "rt"
+
+
+def _c_array(name: str, a: np.ndarray) -> str:
+    return f"static const double {name}[] = {{{', '.join(repr(float(x)) for x in a.ravel())}}};"
+
+
+def bench_data(cfg: params.Config) -> str:
+    """bench_data.h: the nominal plant twin, controller, guard and excitation period."""
+    plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
+    q = synthesize(cfg)
+    first = hardloop.loop_controller(0, q, enabled=True, safety=hardloop.safety_of(
+        cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
+    exc = hardloop.excitation_period(cfg)
+    lines = [f"#define BD_FS {cfg.sample_rate_hz!r}", f"#define BD_N_MODES {len(plant_d.A)}",
+             f"#define BD_D {float(plant_d.D)!r}", f"#define BD_N_SECTIONS {q.n_sections}",
+             f"#define BD_P {len(exc)}", f"#define BD_WINDOW {first.window_len}L",
+             f"#define BD_FORCE_LIMIT_N {first.force_limit_n!r}",
+             f"#define BD_ACCELERATION_LIMIT_M_S2 {first.acceleration_limit_m_s2!r}",
+             f"#define BD_DIVERGENCE_RMS_M_S2 {first.divergence_rms_m_s2!r}",
+             f"static const double bd_d = {float(q.d)!r};",
+             *(_c_array(f"bd_{k}", np.asarray(getattr(plant_d, k))) for k in "ABC"),
+             *(_c_array(f"bd_{k}", np.asarray(getattr(q, k))) for k in ("b1", "b2", "a1", "a2")),
+             _c_array("bd_exc", exc)]
+    return "\n".join(lines) + "\n"
+
+
+def build_driver(cfg: params.Config, sources: Path, out: Path) -> Path:
+    """bench/rt_loop_bench.c built against the loop's C in ``sources`` (as the extension is:
+    -O2, the same capacities)."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise SystemExit("part 0 needs a C compiler")
+    (out / "bench_data.h").write_text(bench_data(cfg))
+    srcs = sorted(str(p) for p in sources.glob("*.c") if p.name != "_rtloop.c")
+    exe = out / "rt_loop_bench"
+    subprocess.run([cc, "-std=c11", "-O2", "-DVABH_MAX_SECTIONS=401",
+                    "-DVABH_WINDOW_CAPACITY=262144", f"-I{sources}", f"-I{out}",
+                    str(ROOT / "bench" / "rt_loop_bench.c"), *srcs, "-o", str(exe), "-lm",
+                    "-lpthread"], check=True)
+    return exe
+
+
+def c_ratio(exe: Path, n: int, rounds: int) -> dict:
+    """The C loop's rate over the bare loop's, the median of interleaved rounds."""
+    out = subprocess.run([str(exe), "ratio", str(n), str(rounds)], check=True,
+                         capture_output=True, text=True).stdout.split()
+    bare = [float(out[i + 1]) for i, w in enumerate(out) if w == "bare"]
+    loop = [float(out[i + 1]) for i, w in enumerate(out) if w == "loop"]
+    same = all(out[i + 1] == "1" for i, w in enumerate(out) if w == "same_forces")
+    return {"bare": float(np.median(bare)), "loop": float(np.median(loop)),
+            "ratio": float(np.median(np.array(loop) / np.array(bare))), "same_forces": same}
+
+
+def c_swaps(exe: Path, seconds: float, interval_ms: float) -> dict:
+    """Late samples in the 100 us after each swap at realtime pace (bench/rt_loop_bench.c)."""
+    out = subprocess.run([str(exe), "swaps", str(seconds), str(interval_ms)], check=True,
+                         capture_output=True, text=True).stdout.split()
+    return {out[i]: float(out[i + 1]) for i in range(0, len(out), 2)}
+
+
+def part0(cfg: params.Config, args: argparse.Namespace) -> None:
+    fs = cfg.sample_rate_hz
+    with tempfile.TemporaryDirectory() as d:
+        exe = build_driver(cfg, Path(args.sources), Path(d))
+        r = c_ratio(exe, args.samples, args.rounds)
+        s = c_swaps(exe, args.swap_s, args.swap_ms)
+    print(f"0. the loop's C ({args.sources}):")
+    print(f"   C loop alone {r['loop'] / fs:.1f}x real time, bare loop of the same guarded "
+          f"step and twin {r['bare'] / fs:.1f}x: ratio {r['ratio']:.2f} (median of "
+          f"{args.rounds} interleaved rounds; forces {'equal' if r['same_forces'] else 'DIFFER'})")
+    n, w = int(s["swaps"]), int(s["window_samples"])
+    print(f"   realtime pace, a swap every {args.swap_ms:g} ms for {args.swap_s:g} s: {n} swaps, "
+          f"late samples in the {w} samples (100 us) after them: {int(s['late_after_swaps'])} "
+          f"({s['late_after_swaps'] / max(1, n):.2f} a swap, at worst "
+          f"{int(s['worst_per_swap'])}); at as many anchors between swaps: "
+          f"{int(s['late_at_control_anchors'])}; the swap's own sample started "
+          f"{s['median_swap_delay_us']:.2f} us late (median), {s['worst_swap_delay_us']:.1f} "
+          "us at worst")
 
 
 def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dict:
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
-    first = hardloop.controller_tuple(0, q, enabled=True, safety=hardloop.safety_of(
+    first = hardloop.loop_controller(0, q, enabled=True, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0,
         arithmetic=arithmetic)
     loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, ring_capacity=n, end_sample=n)
@@ -57,7 +151,7 @@ def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dic
 def realtime(cfg: params.Config, seconds: float) -> dict:
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
-    first = hardloop.controller_tuple(0, q, enabled=True, safety=hardloop.safety_of(
+    first = hardloop.loop_controller(0, q, enabled=True, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
     n = int(seconds * cfg.sample_rate_hz)
     loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, pace="realtime", end_sample=n)
@@ -103,10 +197,19 @@ def main() -> int:
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
     ap.add_argument("--arithmetic-only", action="store_true",
                     help="part 1 in each arithmetic only")
-    ap.add_argument("--rounds", type=int, default=3, help="part 1: rounds per arithmetic")
+    ap.add_argument("--rounds", type=int, default=3, help="parts 0, 1: rounds")
+    ap.add_argument("--sources", default=str(RT_SOURCES),
+                    help="part 0: the folder of the loop's C to measure")
+    ap.add_argument("--swap-s", type=float, default=5.0, help="part 0: realtime seconds")
+    ap.add_argument("--swap-ms", type=float, default=10.0,
+                    help="part 0: a new configuration every this many ms")
+    ap.add_argument("--c-only", action="store_true", help="part 0 alone")
     args = ap.parse_args()
     cfg = params.load(ROOT / "params" / "nominal.yaml")
     fs = cfg.sample_rate_hz
+    part0(cfg, args)
+    if args.c_only:
+        return 0
     a = c_loop_alone(cfg, args.samples)
     print(f"1. C loop alone, free pace: {a['samples'] / a['wall_s']:.3g} samples/s = "
           f"{a['real_time_factor']:.1f}x real time at {fs:g} Hz; compute per sample median "

@@ -137,9 +137,10 @@ class VabhRt(LifecycleNode):
                               plant_d=self.plant_d, bounds=c.verdict.bounds,
                               delay_samples=LOOP_DELAY)
 
-    def _tuple(self, config_id: int, c: Configuration, apply_from: int = -1) -> tuple:
+    def _tuple(self, config_id: int, c: Configuration,
+               apply_from: int = -1) -> hardloop.LoopController:
         flat = dict(c.values)
-        return hardloop.controller_tuple(config_id, c.controller, enabled=flat["enabled"],
+        return hardloop.loop_controller(config_id, c.controller, enabled=flat["enabled"],
                                        safety=hardloop.safety_of(flat), sample_rate_hz=self.fs,
                                        apply_from=apply_from,
                                        arithmetic=self.values["arithmetic"])

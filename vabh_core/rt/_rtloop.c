@@ -10,6 +10,7 @@
 
 #include <dlfcn.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stdatomic.h>
 #include <string.h>
 
@@ -32,20 +33,57 @@ typedef struct {
     int fifo_failed, cpu_failed;
 } Loop;
 
-/* The controller in float32 / q31 (coupled.h) from (arithmetic, coefficients, shifts, d,
- * out_shift, from_si, to_si, force_limit, acceleration_limit, divergence_rms, square_scale):
- * coefficients 8 x n doubles (e11, e12, e21, e22, b1, b2, c1, c2 rows), shifts n doubles,
- * every value exact in its type (float32 values, int32 mantissas); limits in samples. */
-static int coupled_from(PyObject *t, vabh_coupled *q)
+/* Keywords of a mapping (a controller's fields by name) parsed as a function's. */
+static int parse_fields(PyObject *fields, const char *what, const char *format, char **names,
+                        ...)
 {
+    PyObject *empty;
+    va_list va;
+    int ok;
+    if (!PyDict_Check(fields)) {
+        PyErr_Format(PyExc_TypeError, "%s: a dict of its fields by name", what);
+        return 0;
+    }
+    { /* a field of another name is named, not counted */
+        PyObject *key, *value;
+        Py_ssize_t pos = 0;
+        while (PyDict_Next(fields, &pos, &key, &value)) {
+            const char *k = PyUnicode_Check(key) ? PyUnicode_AsUTF8(key) : NULL;
+            int known = 0;
+            for (char **n = names; k != NULL && *n != NULL && !known; ++n) {
+                known = strcmp(*n, k) == 0;
+            }
+            if (!known) {
+                PyErr_Format(PyExc_TypeError, "%s: no field %R", what, key);
+                return 0;
+            }
+        }
+    }
+    empty = PyTuple_New(0);
+    if (empty == NULL) {
+        return 0;
+    }
+    va_start(va, names);
+    ok = PyArg_VaParseTupleAndKeywords(empty, fields, format, names, va);
+    va_end(va);
+    Py_DECREF(empty);
+    return ok;
+}
+
+/* The controller in float32 / q31 (coupled.h) from its fields: coefficients 8 x n doubles
+ * (e11, e12, e21, e22, b1, b2, c1, c2 rows), shifts n doubles, every value exact in its
+ * type (float32 values, int32 mantissas); limits in samples. */
+static int coupled_from(PyObject *fields, vabh_coupled *q)
+{
+    static char *names[] = {"arithmetic", "coefficients", "shifts", "d", "out_shift",
+                            "from_si", "to_si", "force_limit", "acceleration_limit",
+                            "divergence_rms", "square_scale", NULL};
     Py_buffer cb, sb;
     double d, fl, al, dr, sq;
     int n, ok = 1;
     memset(q, 0, sizeof *q); /* every byte defined: the loop compares two controllers whole */
-    if (!PyArg_ParseTuple(t, "iy*y*didddddd;coupled: (arithmetic, coefficients, shifts, d, "
-                          "out_shift, from_si, to_si, force_limit, acceleration_limit, "
-                          "divergence_rms, square_scale)", &q->arithmetic, &cb, &sb, &d,
-                          &q->out_shift, &q->from_si, &q->to_si, &fl, &al, &dr, &sq)) {
+    if (!parse_fields(fields, "coupled", "iy*y*didddddd:coupled", names, &q->arithmetic, &cb,
+                      &sb, &d, &q->out_shift, &q->from_si, &q->to_si, &fl, &al, &dr, &sq)) {
         return -1;
     }
     n = (int)(sb.len / (Py_ssize_t)sizeof(double));
@@ -84,18 +122,21 @@ static int coupled_from(PyObject *t, vabh_coupled *q)
     return 0;
 }
 
-/* c->coupled points into *coupled when the tuple has the coupled form (NULL otherwise). */
-static int coeffs_from(PyObject *t, vabh_rt_coeffs *c, Py_buffer bufs[4], vabh_coupled *coupled)
+/* A controller from its fields by name (vabh_core.rt.hardloop.LoopController.fields);
+ * c->coupled points into *coupled when it has the coupled form (NULL otherwise). */
+static int coeffs_from(PyObject *fields, vabh_rt_coeffs *c, Py_buffer bufs[4],
+                       vabh_coupled *coupled)
 {
+    static char *names[] = {"config_id", "enabled", "apply_from", "d", "b1", "b2", "a1", "a2",
+                            "force_limit_n", "acceleration_limit_m_s2", "divergence_rms_m_s2",
+                            "window_len", "coupled", NULL};
     unsigned int id;
     long long apply_from;
     PyObject *cp = Py_None;
-    if (!PyArg_ParseTuple(t, "IpLdy*y*y*y*dddl|O;controller: (config_id, enabled, apply_from, "
-                          "d, b1, b2, a1, a2, force_limit, acceleration_limit, divergence_rms, "
-                          "window_len[, coupled])", &id, &c->enabled, &apply_from, &c->d,
-                          &bufs[0], &bufs[1], &bufs[2], &bufs[3], &c->force_limit_n,
-                          &c->acceleration_limit_m_s2, &c->divergence_rms_m_s2,
-                          &c->window_len, &cp)) {
+    if (!parse_fields(fields, "controller", "IpLdy*y*y*y*dddl|O:controller", names, &id,
+                      &c->enabled, &apply_from, &c->d, &bufs[0], &bufs[1], &bufs[2], &bufs[3],
+                      &c->force_limit_n, &c->acceleration_limit_m_s2, &c->divergence_rms_m_s2,
+                      &c->window_len, &cp)) {
         return -1;
     }
     c->coupled = NULL;
@@ -147,18 +188,19 @@ static int Loop_init(Loop *self, PyObject *args, PyObject *kw)
     vabh_coupled *coupled;
     self->fifo = 0;
     self->cpu = -1;
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "dy*O|OzsliLii", names, &fs, &exc, &ctrl, &plant,
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "dy*O|$OzsliLii", names, &fs, &exc, &ctrl, &plant,
                                      &backend, &backend_args, &ring, &pace, &end, &self->fifo,
                                      &self->cpu)) {
         return -1;
     }
     memset(&self->io, 0, sizeof self->io);
-    if (backend == NULL) { /* the plant twin: plant = (A, B, C, D) as double buffers */
+    if (backend == NULL) { /* the plant twin: A, B, C as double buffers, D, its noise */
+        static char *plant_names[] = {"A", "B", "C", "D", "noise_rms_m_s2", "seed", NULL};
         Py_buffer A, B, C;
         double D, noise = 0.0;
         unsigned long long seed = 0;
-        if (!PyArg_ParseTuple(plant, "y*y*y*d|dK;plant: (A, B, C, D[, noise, seed])", &A, &B,
-                              &C, &D, &noise, &seed)) {
+        if (!parse_fields(plant, "plant", "y*y*y*d|dK:plant", plant_names, &A, &B, &C, &D,
+                          &noise, &seed)) {
             PyBuffer_Release(&exc);
             return -1;
         }
@@ -309,7 +351,7 @@ static PyObject *Loop_end(Loop *self, PyObject *arg)
     Py_RETURN_NONE;
 }
 
-static PyObject *Loop_publish(Loop *self, PyObject *arg)
+static PyObject *Loop_publish(Loop *self, PyObject *args, PyObject *kw)
 {
     vabh_rt_coeffs c;
     Py_buffer cb[4];
@@ -318,7 +360,12 @@ static PyObject *Loop_publish(Loop *self, PyObject *arg)
     if (coupled == NULL) {
         return PyErr_NoMemory();
     }
-    if (coeffs_from(arg, &c, cb, coupled) != 0) {
+    if (PyTuple_GET_SIZE(args) != 0 || kw == NULL) {
+        PyMem_Free(coupled);
+        PyErr_SetString(PyExc_TypeError, "publish: the controller's fields as keywords");
+        return NULL;
+    }
+    if (coeffs_from(kw, &c, cb, coupled) != 0) {
         PyMem_Free(coupled);
         return NULL;
     }
@@ -439,7 +486,8 @@ static PyMethodDef Loop_methods[] = {
     {"stop", (PyCFunction)Loop_stop, METH_NOARGS, "Stop the loop and join its thread."},
     {"pause", (PyCFunction)Loop_pause, METH_O, "pause(True|False)."},
     {"hold", (PyCFunction)Loop_hold, METH_O, "hold(sample): free pace waits before it; 0: none."},
-    {"publish", (PyCFunction)Loop_publish, METH_O, "publish(controller tuple)."},
+    {"publish", (PyCFunction)(void (*)(void))Loop_publish, METH_VARARGS | METH_KEYWORDS,
+     "publish(**fields): a controller by its fields' names."},
     {"end", (PyCFunction)Loop_end, METH_O, "end(sample): stop before it; 0: never."},
     {"drain", (PyCFunction)Loop_drain, METH_O, "drain(max) -> bytes of (sample, e, a, u)."},
     {"events", (PyCFunction)Loop_events, METH_NOARGS, "[(kind, config_id, sample)]."},
@@ -505,5 +553,13 @@ PyMODINIT_FUNC PyInit__rtloop(void)
     PyModule_AddIntConstant(m, "EVENT_END", VABH_EVENT_END);
     PyModule_AddIntConstant(m, "LATE_BINS", VABH_LATE_BINS);
     PyModule_AddIntConstant(m, "COMPUTE_BINS", VABH_COMPUTE_BINS);
+    /* the compiled capacities and codes, which Python reads here and never copies */
+    PyModule_AddIntConstant(m, "MAX_SECTIONS", VABH_MAX_SECTIONS);
+    PyModule_AddIntConstant(m, "WINDOW_CAPACITY", VABH_WINDOW_CAPACITY);
+    PyModule_AddIntConstant(m, "ARITH_FLOAT64", VABH_ARITH_FLOAT64);
+    PyModule_AddIntConstant(m, "ARITH_FLOAT32", VABH_ARITH_FLOAT32);
+    PyModule_AddIntConstant(m, "ARITH_Q31", VABH_ARITH_Q31);
+    PyModule_AddIntConstant(m, "SQUARE_BITS", VABH_SQUARE_BITS);
+    PyModule_AddIntConstant(m, "Q31_SQUARE_SHIFT", VABH_Q31_SQUARE_SHIFT);
     return m;
 }

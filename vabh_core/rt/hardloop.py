@@ -33,9 +33,9 @@ Loop rule (the paper's real-time controller, one sample of delay): at sample
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -51,12 +51,14 @@ from ..records.bags import BagWriter
 from ..signals.excitation import excitation_force
 
 Array = np.ndarray
-PACES = {"free": 0, "realtime": 1}
-EVENT_SWAP, EVENT_DIVERGED, EVENT_IO_ERROR, EVENT_END = 1, 2, 3, 4
+PACES = ("free", "realtime")
 ARITHMETICS = ("float64", "float32", "q31")  # float64: the direct form; else coupled
-ARITH_CODE = {"float32": 1, "q31": 2}       # coupled.h: VABH_ARITH_FLOAT32, VABH_ARITH_Q31
-MAX_SECTIONS = 401          # compiled capacity (pyproject.toml: VABH_MAX_SECTIONS)
-WINDOW_CAPACITY = 262144    # samples of the divergence window (VABH_WINDOW_CAPACITY)
+# The extension's own constants, read from it (never copied here): the compiled capacities
+# (pyproject.toml's VABH_MAX_SECTIONS, VABH_WINDOW_CAPACITY), the event and pace codes, the
+# histograms' bins; hardloop.MAX_SECTIONS etc. are its values.
+SEAM_CONSTANTS = ("MAX_SECTIONS", "WINDOW_CAPACITY", "EVENT_SWAP", "EVENT_DIVERGED",
+                  "EVENT_IO_ERROR", "EVENT_END", "PACE_FREE", "PACE_REALTIME", "LATE_BINS",
+                  "COMPUTE_BINS", "ARITH_FLOAT64", "ARITH_FLOAT32", "ARITH_Q31")
 
 
 class RtLoopError(VabhError):
@@ -70,6 +72,73 @@ def _ext() -> Any:
         raise RtLoopError("the hard loop's C extension is not built (make setup builds it; "
                           f"it needs a C compiler): {exc}") from exc
     return _rtloop
+
+
+def __getattr__(name: str) -> Any:
+    """The extension's constants (:data:`SEAM_CONSTANTS`) as this module's attributes."""
+    if name in SEAM_CONSTANTS:
+        return getattr(_ext(), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class Event(NamedTuple):
+    """One of the loop's events: its kind (EVENT_SWAP, _DIVERGED, _IO_ERROR, _END), the
+    configuration in force, the sample."""
+
+    kind: int
+    config_id: int
+    sample: int
+
+
+@dataclass(frozen=True)
+class Coupled:
+    """A controller in float32 / q31 as the loop takes it (``coupled.h``): the coupled form's
+    8 rows of n coefficients (e11, e12, e21, e22, b1, b2, c1, c2), each section's shift (q31),
+    the direct term and output shift, the SI conversions and the guard's limits, every value
+    exact in the target's type (float32 values, int32 mantissas; limits in samples)."""
+
+    arithmetic: int
+    coefficients: Array
+    shifts: Array
+    d: float
+    out_shift: int
+    from_si: float
+    to_si: float
+    force_limit: float
+    acceleration_limit: float
+    divergence_rms: float
+    square_scale: float
+
+    def fields(self) -> dict:
+        """The fields by name, as the extension takes them."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class LoopController:
+    """One configuration as the loop takes it: the direct form's sections (b1, b2, a1, a2,
+    d: float64), the guard's SI limits and window, and, for float32 / q31, the ``coupled``
+    controller the loop runs instead (then the sections are unused)."""
+
+    config_id: int
+    enabled: bool
+    apply_from: int
+    d: float
+    b1: Array
+    b2: Array
+    a1: Array
+    a2: Array
+    force_limit_n: float
+    acceleration_limit_m_s2: float
+    divergence_rms_m_s2: float
+    window_len: int
+    coupled: Coupled | None = None
+
+    def fields(self) -> dict:
+        """The fields by name, as the extension takes them (``coupled`` too)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["coupled"] = None if self.coupled is None else self.coupled.fields()
+        return out
 
 
 def excitation_period(cfg: Config) -> Array:
@@ -102,7 +171,7 @@ def realization_of(q: DiscreteVabh, arithmetic: str, safety: dict) -> Realizatio
                    force_limit_n=float(safety["force_limit_n"]))
 
 
-def coupled_tuple(r: Realization, safety: dict) -> tuple:
+def coupled_of(r: Realization, safety: dict) -> Coupled:
     """The coupled controller ``r`` and its guard's limits as the seam takes them (every
     value exact in the target's type: float32 values, int32 mantissas; limits in samples,
     as :func:`vabh_core.control.targets.c_sources` writes them)."""
@@ -111,38 +180,46 @@ def coupled_tuple(r: Realization, safety: dict) -> tuple:
             r.C[:, 0], r.C[:, 1]]
     coefs = np.ascontiguousarray(np.concatenate([np.asarray(x, float) for x in rows]))
     shifts = np.ascontiguousarray(np.zeros(n) if r.shift is None else r.shift, dtype=np.float64)
-    limits = [float(v.rstrip("f")) for v in tg._guard_limits(r, safety)]
+    fl, al, dr = (float(v.rstrip("f")) for v in tg._guard_limits(r, safety))
     q31 = r.precision == "q31"
-    return (ARITH_CODE[r.precision], coefs, shifts, float(r.d), int(r.out_shift) if q31 else 0,
-            Q31_ONE / r.input_scale, r.output_scale / Q31_ONE, *limits,
-            0.0 if q31 else tg.square_scale(float(safety["acceleration_limit_m_s2"])))
+    ext = _ext()
+    return Coupled(
+        arithmetic=ext.ARITH_Q31 if q31 else ext.ARITH_FLOAT32, coefficients=coefs,
+        shifts=shifts, d=float(r.d), out_shift=int(r.out_shift) if q31 else 0,
+        from_si=Q31_ONE / r.input_scale, to_si=r.output_scale / Q31_ONE, force_limit=fl,
+        acceleration_limit=al, divergence_rms=dr,
+        square_scale=0.0 if q31 else tg.square_scale(float(safety["acceleration_limit_m_s2"])))
 
 
-def controller_tuple(config_id: int, q: DiscreteVabh | None, *, enabled: bool, safety: dict,
-                     sample_rate_hz: float, apply_from: int = -1,
-                     arithmetic: str = "float64") -> tuple:
+def loop_controller(config_id: int, q: DiscreteVabh | None, *, enabled: bool, safety: dict,
+                    sample_rate_hz: float, apply_from: int = -1,
+                    arithmetic: str = "float64") -> LoopController:
     """A configuration as the loop takes it (``q`` None or ``enabled`` False: zero force);
-    ``arithmetic`` float32 or q31: ``q`` in that arithmetic (:func:`coupled_tuple`)."""
+    ``arithmetic`` float32 or q31: ``q`` in that arithmetic (:func:`coupled_of`)."""
+    ext = _ext()
     window = max(1, int(round(safety["divergence_window_s"] * sample_rate_hz)))
-    if window > WINDOW_CAPACITY:
+    if window > ext.WINDOW_CAPACITY:
         raise RtLoopError(f"divergence_window_s: {safety['divergence_window_s']:g} s is "
-                          f"{window} samples, beyond the loop's {WINDOW_CAPACITY}")
-    if q is not None and q.n_sections > MAX_SECTIONS:
-        raise RtLoopError(f"{q.n_sections} sections: the loop holds at most {MAX_SECTIONS}")
+                          f"{window} samples, beyond the loop's {ext.WINDOW_CAPACITY}")
+    if q is not None and q.n_sections > ext.MAX_SECTIONS:
+        raise RtLoopError(f"{q.n_sections} sections: the loop holds at most "
+                          f"{ext.MAX_SECTIONS}")
     z = np.zeros(0)
     b1, b2, a1, a2 = ((q.b1, q.b2, q.a1, q.a2) if q is not None else (z, z, z, z))
     arr = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
-    out = (int(config_id), bool(enabled and q is not None), int(apply_from),
-           float(q.d) if q is not None else 0.0, arr(b1), arr(b2), arr(a1), arr(a2),
-           float(safety["force_limit_n"]), float(safety["acceleration_limit_m_s2"]),
-           float(safety["divergence_rms_m_s2"]), window)
-    if arithmetic_of(arithmetic) == "float64" or q is None:
-        return out
-    try:
-        r = realization_of(q, arithmetic, safety)
-    except DesignError as exc:
-        raise RtLoopError(f"arithmetic {arithmetic}: {exc}") from exc
-    return (*out, coupled_tuple(r, safety))
+    coupled = None
+    if arithmetic_of(arithmetic) != "float64" and q is not None:
+        try:
+            coupled = coupled_of(realization_of(q, arithmetic, safety), safety)
+        except DesignError as exc:
+            raise RtLoopError(f"arithmetic {arithmetic}: {exc}") from exc
+    return LoopController(
+        config_id=int(config_id), enabled=bool(enabled and q is not None),
+        apply_from=int(apply_from), d=float(q.d) if q is not None else 0.0, b1=arr(b1),
+        b2=arr(b2), a1=arr(a1), a2=arr(a2), force_limit_n=float(safety["force_limit_n"]),
+        acceleration_limit_m_s2=float(safety["acceleration_limit_m_s2"]),
+        divergence_rms_m_s2=float(safety["divergence_rms_m_s2"]), window_len=window,
+        coupled=coupled)
 
 
 def check_as_built(cfg: Config, q: DiscreteVabh, v: Verdict, arithmetic: str, *,
@@ -182,11 +259,12 @@ def check_as_built(cfg: Config, q: DiscreteVabh, v: Verdict, arithmetic: str, *,
     return lc
 
 
-def twin_matrices(plant_d: DiscretePlant) -> tuple:
-    """The plant twin's (A, B, C, D), row-major doubles (the same ZOH as vabh_core.control.loop)."""
+def twin_matrices(plant_d: DiscretePlant) -> dict:
+    """The plant twin's A, B, C (row-major doubles) and D by name (the same ZOH as
+    vabh_core.control.loop)."""
     c = np.ascontiguousarray
-    return (c(plant_d.A, dtype=np.float64), c(plant_d.B, dtype=np.float64),
-            c(plant_d.C, dtype=np.float64), float(plant_d.D))
+    return {"A": c(plant_d.A, dtype=np.float64), "B": c(plant_d.B, dtype=np.float64),
+            "C": c(plant_d.C, dtype=np.float64), "D": float(plant_d.D)}
 
 
 @dataclass
@@ -206,8 +284,8 @@ class HardLoop:
     ----------
     cfg : Config
         Sample rate and excitation.
-    first : tuple
-        The first configuration (:func:`controller_tuple`), in force from sample 0.
+    first : LoopController
+        The first configuration (:func:`loop_controller`), in force from sample 0.
     plant_d : DiscretePlant, optional
         The plant twin (the built-in backend); or
     backend : str, optional
@@ -226,7 +304,8 @@ class HardLoop:
         controller sees as the plant node's does.
     """
 
-    def __init__(self, cfg: Config, first: tuple, *, plant_d: DiscretePlant | None = None,
+    def __init__(self, cfg: Config, first: LoopController, *,
+                 plant_d: DiscretePlant | None = None,
                  backend: str | None = None, backend_args: str = "", pace: str = "free",
                  ring_capacity: int = 1 << 20, end_sample: int = 0, fifo_priority: int = 0,
                  cpu: int = -1, sensor_noise_m_s2: float = 0.0, noise_seed: int = 1) -> None:
@@ -236,13 +315,16 @@ class HardLoop:
             raise RtLoopError("a backend, or the plant twin's plant, is needed")
         self.fs = cfg.sample_rate_hz
         self.pace = pace
+        ext = _ext()
         try:
-            twin = (*twin_matrices(plant_d), float(sensor_noise_m_s2), int(noise_seed)) \
-                if plant_d is not None and backend is None else None
-            self._loop = _ext().Loop(self.fs, excitation_period(cfg), first, twin,
-                                     backend, backend_args, int(ring_capacity), PACES[pace],
-                                     int(end_sample), int(fifo_priority), int(cpu))
-        except (OSError, ValueError) as exc:
+            twin = {**twin_matrices(plant_d), "noise_rms_m_s2": float(sensor_noise_m_s2),
+                    "seed": int(noise_seed)} if plant_d is not None and backend is None else None
+            self._loop = ext.Loop(
+                self.fs, excitation_period(cfg), first.fields(), plant=twin, backend=backend,
+                backend_args=backend_args, ring_capacity=int(ring_capacity),
+                pace=ext.PACE_REALTIME if pace == "realtime" else ext.PACE_FREE,
+                end_sample=int(end_sample), fifo_priority=int(fifo_priority), cpu=int(cpu))
+        except (OSError, ValueError, TypeError) as exc:
             raise RtLoopError(str(exc)) from exc
 
     def start(self) -> list[str]:
@@ -263,10 +345,10 @@ class HardLoop:
         """Stop before ``sample`` (0: never)."""
         self._loop.end(int(sample))
 
-    def publish(self, controller: tuple) -> None:
+    def publish(self, controller: LoopController) -> None:
         try:
-            self._loop.publish(controller)
-        except ValueError as exc:
+            self._loop.publish(**controller.fields())
+        except (ValueError, TypeError) as exc:
             raise RtLoopError(str(exc)) from exc
 
     @property
@@ -282,9 +364,9 @@ class HardLoop:
         return Drained(np.frombuffer(s, np.int64), np.frombuffer(e), np.frombuffer(a),
                        np.frombuffer(f))
 
-    def events(self) -> list[tuple[int, int, int]]:
-        """(kind, config_id, sample) since the last call: EVENT_SWAP, _DIVERGED, ..."""
-        return [tuple(e) for e in self._loop.events()]
+    def events(self) -> list[Event]:
+        """The events since the last call, oldest first."""
+        return [Event(*e) for e in self._loop.events()]
 
     def stats(self) -> dict:
         return summarize(self._loop.stats(), self.fs)
@@ -336,11 +418,11 @@ def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
     fs = cfg.sample_rate_hz
     rt = cfg.raw.get("vabh_rt", {})
     arith = arithmetic_of(arithmetic or rt.get("arithmetic", "float64"))
-    tuples = [controller_tuple(s.config_id, q, enabled=s.enabled,
-                               safety=safety_of(s.parameters), sample_rate_hz=fs,
-                               apply_from=s.effective_from_sample, arithmetic=arith)
+    configs = [loop_controller(s.config_id, q, enabled=s.enabled,
+                              safety=safety_of(s.parameters), sample_rate_hz=fs,
+                              apply_from=s.effective_from_sample, arithmetic=arith)
               for s, q in zip(states, controllers, strict=True)]
-    loop = HardLoop(cfg, tuples[0], plant_d=plant_d, end_sample=end_sample,
+    loop = HardLoop(cfg, configs[0], plant_d=plant_d, end_sample=end_sample,
                     sensor_noise_m_s2=rt.get("sensor_noise_m_s2", 0.0),
                     noise_seed=rt.get("noise_seed", 1))
     starts = [s.effective_from_sample for s in states][1:]
@@ -353,7 +435,7 @@ def run_schedule(cfg: Config, states: list, controllers: list, bag: Path, *,
     while True:
         parts.append(loop.drain())
         if k < len(starts) and loop.sample == starts[k]:
-            loop.publish(tuples[k + 1])
+            loop.publish(configs[k + 1])
             k += 1
             loop.hold(starts[k] if k < len(starts) else 0)
         if loop.finished:

@@ -35,7 +35,7 @@ def plant_d(short):
 
 
 def _first(cfg, q, *, enabled=True):
-    return hardloop.controller_tuple(0, q, enabled=enabled, safety=hardloop.safety_of(
+    return hardloop.loop_controller(0, q, enabled=enabled, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
 
 
@@ -178,8 +178,8 @@ def test_a_set_applies_from_its_sample_with_zero_state(short, plant_d):
     loop.start()
     while loop.sample < 2000:
         time.sleep(0.005)
-    loop.publish(hardloop.controller_tuple(1, q1, enabled=True, safety=safety,
-                                         sample_rate_hz=short.sample_rate_hz, apply_from=5000))
+    loop.publish(hardloop.loop_controller(1, q1, enabled=True, safety=safety,
+                                        sample_rate_hz=short.sample_rate_hz, apply_from=5000))
     loop.hold(0)
     while not loop.finished:
         time.sleep(0.005)
@@ -273,3 +273,32 @@ def test_the_twins_sensor_noise_is_white_gaussian_seeded_and_seen_by_the_loop(tm
     _, f_clean = run("on_clean", 0.0, 5, on=True)
     _, f_noisy = run("on_noisy", sigma, 5, on=True)
     assert not np.array_equal(f_clean, f_noisy)
+
+
+def test_the_seam_exports_the_compiled_capacities():
+    """The capacities Python checks against are the extension's, compiled from
+    pyproject.toml's define-macros (never a copy in Python)."""
+    import tomllib
+
+    ext = tomllib.loads((RT.parents[1] / "pyproject.toml").read_text())["tool"]["setuptools"]
+    macros = dict(ext["ext-modules"][0]["define-macros"])
+    assert int(macros["VABH_MAX_SECTIONS"]) == hardloop.MAX_SECTIONS
+    assert int(macros["VABH_WINDOW_CAPACITY"]) == hardloop.WINDOW_CAPACITY
+    assert {hardloop.EVENT_SWAP, hardloop.EVENT_DIVERGED, hardloop.EVENT_IO_ERROR,
+            hardloop.EVENT_END} == {1, 2, 3, 4}
+
+
+def test_the_seam_takes_fields_by_name_and_names_what_is_wrong(short, plant_d):
+    """A controller crosses by its fields' names: one missing, or one too many, is refused
+    with its name; a window beyond the compiled capacity is refused before the loop."""
+    q = synthesize(short)
+    first = _first(short, q)
+    loop = hardloop.HardLoop(short, first, plant_d=plant_d, end_sample=10)
+    fields = first.fields()
+    with pytest.raises(TypeError, match="window_len"):
+        loop._loop.publish(**{k: v for k, v in fields.items() if k != "window_len"})
+    with pytest.raises(TypeError, match="gain"):
+        loop._loop.publish(**fields, gain=1.0)
+    safety = {**hardloop.safety_of(short.raw["vabh_controller"]), "divergence_window_s": 10.0}
+    with pytest.raises(hardloop.RtLoopError, match=f"beyond the loop's {hardloop.WINDOW_CAPACITY}"):
+        hardloop.loop_controller(1, q, enabled=True, safety=safety, sample_rate_hz=1e5)

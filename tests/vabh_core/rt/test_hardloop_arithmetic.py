@@ -41,8 +41,8 @@ def q(short):
 
 
 def _run(cfg, plant_d, q, arithmetic, safety, n=N, noise=0.0):
-    first = hardloop.controller_tuple(0, q, enabled=True, safety=safety, apply_from=0,
-                                    sample_rate_hz=cfg.sample_rate_hz, arithmetic=arithmetic)
+    first = hardloop.loop_controller(0, q, enabled=True, safety=safety, apply_from=0,
+                                   sample_rate_hz=cfg.sample_rate_hz, arithmetic=arithmetic)
     loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, end_sample=n, sensor_noise_m_s2=noise)
     loop.start()
     parts = []
@@ -114,18 +114,20 @@ def test_the_guard_in_the_targets_arithmetic(short, plant_d, q, arithmetic):
 
 
 def test_float64_is_todays_direct_form(short, plant_d, q):
-    """The default arithmetic is the export's direct form: the same tuple as before."""
+    """The default arithmetic is the export's direct form: the same fields as asked for."""
     safety = _safety(short)
-    a = hardloop.controller_tuple(0, q, enabled=True, safety=safety, sample_rate_hz=1e5)
-    b = hardloop.controller_tuple(0, q, enabled=True, safety=safety, sample_rate_hz=1e5,
-                                arithmetic="float64")
-    assert len(a) == len(b) == 12 and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    a = hardloop.loop_controller(0, q, enabled=True, safety=safety, sample_rate_hz=1e5)
+    b = hardloop.loop_controller(0, q, enabled=True, safety=safety, sample_rate_hz=1e5,
+                               arithmetic="float64")
+    fa, fb = a.fields(), b.fields()
+    assert a.coupled is None and b.coupled is None and list(fa) == list(fb)
+    assert all(np.array_equal(fa[k], fb[k]) for k in fa if k != "coupled")
 
 
 def test_an_unknown_arithmetic_is_refused(short, q):
     with pytest.raises(hardloop.RtLoopError, match="one of float64, float32, q31"):
-        hardloop.controller_tuple(0, q, enabled=True, safety=_safety(short),
-                                sample_rate_hz=1e5, arithmetic="float16")
+        hardloop.loop_controller(0, q, enabled=True, safety=_safety(short),
+                               sample_rate_hz=1e5, arithmetic="float16")
 
 
 def test_the_as_built_loop_is_checked(short, plant, plant_d, q):
@@ -175,7 +177,7 @@ def test_new_limits_keep_the_state_unless_the_stored_controller_changes(
     filter keeps its state; q31's output full scale is twice the force limit, so its
     stored controller changes and starts from zero state, announced as a swap."""
     fs = short.sample_rate_hz
-    tup = lambda **kw: hardloop.controller_tuple(  # noqa: E731
+    tup = lambda **kw: hardloop.loop_controller(  # noqa: E731
         0, q, enabled=True, safety=_safety(short, **kw), sample_rate_hz=fs, apply_from=0,
         arithmetic=arithmetic)
     loop = hardloop.HardLoop(short, tup(), plant_d=plant_d, end_sample=10000)
