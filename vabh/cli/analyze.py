@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .common import JSON_HELP, band, load, num
+from .common import band, json_option, load, num
 
 
 # ----------------------------------------------------------------------------- analyze
@@ -33,7 +33,7 @@ def add_analyze(sub: Any) -> None:
     an.add_argument("--nperseg", type=num(16, integer=True), default=2**15,
                     help="H1: Welch segment length")
     an.add_argument("--window", default="hann", help="H1: scipy window name")
-    an.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(an)
     an.set_defaults(func=run_analyze)
 
 
@@ -91,7 +91,7 @@ def add_identify(sub: Any) -> None:
     idf.add_argument("--settle-s", type=num(0.0), dest="settle_s",
                      help="settling dropped (s; default: what the run recorded, else one "
                      "period)")
-    idf.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(idf)
     idf.set_defaults(func=run_identify)
 
 

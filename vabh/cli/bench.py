@@ -12,13 +12,21 @@ from typing import Any
 
 from vabh_core.errors import VabhError
 
-from .common import ARITHMETIC_HELP, ARITHMETICS, JSON_HELP, PARAMS_HELP, load, num, params_path
+from .common import (
+    ARITHMETIC_HELP,
+    ARITHMETICS,
+    json_option,
+    load,
+    num,
+    params_option,
+    params_path,
+)
 
 
 # ----------------------------------------------------------------------------- bench
 def add_bench(sub: Any) -> None:
     b = sub.add_parser("bench", help="run the nodes over ROS 2 in lockstep, record, analyze")
-    b.add_argument("--params", help=PARAMS_HELP)
+    params_option(b)
     b.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
     b.add_argument("--out", default="out/bench",
                    help="folder of the run: bag/, bench.json, analysis/ (default out/bench)")
@@ -45,7 +53,7 @@ def add_bench(sub: Any) -> None:
     b.add_argument("--no-analyze", action="store_true", help="record only")
     b.add_argument("--compression", choices=("none", "zstd"), default="none",
                    help="MCAP chunk compression of the bag")
-    b.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(b)
     b.set_defaults(func=run_bench)
 
 
@@ -136,7 +144,7 @@ def _bits(text: str | None) -> float | None:
 # ----------------------------------------------------------------------------- simulate
 def add_simulate(sub: Any) -> None:
     sm = sub.add_parser("simulate", help="the bench's schedule offline (no ROS), same bag")
-    sm.add_argument("--params", help=PARAMS_HELP)
+    params_option(sm)
     sm.add_argument("--schedule", help="YAML list of segments (default: off, then the VABH)")
     sm.add_argument("--out", default="out/simulate",
                     help="folder of the run: bag/, loop_model.json, analysis/ "
@@ -145,7 +153,7 @@ def add_simulate(sub: Any) -> None:
                     help="block: the block loop's run; rt: the hard loop's (C, one sample of "
                     "delay)")
     sm.add_argument("--arithmetic", choices=ARITHMETICS, help=ARITHMETIC_HELP)
-    sm.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(sm)
     sm.set_defaults(func=run_simulate)
 
 

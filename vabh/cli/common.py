@@ -98,6 +98,16 @@ def numbers(option: str, text: str) -> list[float]:
 
 
 # ----------------------------------------------------------------------------- options
+def params_option(p: argparse.ArgumentParser) -> None:
+    """``--params FILE``: the setup's params file (:func:`params_path`, :func:`load`)."""
+    p.add_argument("--params", help=PARAMS_HELP)
+
+
+def json_option(p: argparse.ArgumentParser) -> None:
+    """``--json``: one JSON object on stdout instead of the text summary."""
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+
+
 def bounds_options(p: argparse.ArgumentParser) -> None:
     """``--min-gain-margin-db`` and ``--min-delay-margin-s``: the controllers' bounds."""
     p.add_argument("--min-gain-margin-db", type=num(0.0), dest="min_gain_margin_db",

@@ -11,14 +11,14 @@ from typing import Any
 
 from vabh_core.errors import VabhError
 
-from .common import JSON_HELP, PARAMS_HELP, bounds, bounds_options, load, num
+from .common import bounds, bounds_options, json_option, load, num, params_option
 
 
 # ----------------------------------------------------------------------------- design
 def add_design(sub: Any) -> None:
     d = sub.add_parser("design", help="synthesize a VABH and report its loop")
-    d.add_argument("--params", help=PARAMS_HELP)
-    d.add_argument("--json", action="store_true", help=JSON_HELP)
+    params_option(d)
+    json_option(d)
     d.add_argument("--out", help="folder for controller.json, design.json and figures")
     d.add_argument("--delay-s", type=num(0.0),
                    help="loop delay of the design (default: one block of the params)")
@@ -67,7 +67,7 @@ def _write_design(vd: Any, d: Any, out: Path) -> None:
 # ----------------------------------------------------------------------------- export
 def add_export(sub: Any) -> None:
     e = sub.add_parser("export", help="export the discrete VABH as C99 or JSON")
-    e.add_argument("--params", help=PARAMS_HELP)
+    params_option(e)
     e.add_argument("--format", choices=("c", "json"), default="c",
                    help="c: vabh_controller.h/.c (C99); json: the sections")
     e.add_argument("--out", required=True, help="folder for the exported files")

@@ -13,16 +13,16 @@ from typing import Any
 from vabh_core.errors import VabhError
 
 from .common import (
-    JSON_HELP,
-    PARAMS_HELP,
     SCHEDULER_HELP,
     bounds,
     bounds_options,
     cluster,
     cluster_options,
+    json_option,
     load,
     num,
     numbers,
+    params_option,
     params_path,
     params_text,
     spread,
@@ -34,8 +34,8 @@ from .common import (
 def add_paper(sub: Any) -> None:
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
     pp.add_argument("--out", required=True, help="folder for the figures and report.md")
-    pp.add_argument("--params", help=PARAMS_HELP)
-    pp.add_argument("--json", action="store_true", help=JSON_HELP)
+    params_option(pp)
+    json_option(pp)
     pp.set_defaults(func=run_paper)
 
 
@@ -54,14 +54,14 @@ def add_study(sub: Any) -> None:
                    help="n_cb | abh.damping_ratio | abh.length_m | abh.youngs_modulus_pa | ...")
     s.add_argument("--values", help="comma-separated values, negative ones too (default: the "
                    "paper's three)")
-    s.add_argument("--params", help=PARAMS_HELP)
+    params_option(s)
     s.add_argument("--out", default="out/study",
                    help="folder for the figures and study.json (default out/study)")
     s.add_argument("--delay-s", type=num(0.0),
                    help="loop delay of the study (default: one block of the params)")
     bounds_options(s)
     cluster_options(s)
-    s.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(s)
     s.set_defaults(func=run_study)
 
 
@@ -87,7 +87,7 @@ def run_study(args: argparse.Namespace) -> int:
 def add_optimize(sub: Any) -> None:
     o = sub.add_parser("optimize", help="the best VABH for the rig under stability, "
                        "robustness and actuator constraints")
-    o.add_argument("--params", help=PARAMS_HELP)
+    params_option(o)
     o.add_argument("--free", action="append", metavar="NAME[=LO:HI[:log]]",
                    help="a free controller parameter, repeated (default: abh.length_m, "
                    "abh.damping_ratio, abh.youngs_modulus_pa, f_lp_hz, gain)")
@@ -120,7 +120,7 @@ def add_optimize(sub: Any) -> None:
     spread_options(o)
     o.add_argument("--out", default="out/optimize",
                    help="folder for optimum.yaml, optimize.json/.md and figures")
-    o.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(o)
     o.set_defaults(func=run_optimize)
 
 
@@ -170,7 +170,7 @@ def _problem(args: argparse.Namespace, cfg: Any) -> Any:
 def add_robust(sub: Any) -> None:
     rob = sub.add_parser("robust", help="the VABH over the plant's uncertainty: probability "
                          "of instability, margins and attenuation quantiles, the worst plant")
-    rob.add_argument("--params", help=PARAMS_HELP)
+    params_option(rob)
     rob.add_argument("--samples", type=num(1, 10**7, integer=True), default=1000,
                      help="plant samples (default 1000)")
     rob.add_argument("--seed", type=num(0, integer=True), default=0,
@@ -184,7 +184,7 @@ def add_robust(sub: Any) -> None:
     cluster_options(rob)
     rob.add_argument("--out", default="out/robust", help="folder for robust.json, robust.md, "
                      "figures and worst.yaml (default out/robust)")
-    rob.add_argument("--json", action="store_true", help=JSON_HELP)
+    json_option(rob)
     rob.set_defaults(func=run_robust)
 
 
