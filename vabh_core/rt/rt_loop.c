@@ -346,6 +346,7 @@ int64_t vabh_rt_run(vabh_rt *rt)
     const long P = rt->cfg.excitation_len;
     const int realtime = rt->cfg.pace == VABH_PACE_REALTIME;
     int64_t n = atomic_load(&rt->sample);
+    long p = (long)(n % P); /* n's place in the excitation's period: no division a sample */
     double f_next, t0 = 0.0, deadline = 0.0, start = now_s();
     int first = 1;
     /* the force held from sample n on: e_n plus the force computed at n - 1 (none yet) */
@@ -419,7 +420,8 @@ int64_t vabh_rt_run(vabh_rt *rt)
                 push_event(rt, VABH_EVENT_DIVERGED, rt->active.config_id, n);
             }
         }
-        f_next = rt->excitation[(n + 1) % P] + u;
+        const long p_next = p + 1 == P ? 0 : p + 1;
+        f_next = rt->excitation[p_next] + u;
         if (rt->io.write(rt->io.ctx, n + 1, f_next) != 0) {
             push_event(rt, VABH_EVENT_IO_ERROR, rt->active.config_id, n);
             break;
@@ -444,7 +446,7 @@ int64_t vabh_rt_run(vabh_rt *rt)
             pause_briefly();
         }
         if (out != NULL) {
-            *out = (sample_entry){n, rt->excitation[n % P], a, u};
+            *out = (sample_entry){n, rt->excitation[p], a, u};
             vabh_ring_commit(&rt->samples);
         } else if (realtime) {
             inc(&rt->st.ring_drops);
@@ -452,6 +454,7 @@ int64_t vabh_rt_run(vabh_rt *rt)
             break; /* stopped while waiting for room: this sample is not delivered, nor counted */
         }
         n += 1;
+        p = p_next;
         atomic_store_explicit(&rt->sample, n, memory_order_release);
         put(&rt->st.samples, n);
         /* the guards' counts (one of them counts: the arithmetic is the loop's) */

@@ -35,9 +35,14 @@ static inline int vabh_ring_init(vabh_ring *r, size_t entry, long capacity)
     while (cap < capacity) {
         cap <<= 1;
     }
-    r->buf = calloc((size_t)cap, entry); /* zeroed: every page touched before the loop */
+    r->buf = calloc((size_t)cap, entry);
     if (r->buf == NULL) {
         return -1;
+    }
+    /* every page written once here (calloc's may be mapped only when first written): none
+     * is faulted in on the producer's path */
+    for (size_t k = 0; k < (size_t)cap * entry; k += 4096) {
+        ((volatile unsigned char *)r->buf)[k] = 0;
     }
     r->entry = entry;
     r->cap = cap;
