@@ -4,7 +4,15 @@ from __future__ import annotations
 
 
 class VabhError(Exception):
-    """Base class of every error raised by vabh_core."""
+    """Base class of every error raised by vabh_core.
+
+    ``about``: the argument the error is about, in the core's words (``delay_s``), where
+    its message begins with it; a command line names its own option for it instead.
+    """
+
+    def __init__(self, *args: object, about: str | None = None) -> None:
+        super().__init__(*args)
+        self.about = about
 
 
 class ParamsError(VabhError, ValueError):

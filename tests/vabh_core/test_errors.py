@@ -56,3 +56,24 @@ def test_every_exception_derives_from_vabh_error(name):
 def test_records_have_one_base():
     for cls in (bags.BagError, mcap_fast.NotIndexedError, mcap_scan.TruncatedError):
         assert issubclass(cls, RecordError)
+
+
+def test_core_messages_name_the_argument_not_a_command_line_option():
+    """The core says what an error is about in its own words (``about``); the CLI puts its
+    option there (tests/vabh/test_cli.py's bad inputs show ``--delay-s``, ``--free``)."""
+    from vabh_core import params
+    from vabh_core.control.design import delay_samples_of
+    from vabh_core.errors import ParamsError
+    from vabh_core.workflows import study
+    from vabh_core.workflows.optimize import parse_free
+
+    cfg = params.defaults()
+    for call, about in ((lambda: delay_samples_of(cfg, -1.0), "delay_s"),
+                        (lambda: delay_samples_of(cfg, 1e9), "delay_s"),
+                        (lambda: parse_free("bogus"), "free"),
+                        (lambda: parse_free("gain=a:b"), "free"),
+                        (lambda: study.run(cfg, "bogus", [1.0], None, progress=False), "param")):
+        with pytest.raises(ParamsError) as err:
+            call()
+        text = str(err.value)
+        assert err.value.about == about and text.startswith(about) and "--" not in text, text

@@ -80,18 +80,33 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _in_options(exc: VabhError, parser: argparse.ArgumentParser, argv: list[str]) -> str:
+    """The core's error in the command's words: the argument it is about (``delay_s``)
+    named by its option (``--delay-s``), at the start of the message or after it."""
+    text, about = str(exc), exc.about
+    command = next((a for a in argv if not a.startswith("-")), None)
+    sub = next((a.choices.get(command) for a in parser._actions
+                if isinstance(a, argparse._SubParsersAction)), None) if command else None
+    flag = next((a.option_strings[-1] for a in (sub._actions if sub else [])
+                 if a.dest == about and a.option_strings), None)
+    if about is None or flag is None:
+        return text
+    return flag + text[len(about):] if text.startswith(about) else f"{text} (see {flag})"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``vabh ARGV``: its exit code (2 and one line for a refused input, 130 on Ctrl-C,
     141 when stdout's reader has gone)."""
     argv = _join_negative_values(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)  # (argparse's own output ends quietly)
+        args = parser.parse_args(argv)  # (argparse's own output ends quietly)
         args.argv = argv
         code: int = args.func(args)
         sys.stdout.flush()  # here, where a reader gone is caught, not at the exit
         return code
     except VabhError as exc:
-        print(f"vabh: error: {exc}", file=sys.stderr)
+        print(f"vabh: error: {_in_options(exc, parser, argv)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         return _reader_gone()

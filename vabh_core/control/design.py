@@ -123,11 +123,13 @@ def delay_samples_of(cfg: Config, delay_s: float | None) -> int:
     if delay_s is None:
         return cfg.block_size
     if not math.isfinite(delay_s) or delay_s < 0:
-        raise ParamsError(f"--delay-s: {delay_s!r} must be a finite delay >= 0")
+        raise ParamsError(f"delay_s: {delay_s!r} must be a finite delay >= 0",
+                          about="delay_s")
     k = max(1, int(round(delay_s * cfg.sample_rate_hz)))
     if k > DELAY_LIMIT:
-        raise ParamsError(f"--delay-s: {delay_s!r} is beyond the {DELAY_LIMIT} samples "
-                          f"({DELAY_LIMIT / cfg.sample_rate_hz:g} s) vabh evaluates")
+        raise ParamsError(f"delay_s: {delay_s!r} is beyond the {DELAY_LIMIT} samples "
+                          f"({DELAY_LIMIT / cfg.sample_rate_hz:g} s) vabh evaluates",
+                          about="delay_s")
     return k
 
 

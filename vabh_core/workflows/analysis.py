@@ -199,10 +199,10 @@ def run_config(run: Run, given: Config | None, *, source: str = "the params give
         if method != "h1":
             raise BagError(
                 f"{bag} records no params document (recorded before bags carried one) and no "
-                "--params was given: the run's excitation (multisine period and lines) and its "
-                "plant are unknown; give the params file the run was made with (--params FILE)"
-                ", or --method h1 (the prediction then on the defaults' plant)")
-        return defaults(), [f"{bag} records no params document and no --params was given: "
+                "params file was given: the run's excitation (multisine period and lines) and "
+                "its plant are unknown; give the params file the run was made with, or use the "
+                "h1 method, whose prediction is on the defaults' plant", about="params")
+        return defaults(), [f"{bag} records no params document and no params file was given: "
                             "the prediction uses the defaults' plant"], "defaults"
     own = config_from_document(run.params)
     if given is None:

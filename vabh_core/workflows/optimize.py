@@ -100,7 +100,7 @@ class Free:
 
 
 def parse_free(text: str, *, n_cb_limit: int = N_CB_TARGET_LIMIT) -> Free:
-    """``NAME[=LO:HI[:log]]`` as given to ``--free``.
+    """A free parameter as ``NAME[=LO:HI[:log]]`` (``vabh optimize --free``).
 
     Examples
     --------
@@ -112,20 +112,22 @@ def parse_free(text: str, *, n_cb_limit: int = N_CB_TARGET_LIMIT) -> Free:
     name, _, box = text.partition("=")
     name = name.strip()
     if name not in CONTROLLER_SPECS or name in ("enabled", "prewarp", "abh.n_elements"):
-        raise ParamsError(f"--free {name}: not a free controller parameter (one of "
-                          f"{', '.join(DEFAULT_BOUNDS)})")
+        raise ParamsError(f"free {name}: not a free controller parameter (one of "
+                          f"{', '.join(DEFAULT_BOUNDS)})", about="free")
     if not box:
         if name not in DEFAULT_BOUNDS:
-            raise ParamsError(f"--free {name}: no default bounds; give {name}=LO:HI")
+            raise ParamsError(f"free {name}: no default bounds; give {name}=LO:HI", about="free")
         lo, hi, log = DEFAULT_BOUNDS[name]
     else:
         parts = box.split(":")
         if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] != "log"):
-            raise ParamsError(f"--free {text}: expected NAME=LO:HI or NAME=LO:HI:log")
+            raise ParamsError(f"free {text}: expected NAME=LO:HI or NAME=LO:HI:log",
+                              about="free")
         try:
             lo, hi = float(parts[0]), float(parts[1])
         except ValueError as exc:
-            raise ParamsError(f"--free {text}: bounds must be numbers") from exc
+            raise ParamsError(f"free {text}: bounds must be numbers",
+                              about="free") from exc
         log = len(parts) == 3
     spec = CONTROLLER_SPECS[name]
     spec.check(name, lo)
@@ -133,7 +135,8 @@ def parse_free(text: str, *, n_cb_limit: int = N_CB_TARGET_LIMIT) -> Free:
     if name == "n_cb":
         lo, hi = int(lo), int(min(hi, n_cb_limit))
     if not lo < hi or (log and lo <= 0):
-        raise ParamsError(f"--free {text}: need 0 < LO < HI for log, LO < HI otherwise")
+        raise ParamsError(f"free {text}: need 0 < LO < HI for log, LO < HI otherwise",
+                          about="free")
     return Free(name, lo, hi, log)
 
 

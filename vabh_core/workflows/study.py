@@ -93,8 +93,8 @@ def run(cfg: Config, param: str, values: list[float] | None, out: Path | None, *
     if spec is None or isinstance(spec.default, bool | str):
         known = ", ".join(k for k, v in CONTROLLER_SPECS.items()
                           if not isinstance(v.default, bool | str))
-        raise ParamsError(f"--param {param!r}: not a numeric controller parameter "
-                          f"(one of {known})")
+        raise ParamsError(f"param {param!r}: not a numeric controller parameter "
+                          f"(one of {known})", about="param")
     values = PAPER_VALUES.get(param) if values is None else values
     if values is None:
         raise VabhError(f"no default values for {param!r}; give the values to study")
