@@ -89,7 +89,7 @@ static double bare(long n_samples, double *checksum)
     memcpy(q.a1, bd_a1, sizeof bd_a1);
     memcpy(q.a2, bd_a2, sizeof bd_a2);
     vabh_reset(&s);
-    vabh_guard_init(&bare_guard);
+    memset(&bare_guard, 0, sizeof bare_guard);
     bare_guard.force_limit_n = BD_FORCE_LIMIT_N;
     bare_guard.acceleration_limit_m_s2 = BD_ACCELERATION_LIMIT_M_S2;
     bare_guard.divergence_rms_m_s2 = BD_DIVERGENCE_RMS_M_S2;

@@ -10,8 +10,10 @@
 The C, one primitive a file (as realtime_tools'): ``triple_buffer.h`` (controllers
 in, wait-free), ``spsc_ring.h`` (samples and events out), ``thread_settings.h``
 (memory lock, SCHED_FIFO, affinity), ``vabh_io.h`` (a backend's four functions),
-``twin.h`` (the plant twin), ``coupled.h`` (float32 / q31), ``rt_loop.h`` (the loop),
-``_rtloop.c`` (the seam).
+``twin.h`` (the plant twin), ``vabh_sections.h`` (the sections and the guard, which
+``vabh export`` writes too), ``coupled.h`` (float32 / q31), ``rt_loop.h`` (the loop),
+``_rtloop.c`` (the seam); ``vabh_coefficients.h`` holds the nominal design's
+coefficients alone (generated, linked by nothing).
 
 Depends on :mod:`vabh_core.control`, :mod:`vabh_core.signals`,
 :mod:`vabh_core.records` and the layers below.

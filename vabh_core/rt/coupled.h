@@ -14,7 +14,7 @@
 
 #include <stdint.h>
 
-#include "vabh_controller.h" /* VABH_MAX_SECTIONS, VABH_WINDOW_CAPACITY */
+#include "vabh_sections.h" /* VABH_MAX_SECTIONS, VABH_WINDOW_CAPACITY */
 
 #ifdef __cplusplus
 extern "C" {

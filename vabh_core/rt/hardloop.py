@@ -2,9 +2,9 @@
 
 The loop itself is ``vabh_core/rt/rt_loop.c`` (C11, run in a thread of its own,
 never touching Python, a lock or the allocator), computing the force with the
-code ``vabh export --format c`` generates (``vabh_core/rt/vabh_controller.c``,
-the exported nominal design, used here through ``vabh_step_guarded_with``);
-``vabh_core/rt/_rtloop.c`` is the one seam.
+hand-written sections and guard that ``vabh export --format c`` writes too
+(``vabh_core/rt/vabh_sections.c``, ``vabh_step_guarded_with``; the coefficients come
+through the seam, :class:`LoopController`); ``vabh_core/rt/_rtloop.c`` is the one seam.
 
 **Arithmetic** (``arithmetic``): ``float64``, the default, is that direct form in
 double. ``float32`` and ``q31`` run what ``vabh export --target`` puts on a

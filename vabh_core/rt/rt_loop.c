@@ -13,7 +13,7 @@
 #include "coupled.h"
 #include "spsc_ring.h"
 #include "triple_buffer.h"
-#include "vabh_controller.h"
+#include "vabh_sections.h"
 
 #define EVENT_CAPACITY 256 /* a power of two, as every ring's */
 
@@ -262,7 +262,7 @@ vabh_rt *vabh_rt_create(const vabh_rt_config *cfg, vabh_io io, const vabh_rt_coe
         return NULL;
     }
     rt->have_staged = 1; /* the first controller applies from sample 0 */
-    vabh_guard_init(&rt->guard);
+    vabh_guard_clear(&rt->guard); /* its limits are the first controller's, at sample 0 */
     vabh_coupled_guard_clear(&rt->cguard);
     /* the windows touched here, never faulted in by the loop; a clear there is O(1) */
     memset(rt->guard.window, 0, sizeof rt->guard.window);

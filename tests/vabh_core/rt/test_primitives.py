@@ -13,7 +13,7 @@ def test_guard_clear_is_constant_time_and_changes_no_verdict(tmp_path):
     """A clear leaves the window's entries as they are (O(1)): filled with a huge value
     before each clear, the guard's forces, trips and sums equal bit for bit those of a
     guard whose window is zeroed, in float64, float32 and q31 (c/test_guard.c)."""
-    out = build_and_run("test_guard", ["vabh_controller.c", "coupled.c"], tmp_path)
+    out = build_and_run("test_guard", ["vabh_sections.c", "coupled.c"], tmp_path)
     assert out.startswith("ok")
 
 
@@ -46,6 +46,6 @@ def test_loop_writes_one_sample_late_and_swaps_where_published(tmp_path):
     """rt_loop.h on a pure gain backend under a direct term: f_{n+1} = e_{n+1} + u_n, the
     ring in order, a swap at its sample, a limits-only republish without one, the end an
     event (c/test_loop.c)."""
-    out = build_and_run("test_loop", ["rt_loop.c", "vabh_controller.c", "coupled.c"],
+    out = build_and_run("test_loop", ["rt_loop.c", "vabh_sections.c", "coupled.c"],
                         tmp_path)
     assert out.startswith("ok")

@@ -12,7 +12,7 @@
 
 #include "check.h"
 #include "coupled.h"
-#include "vabh_controller.h"
+#include "vabh_sections.h"
 
 static vabh_guard ref_g, new_g;
 static vabh_coupled_guard ref_c, new_c;
@@ -77,8 +77,9 @@ static void test_float64(long samples, int *trips)
     const vabh_coeffs c = one_section();
     vabh_state rs, ns;
     long n;
-    vabh_guard_init(&ref_g);
-    vabh_guard_init(&new_g);
+    memset(&ref_g, 0, sizeof ref_g);
+    memset(&new_g, 0, sizeof new_g);
+    ref_g.window_len = new_g.window_len = 2000;
     ref_g.force_limit_n = new_g.force_limit_n = 4.0;
     ref_g.acceleration_limit_m_s2 = new_g.acceleration_limit_m_s2 = 70.0;
     ref_g.divergence_rms_m_s2 = new_g.divergence_rms_m_s2 = 30.0;
