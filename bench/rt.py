@@ -25,7 +25,11 @@
    anchors a quarter interval after each swap: the machine's own lateness).
    ``--sources DIR`` measures another revision's sources the same way, e.g. before a
    change: ``git archive REV vabh_core/rt | tar -x -C /tmp/before``, then
-   ``--sources /tmp/before/vabh_core/rt``; ``--c-only``: this part alone.
+   ``--sources /tmp/before/vabh_core/rt``; ``--c-only``: this part alone. Measured on a
+   shared 2-core VM (load ~5): the loop at 0.94-0.95 of the bare loop (0.83-0.84 before
+   the primitives), no late sample after 251 of 255 swaps, 0.05-0.12 a swap, as at the
+   anchors between them (10.00 a swap before: the guard's clear zeroed 2 MB, its sample
+   113-151 us late at the median).
 
 These machines are shared VMs, not real-time systems: the figures are what they
 give. Run inside a loopback-only namespace (part 2 speaks DDS):
