@@ -61,7 +61,7 @@ def _link_options(b: argparse.ArgumentParser) -> None:
     """``--topology two-hosts`` and its link's faults."""
     b.add_argument("--topology", choices=("one-host", "two-hosts"), default="one-host",
                    help="two-hosts: plant + excitation and controller + recorder on two "
-                   "network hosts joined by a link (README)")
+                   "network hosts joined by a link (docs/ros/two-hosts.md)")
     b.add_argument("--link-loss", type=num(0.0, 100.0), default=0.0, metavar="P",
                    help="two-hosts: drop P %% of the packets each way")
     b.add_argument("--link-rate", metavar="R", help="two-hosts: limit the link, e.g. 10M")
