@@ -25,7 +25,11 @@ from ..qos import CLOCK_QOS, STATE_QOS
 STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 # Discovery and the first matches (across a link, on a loaded machine) may take
 # longer than a short link timeout: before the first step only this limit applies.
-START_S = 60.0
+# Every wait also ends as soon as a node exits (with its own reason), so a generous
+# limit costs nothing when something is wrong: a node synthesizing its first
+# configuration on a loaded machine took more than 45 s to answer.
+START_S = 180.0
+ANSWER_S = 120.0  # a node's parameter services, once seen, answer a read within this
 
 
 def _typed(name: str, value):
@@ -95,7 +99,7 @@ class _Driver:
             self.ex.spin_once(timeout_sec=0.02)
         return True
 
-    def answers(self, client: AsyncParameterClient, timeout_s: float = 30.0) -> bool:
+    def answers(self, client: AsyncParameterClient, timeout_s: float = ANSWER_S) -> bool:
         """A read of ``client``'s node answered (common.answered, asked each second), False
         after ``timeout_s`` or once a node has exited."""
         end = time.monotonic() + timeout_s
@@ -107,8 +111,8 @@ class _Driver:
 
     def set(self, client: AsyncParameterClient, values: dict) -> list:
         fut = client.set_parameters([Parameter(k, value=_typed(k, v)) for k, v in values.items()])
-        if not self.spin_until(fut.done, 30.0):
-            return [(False, "no answer from the parameter service in 30 s")]
+        if not self.spin_until(fut.done, ANSWER_S):
+            return [(False, f"no answer from the parameter service in {ANSWER_S:g} s")]
         return [(r.successful, r.reason) for r in fut.result().results]
 
 
@@ -159,8 +163,9 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
         return False
     def new() -> list:
         return [st for st in d.states if st.config_id > last_id]
-    if accepted and not d.spin_until(lambda: bool(new()), 30.0):
-        events["died"] = exited(d.procs) or f"accepted set of {seg.name!r} never took effect"
+    if accepted and not d.spin_until(lambda: bool(new()), ANSWER_S):
+        events["died"] = exited(d.procs) or (f"accepted set of {seg.name!r} never took effect "
+                                             f"(no new configuration in {ANSWER_S:g} s)")
         return False
     start = new()[0].effective_from_sample if accepted else at
     events["sets"].append({"segment": seg.name, "set": seg.set, "accepted": accepted,
@@ -195,12 +200,12 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                mininterval=1.0, desc="bench", leave=False)
     try:
         ok = d.spin_until(lambda: d.ctrl.services_are_ready() and d.plant.services_are_ready()
-                          or stop["flag"], 60.0)
+                          or stop["flag"], START_S)
         if not ok or not stop["flag"] and not all(d.answers(c) for c in (d.ctrl, d.plant)):
             # a node that exited says why itself (its log); else name what did not answer
             events["died"] = exited(procs) or (
-                "nodes did not come up within 60 s" if not ok
-                else "the nodes' parameter services did not answer within 30 s")
+                f"nodes did not come up within {START_S:g} s" if not ok
+                else f"the nodes' parameter services did not answer within {ANSWER_S:g} s")
             return events
         end = bounds[0]  # the plant holds here (run_params_file) until the next set is in
         seg = 0
