@@ -220,7 +220,7 @@ def test_colcon_workspace_builds_and_runs(tmp_path):
                 "vabh"):
         assert os.access(inst / "lib" / "vabh_ros" / exe, os.X_OK), exe
     assert (inst / "share" / "ament_index" / "resource_index" / "packages" / "vabh_ros").exists()
-    assert (inst / "share" / "vabh_ros" / "launch" / "rig.launch.py").exists()
+    assert (inst / "share" / "vabh_ros" / "launch" / "bench.launch.py").exists()
     params_file = inst / "share" / "vabh_ros" / "params" / "nominal.yaml"
     assert params_file.exists()
     run_env = _colcon_env(ws)
