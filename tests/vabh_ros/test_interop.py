@@ -133,7 +133,8 @@ def monitored_run(tmp_path_factory, small_params):
     mons = []
     for i, flag in enumerate(([], ["--sensor-data"])):
         p = subprocess.Popen([sys.executable, str(USER / "monitor.py"), str(d / f"m{i}.json"),
-                              *flag, "--idle", "3"], stdout=subprocess.PIPE, text=True)
+                              *flag, "--idle", "3", "--publishers-gone"], stdout=subprocess.PIPE,
+                             text=True)
         assert p.stdout.readline().strip() == "ready"
         mons.append(p)
     s = rig.run(pf, schedule_file=sched, out=d / "run", progress=False, analyze=False,

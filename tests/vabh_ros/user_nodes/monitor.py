@@ -3,10 +3,10 @@
 Subscribes to every vabh topic with the default QoS (depth 10), or with
 ``qos_profile_sensor_data`` (--sensor-data), prints "ready", and writes the
 first_sample of every block (and the number of other messages) it received
-once nothing has come for IDLE seconds after every block topic has begun, or on
-SIGINT/SIGTERM.
+once every block topic has begun and nothing has come for IDLE seconds (with
+--publishers-gone: and the block topics' publishers have gone), or on SIGINT/SIGTERM.
 
-    python monitor.py OUT.json [--sensor-data] [--idle S]
+    python monitor.py OUT.json [--sensor-data] [--idle S] [--publishers-gone]
 """
 
 import argparse
@@ -26,6 +26,8 @@ ap = argparse.ArgumentParser()
 ap.add_argument("out")
 ap.add_argument("--sensor-data", action="store_true")
 ap.add_argument("--idle", type=float, default=10.0)
+ap.add_argument("--publishers-gone", action="store_true",
+                help="idle counts only once the block topics have no publisher left")
 args = ap.parse_args()
 
 rclpy.init()
@@ -41,8 +43,11 @@ for t, cls in (("controller_state", ControllerState), ("/clock", Clock),
 stop = []
 signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 print("ready", flush=True)
-# Idle counts once every block topic has begun: the excitation's first blocks can
-# come seconds before the plant is up. Up to two minutes for that.
+# The run is over once every block topic has begun (the excitation's first blocks can
+# come seconds before the plant is up) and nothing came for --idle seconds; with
+# --publishers-gone, only once their publishers have gone too: a pause between two
+# segments (a set being synthesized, on a loaded machine for seconds) is not the end.
+# Ten minutes at most.
 start, last, seen = time.monotonic(), time.monotonic(), 0
 try:
     while not stop:
@@ -51,7 +56,9 @@ try:
         if n != seen:
             seen, last = n, time.monotonic()
         now = time.monotonic()
-        if (all(blocks.values()) and now - last > args.idle) or now - start > 120.0:
+        over = (all(blocks.values()) and now - last > args.idle
+                and not (args.publishers_gone and any(node.count_publishers(t) for t in blocks)))
+        if over or now - start > 600.0:
             break
 # rclpy's SIGINT handler shuts the context down: spin_once then raises
 # ExternalShutdownException, or the KeyboardInterrupt arrives between two spins
