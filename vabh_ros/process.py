@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import traceback
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,8 +70,11 @@ def _spin_bg(ex, stopper: Stopper) -> None:
     while rclpy.ok() and not stopper.stop:
         try:
             ex.spin_once(timeout_sec=0.05)
-        except Exception:  # shutdown raced with the wait: nothing left to serve
-            return
+        except Exception:
+            if not rclpy.ok() or stopper.stop:
+                return  # shutdown raced with the wait: nothing left to serve
+            # a callback's bug: said in the node's log, and the services go on serving
+            traceback.print_exc()
 
 
 

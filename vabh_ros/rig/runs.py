@@ -546,10 +546,10 @@ def _report(out: Path, cfg: vp.Config, events: dict, codes: dict[str, int],
         from vabh_core.workflows.analysis import analyze_bag
 
         whole = run is not None and all(t in run.signals for t in SIGNAL_TOPICS)
-        if progress:
-            print("bench: analysing the bag (Ctrl-C stops the analysis, keeps the run)",
-                  file=sys.stderr, flush=True)
-        try:
+        try:  # the line inside: a Ctrl-C at its return is the analysis' too
+            if progress:
+                print("bench: analysing the bag (Ctrl-C stops the analysis, keeps the run)",
+                      file=sys.stderr, flush=True)
             an = analyze_bag(out / "bag", out=out / "analysis", cfg=cfg,
                              run=run if whole else None)
             summary["analysis"] = an
