@@ -34,10 +34,19 @@ def answered(ex: Any, call: Any, *, timeout_s: float, retry_s: float = 1.0) -> A
 
 
 def parameters_answer(ex: Any, client: Any, *, timeout_s: float = 30.0) -> bool:
-    """Once a node's parameter services are seen: a read of them is answered (see
-    :func:`answered`), so that a set, which cannot be asked twice, is too."""
-    return answered(ex, lambda: client.get_parameters(["use_sim_time"]),
-                    timeout_s=timeout_s) is not None
+    """Once a node's parameter services are seen: a read of them and an empty set are
+    answered (see :func:`answered`), so that a set, which cannot be asked twice, is too.
+
+    Each service has its own reply topic, matched on its own: a read answered says
+    nothing of the set's reply path. An empty set changes nothing (no callback runs),
+    so it is asked again like a read (rmw_fastrtps issue 842: the set's reply lost on a
+    loaded machine, after the reads had been answered)."""
+    end = time.monotonic() + timeout_s
+    if answered(ex, lambda: client.get_parameters(["use_sim_time"]),
+                timeout_s=timeout_s) is None:
+        return False
+    return answered(ex, lambda: client.set_parameters([]),
+                    timeout_s=max(0.0, end - time.monotonic())) is not None
 
 
 @contextlib.contextmanager

@@ -104,6 +104,7 @@ class VabhRt(LifecycleNode):
         self._lock = threading.Lock()
         self._pending: list[hardloop.Drained] = []
         self._pending_n = 0
+        self.published = 0  # the samples published, as /clock says them (diagnostics too)
         self._ended = False
         self._wait: Any = None
         self.lifecycle = "unconfigured"  # the lifecycle state, for the diagnostics
@@ -289,7 +290,8 @@ class VabhRt(LifecycleNode):
         self._pending_n = n - done
         if done:
             c = Clock()
-            set_time(c.clock, (int(d.sample[done - 1]) + 1) / self.fs)
+            self.published = int(d.sample[done - 1]) + 1
+            set_time(c.clock, self.published / self.fs)
             self.clock.publish(c)
             # flow control: a subscriber that cannot keep up holds the publisher back
             wait_for_acks([p.pub for p in self.pubs.values()], ACK_S)
@@ -385,7 +387,8 @@ class VabhRt(LifecycleNode):
         st.values = [KeyValue(key="config_id", value=str(self.active_id)),
                      KeyValue(key="pace", value=str(self.values["pace"])),
                      KeyValue(key="loop_delay_samples", value=str(LOOP_DELAY)),
-                     KeyValue(key="arithmetic", value=str(self.values["arithmetic"]))]
+                     KeyValue(key="arithmetic", value=str(self.values["arithmetic"])),
+                     KeyValue(key="published_samples", value=str(self.published))]
         st.values += [KeyValue(key=k, value=str(fig[k])) for k in keys if k in fig]
         if self.waiting is not None:
             st.values += [KeyValue(key="matched_subscribers", value=str(self.waiting[0])),

@@ -89,6 +89,12 @@ class _Driver:
                 self.heard["controller"] = time.monotonic()
                 if s.name == "vabh_rt":
                     self.loop_figures = {kv.key: kv.value for kv in s.values}
+                    # the loop's /clock, said again: a free-paced loop can have published
+                    # its whole run before this node's /clock subscription was matched
+                    published = self.loop_figures.get("published_samples", "")
+                    if published.isdigit() and int(published) > self.now:
+                        self.now = int(published)
+                        self.heard["plant"] = time.monotonic()
 
     def spin_until(self, cond, timeout_s: float) -> bool:
         """True once ``cond()``; False after ``timeout_s`` or as soon as a node exits."""
@@ -100,14 +106,16 @@ class _Driver:
         return True
 
     def answers(self, client: AsyncParameterClient, timeout_s: float = ANSWER_S) -> bool:
-        """A read of ``client``'s node answered (common.answered, asked each second), False
-        after ``timeout_s`` or once a node has exited."""
+        """A read and an empty set of ``client``'s node answered (as
+        clients.parameters_answer, each asked every second), False after ``timeout_s`` or
+        once a node has exited."""
         end = time.monotonic() + timeout_s
-        while time.monotonic() < end and not exited(self.procs):
-            if answered(self.ex, lambda: client.get_parameters(["use_sim_time"]),
-                        timeout_s=1.0) is not None:
-                return True
-        return False
+        for call in (lambda: client.get_parameters(["use_sim_time"]),
+                     lambda: client.set_parameters([])):
+            while answered(self.ex, call, timeout_s=1.0) is None:
+                if time.monotonic() >= end or exited(self.procs):
+                    return False
+        return True
 
     def set(self, client: AsyncParameterClient, values: dict) -> list:
         fut = client.set_parameters([Parameter(k, value=_typed(k, v)) for k, v in values.items()])
@@ -158,8 +166,10 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     end = at + segment_samples(seg, cfg)
     release = ({"duration_s": end / d.fs, "hold_at_sample": 0} if last
                else {"hold_at_sample": end})
-    if not all(ok for ok, _ in d.set(d.plant, release)):
-        events["died"] = exited(d.procs) or f"the plant refused to leave its hold at sample {at}"
+    held = [why for ok, why in d.set(d.plant, release) if not ok]
+    if held:
+        events["died"] = exited(d.procs) or (f"the plant did not leave its hold at sample "
+                                             f"{at}: {'; '.join(held)}")
         return False
     def new() -> list:
         return [st for st in d.states if st.config_id > last_id]

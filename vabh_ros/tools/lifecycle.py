@@ -70,7 +70,7 @@ def _with_detail(label: str, detail: str) -> str:
 
 def _call(node, ex, srv_type, name: str, request, *, read: bool = True):
     """The service's answer. A read (get_state, get_available_transitions) is asked again
-    while unanswered (common.answered); a transition, once only."""
+    while unanswered (clients.answered); a transition, once only."""
     client = node.create_client(srv_type, name)
     if not client.wait_for_service(timeout_sec=TIMEOUT_S):
         raise TimeoutError(f"no service {name} (is the node running, and a lifecycle node, in "

@@ -38,7 +38,7 @@ SET_TIMEOUT_S = 60.0
 
 
 def _read(ex: Any, call: Any, timeout_s: float = 10.0) -> Any:
-    """A read of the parameter services, asked again while unanswered (common.answered)."""
+    """A read of the parameter services, asked again while unanswered (clients.answered)."""
     r = answered(ex, call, timeout_s=timeout_s)
     if r is None:
         raise TimeoutError("no answer from the parameter service")
@@ -202,7 +202,10 @@ def _run(node: Any, ex: Any, action: str, node_name: str, name: str | None,
     if why is not None:
         print(f"refused: {why}")
         return 1
-    # a set is synthesized and checked by the node before it answers: seconds on a busy core
+    # the set's own reply path answered first (an empty set, asked again like a read:
+    # clients.parameters_answer), then the set, once: synthesized and checked by the node
+    # before it answers, seconds on a busy core
+    _read(ex, lambda: client.set_parameters([]))
     res = _wait(ex, client.set_parameters([Parameter(name, value=v)]),
                 timeout_s=SET_TIMEOUT_S).results[0]
     if not res.successful:
