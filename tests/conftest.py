@@ -1,5 +1,6 @@
 import json
 import os
+import shlex
 import subprocess
 import sys
 import warnings
@@ -73,3 +74,32 @@ def optimum(tmp_path_factory):
                         "--json"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     return d / "out", json.loads(r.stdout)
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def doc_line(page: str, *words: str) -> str:
+    """The one ``.venv/bin/vabh`` line of the docs page ``page`` (a repository path)
+    that holds every one of ``words``."""
+    lines = [ln.strip() for ln in (ROOT / page).read_text().splitlines()
+             if ln.strip().startswith(".venv/bin/vabh ") and all(w in ln for w in words)]
+    assert len(lines) == 1, f"{page}: {len(lines)} lines hold {words}: {lines}"
+    return lines[0]
+
+
+def doc_command(page: str, *words: str) -> list[str]:
+    """:func:`doc_line`'s words, as the shell splits them (its comment dropped)."""
+    return shlex.split(doc_line(page, *words), comments=True)
+
+
+def run_doc_line(page: str, *words: str, cwd: Path,
+                 timeout: float = 600) -> subprocess.CompletedProcess:
+    """That line of ``page`` run as written (by bash, its comment too) from ``cwd``, a
+    folder of its own with the repository's params, bags and .venv linked in, so that its
+    ``out/`` is the test's."""
+    for name in ("params", "bags", ".venv"):
+        if not (cwd / name).exists():
+            (cwd / name).symlink_to(ROOT / name)
+    return subprocess.run(["bash", "-c", doc_line(page, *words)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)

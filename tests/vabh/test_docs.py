@@ -42,11 +42,50 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      "--out out/rt3"): (
         "tests/vabh_ros/test_recipes.py::"
         "test_readme_realtime_recipe_as_written_ends_with_attenuation",),
+    ("README.md",
+     ".venv/bin/vabh design --params params/nominal.yaml"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_design_as_the_guide_and_the_readme_write_it",),
+    ("README.md",
+     ".venv/bin/vabh design --params params/nominal.yaml --out out/design"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_design_as_the_guide_and_the_readme_write_it",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh design --params params/nominal.yaml"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_design_as_the_guide_and_the_readme_write_it",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh design --params params/nominal.yaml --json"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_design_as_the_guide_and_the_readme_write_it",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh design --params params/nominal.yaml --out out/design"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_design_as_the_guide_and_the_readme_write_it",),
+    ("docs/guides/microcontroller-export.md",
+     ".venv/bin/vabh export --params params/nominal.yaml --format c --out out/export"): (
+        "tests/vabh_core/control/test_export.py::"
+        "test_the_guides_c_and_json_exports_as_written",),
+    ("docs/guides/microcontroller-export.md",
+     ".venv/bin/vabh export --params params/nominal.yaml --format json --out out/export"): (
+        "tests/vabh_core/control/test_export.py::"
+        "test_the_guides_c_and_json_exports_as_written",),
+    ("docs/guides/microcontroller-export.md",
+     ".venv/bin/vabh export --format c --float32 --out out/export32"): (
+        "tests/vabh_core/control/test_export.py::"
+        "test_float32_error_is_measured_and_warned",),
+    ("docs/guides/microcontroller-export.md",
+     ".venv/bin/vabh export --target cortex-m4f --out out/m4f"): (
+        "tests/vabh_core/control/test_targets.py::"
+        "test_vabh_export_target_reports_the_as_built_loop",),
+    ("docs/guides/microcontroller-export.md",
+     ".venv/bin/vabh export --target cortex-m7 --precision float32 --out out/m7f"): (
+        "tests/vabh_core/control/test_targets.py::"
+        "test_vabh_export_target_reports_the_as_built_loop",),
     ("docs/ros/nodes-by-hand.md",
      ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
         "tests/vabh_ros/test_recipes.py::"
-        "test_readme_by_hand_recipe_as_written_ends_with_attenuation",
-        "tests/vabh_ros/test_interop.py::test_readme_by_hand_recipe_as_written"),
+        "test_readme_by_hand_recipe_as_written_ends_with_attenuation",),
 }
 
 

@@ -243,28 +243,3 @@ def _doc_block(page: str, heading: str) -> str:
     start = after.index("```\n") + 4
     return after[start:after.index("```", start)]
 
-
-def test_readme_by_hand_recipe_as_written(tmp_path):
-    """The recipe of docs/ros/nodes-by-hand.md, line for line, in a folder of its own
-    (params and .venv linked in): the four console scripts with the same params files, no bench; the
-    recorder's -p bag_path wins over by_hand.yaml's, the plant's -p duration_s too (the
-    one line the test adds, for time), the plant exits by itself, the bag closes, is
-    vabh_core's discrete loop, and `vabh analyze` reads it."""
-    for name in ("params", ".venv"):
-        (tmp_path / name).symlink_to(ROOT / name)
-    script = _doc_block("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
-    assert "-p bag_path:=out/hand1/bag" in script
-    script = script.replace("--ros-args $F     #", "--ros-args $F -p duration_s:=0.3  #")
-    r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert not (tmp_path / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
-    run = bags.read_run(tmp_path / "out" / "hand1" / "bag")
-    acc = run.signals["acceleration"]
-    assert acc.first_sample == 0 and not acc.gaps and len(acc.data) == 30000  # the -p won
-    cfg = params.load(ROOT / "params" / "nominal.yaml")
-    a_ref, f_ref = offline(cfg, run)  # the recorder's bag is vabh_core's discrete loop
-    assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
-    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
-    assert (tmp_path / "out" / "hand1" / "analysis" / "report.md").exists()
-    assert "incompatible QoS" not in r.stdout + r.stderr

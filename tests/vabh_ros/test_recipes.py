@@ -18,7 +18,7 @@ from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
-from .conftest import ROOT
+from .conftest import ROOT, offline, rel_err
 from .test_interop import _doc_block
 
 
@@ -42,11 +42,23 @@ def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
     r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
                        text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "-p bag_path:=out/hand1/bag" in script
+    assert not (tmp_path / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
+    assert "incompatible QoS" not in r.stdout + r.stderr
     run = bags.read_run(tmp_path / "out" / "hand1" / "bag")
     # the recorder's files, nominal + by_hand, are the run's document; -p bag_path its own
     cfg = analysis.config_from_document(run.params)
     assert cfg == params.load(ROOT / "params" / "nominal.yaml")
     assert run.params["bag_recorder"]["ros__parameters"]["bag_path"] == "out/hand1/bag"
+    # the four console scripts, started in any order, are vabh_core's discrete loop from
+    # the first sample to by_hand.yaml's duration_s (the plant exits by itself)
+    acc = run.signals["acceleration"]
+    duration_s = run.params["plant_simulator"]["ros__parameters"]["duration_s"]
+    assert acc.first_sample == 0 and not acc.gaps
+    assert len(acc.data) == round(duration_s * cfg.sample_rate_hz)
+    a_ref, f_ref = offline(cfg, run)
+    assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
     assert "params: recorded with the run" in r.stdout
     assert "compared with the model's plant" in r.stdout
     rows = _rows(r.stdout)  # one whole period: each resonance measured beside the model

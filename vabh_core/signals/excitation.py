@@ -4,6 +4,9 @@ Every generator is a deterministic function of the sample index (noise: of the
 seed and of the samples already drawn), so a run is reproducible and the
 excitation generator node and ``vabh simulate`` produce the same samples.
 Values are command volts times the shaker's force gain: forces in N.
+
+``scipy.signal`` (the noise's band-pass) is imported by the noise alone: it is most of
+an excitation generator node's start-up (about 2 s here), and a bench starts one.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal as sig
 
 from ..errors import ParamsError
 from ..params import ExcitationParams
@@ -59,6 +61,9 @@ class Excitation:
         if p.kind == "noise":
             hi = min(p.f_max_hz, 0.45 * fs)
             lo = max(p.f_min_hz, 1e-6 * fs)
+            import scipy.signal as sig
+
+            self._sosfilt = sig.sosfilt
             self._sos = sig.butter(4, [lo, hi], btype="bandpass", fs=fs, output="sos")
             self._zi = np.zeros((self._sos.shape[0], 2))
             self._rng = np.random.default_rng(p.seed)
@@ -80,7 +85,7 @@ class Excitation:
             rate = (p.f_max_hz - p.f_min_hz) / p.period_s
             return p.amplitude_v * np.sin(2 * np.pi * (p.f_min_hz * tt + 0.5 * rate * tt**2))
         w = self._rng.standard_normal(n)
-        y, self._zi = sig.sosfilt(self._sos, w, zi=self._zi)
+        y, self._zi = self._sosfilt(self._sos, w, zi=self._zi)
         return p.amplitude_v * y  # unit-variance white noise, band-passed, scaled
 
 

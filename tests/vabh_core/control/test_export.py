@@ -2,9 +2,9 @@
 
 import ctypes
 import json
+import re
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,6 +12,8 @@ import scipy.signal as sig
 
 from vabh_core.control import controller as ct
 from vabh_core.control import export as ex
+
+from ...conftest import run_doc_line
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
@@ -70,8 +72,10 @@ def test_float32_error_is_measured_and_warned(tmp_path, cfg):
     # the numpy mirror of the float build predicts the compiled error's size
     # an error of float rounding is random: its RMS estimate agrees within a factor, not digits
     assert ex.float32_error(q) == pytest.approx(err_c, rel=0.5)
-    r = subprocess.run([sys.executable, "-m", "vabh.cli", "export", "--format", "c", "--float32",
-                        "--out", str(tmp_path / "f32")], capture_output=True, text=True, check=True)
+    r = run_doc_line("docs/guides/microcontroller-export.md", "--float32 --out out/export32",
+                     cwd=tmp_path)  # as the guide writes it
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "export32" / "vabh_controller.c").exists()
     if err_c > ex.FLOAT32_BOUND:
         assert "warning" in r.stderr
     assert "relative RMS error" in r.stdout
@@ -83,6 +87,25 @@ def test_json_export(tmp_path, cfg):
     doc = json.loads((tmp_path / "vabh_controller.json").read_text())
     assert doc["sample_rate_hz"] == 100000.0 and len(doc["sections"]) == q.n_sections
     assert doc["direct"] == q.d and doc["parameters"]["n_cb"] == 20
+
+
+def test_the_guides_c_and_json_exports_as_written(tmp_path, cfg):
+    """docs/guides/microcontroller-export.md's first two lines, as written: the files of
+    the in-process export, but for the time each says it was generated."""
+    page = "docs/guides/microcontroller-export.md"
+    for fmt in ("c", "json"):
+        r = run_doc_line(page, f"--params params/nominal.yaml --format {fmt} --out out/export",
+                         cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    ex.export(cfg, ct.synthesize(cfg), tmp_path / "here", fmt="c")
+    ex.export(cfg, ct.synthesize(cfg), tmp_path / "here", fmt="json")
+    written = sorted(p.name for p in (tmp_path / "here").iterdir())
+    assert {"vabh_controller.c", "vabh_controller.h", "vabh_controller.json"} <= set(written)
+    for name in written:
+        shown, here = (re.sub(r"\d{4}-\d\d-\d\dT[\d:]+[+-]\d\d:\d\d", "WHEN",
+                              (d / name).read_text())
+                       for d in (tmp_path / "out" / "export", tmp_path / "here"))
+        assert shown == here, name
 
 
 

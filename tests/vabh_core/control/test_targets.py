@@ -16,6 +16,8 @@ from vabh_core.control import targets as tg
 from vabh_core.control.design import controller_parameters
 from vabh_core.errors import DesignError
 
+from ...conftest import run_doc_line
+
 MISSING = tg.toolchain_missing()
 needs_arm = pytest.mark.skipif(MISSING is not None, reason=MISSING or "")
 
@@ -148,9 +150,10 @@ def test_unknown_target_and_bad_options(tmp_path):
 def test_vabh_export_target_reports_the_as_built_loop(tmp_path):
     """The command: files, the measured and predicted error, the loop beside the design."""
     import json
-    r = subprocess.run([sys.executable, "-m", "vabh.cli", "export", "--target", "cortex-m4f",
-                        "--out", str(tmp_path)], capture_output=True, text=True, check=True)
-    doc = json.loads((tmp_path / "vabh_export.json").read_text())
+    page = "docs/guides/microcontroller-export.md"  # its two --target lines, as written
+    r = run_doc_line(page, "--target cortex-m4f --out out/m4f", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "out" / "m4f" / "vabh_export.json").read_text())
     assert doc["precision"] == "float32" and doc["error"]["measured_relative"] <= rz.BOUND
     for m in doc["loop"]["attenuation"]:
         assert abs(m["design_db"] - m["built_db"]) < 1e-3
@@ -158,6 +161,11 @@ def test_vabh_export_target_reports_the_as_built_loop(tmp_path):
     assert "as-built loop at 1 sample(s) of delay: stable" in r.stdout
     assert "measured" in r.stdout
     assert "vabh_example.c" in r.stdout and r.stderr == ""
+    r = run_doc_line(page, "--target cortex-m7 --precision float32 --out out/m7f", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    m7 = json.loads((tmp_path / "out" / "m7f" / "vabh_export.json").read_text())
+    assert m7["precision"] == "float32" and m7["target"] != doc["target"]
+    assert m7["error"]["measured_relative"] <= rz.BOUND
 
 
 @needs_arm
