@@ -108,21 +108,6 @@ def wait_for_acks(publishers: Sequence[Any], timeout_s: float, *, poll_s: float 
         time.sleep(poll_s)
 
 
-def take_pending(sub: Any) -> Any:
-    """The newest message waiting in ``sub``'s reader that no callback has taken, or None.
-
-    rclpy's EventsExecutor takes as many messages as the middleware's new-message event
-    counted; a message left over (seen under load) waits until the next one arrives. A
-    node that advances on it (the excitation generator on /clock) would wait for ever on a
-    loop that waits for it. Called from a timer of the same executor: never beside the
-    subscription's own callback."""
-    last = None
-    with sub.handle:
-        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-            last = taken[0]
-    return last
-
-
 def block_data(m: SignalBlock) -> np.ndarray:
     return np.asarray(m.data, dtype=np.float64)
 

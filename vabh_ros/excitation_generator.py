@@ -17,7 +17,7 @@ from vabh_core import params as vp
 from vabh_core.errors import VabhError
 from vabh_core.signals.excitation import Excitation
 
-from .blocks import BlockPublisher, samples_at, take_pending
+from .blocks import BlockPublisher, samples_at
 from .parameters import check_overrides, declare
 from .process import STEADY, run_node
 from .qos import CLOCK_QOS, QosWatch
@@ -46,22 +46,13 @@ class ExcitationGenerator(Node):
         self.n_subs = own["wait_for_subscribers"]
         self.qos = QosWatch(self)
         self.pub = BlockPublisher(self, "excitation", self.qos)
-        self.clock_sub = self.qos.subscription(self, Clock, "/clock", self.on_clock, CLOCK_QOS)
-        self.late_clocks = 0  # clock messages the executor left for the timer (take_pending)
+        self.qos.subscription(self, Clock, "/clock", self.on_clock, CLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
-        # Keep offering the first blocks until the plant shows up (discovery), and take a
-        # /clock the executor left waiting (blocks.take_pending).
-        self.create_timer(0.05, self.poll, clock=STEADY)
+        # Keep offering the first blocks until the plant shows up (discovery).
+        self.create_timer(0.05, self.fill, clock=STEADY)
 
     def on_clock(self, c: Clock) -> None:
         self.plant_at = samples_at(c.clock, self.fs)
-        self.fill()
-
-    def poll(self) -> None:
-        c = take_pending(self.clock_sub)
-        if c is not None:
-            self.late_clocks += 1
-            self.plant_at = samples_at(c.clock, self.fs)
         self.fill()
 
     def fill(self) -> None:
@@ -71,11 +62,6 @@ class ExcitationGenerator(Node):
             start = self.source.position
             x = self.source.next(self.n_pub)
             self.pub.publish(start, self.fs, self.gain * x)
-
-    def close(self) -> None:
-        if self.late_clocks:
-            self.get_logger().info(f"{self.late_clocks} /clock message(s) taken by the poll "
-                                   "timer before their callback (blocks.take_pending)")
 
     def on_set(self, parameters) -> SetParametersResult:
         flat = dict(self.flat)

@@ -14,12 +14,15 @@ import rclpy
 import rclpy.executors
 import rclpy.experimental
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
 
 from vabh_core import params as vp
 
 STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when sim time stops
+RESCUE_S = 0.1  # how often what the EventsExecutor left in a reader is taken (serve_pending)
 
 
 class Stopper:
@@ -46,7 +49,9 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
     nodes (configuration, parameter services) get a SingleThreadedExecutor in a
     thread of their own."""
     ex = rclpy.experimental.EventsExecutor()
-    for n in nodes:
+    rescued = {n.get_name(): 0 for n in nodes}
+    for n in nodes:  # the timer before the node joins the executor: it sees every entity
+        n.create_timer(RESCUE_S, _rescuer(n, rescued), clock=STEADY)
         ex.add_node(n)
     bg = thread = None
     if background:
@@ -60,10 +65,55 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
             ex.spin_once(timeout_sec=0.05)
     finally:
         stopper.stop = True
+        for n in nodes:
+            if rescued[n.get_name()]:
+                n.get_logger().info(f"{rescued[n.get_name()]} message(s) or request(s) taken by "
+                                    "the rescue timer, not by the executor (serve_pending)")
         if thread is not None and bg is not None:
             thread.join(timeout=5.0)
             bg.shutdown()
         ex.shutdown()
+
+
+def serve_pending(node: Node) -> int:
+    """Handle what waits in ``node``'s readers and no callback took: each message through
+    its subscription's callback, each request through its service, in arrival order;
+    how many.
+
+    rclpy's EventsExecutor takes as many messages (requests) as the middleware's event
+    counted, and a left-over waits until the next one arrives: seen under load as a
+    /clock the excitation generator never took (so the lockstep plant waited for its
+    excitation for ever) and a parameter set the plant never answered (so the bench
+    waited 120 s). Called from a timer of the same executor, so never beside the
+    entity's own callback; with nothing left over it costs one empty take per entity."""
+    n = 0
+    try:
+        for sub in list(node.subscriptions):
+            while True:
+                with sub.handle:
+                    info = sub.handle.take_message(sub.msg_type, sub.raw)
+                if info is None:
+                    break
+                with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
+                sub.callback(*(info if with_info else info[:1]))
+                n += 1
+        for srv in list(node.services):
+            while True:
+                with srv.handle:
+                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                if header is None:
+                    break
+                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                n += 1
+    except InvalidHandle:  # destroyed while shutting down: nothing left to serve
+        pass
+    return n
+
+
+def _rescuer(node: Node, counts: dict[str, int]):
+    def rescue() -> None:
+        counts[node.get_name()] += serve_pending(node)
+    return rescue
 
 
 def _spin_bg(ex, stopper: Stopper) -> None:
