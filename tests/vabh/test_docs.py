@@ -82,6 +82,26 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh export --target cortex-m7 --precision float32 --out out/m7f"): (
         "tests/vabh_core/control/test_targets.py::"
         "test_vabh_export_target_reports_the_as_built_loop",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh study --param abh.length_m"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_the_guides_delay_and_study_lines_as_written",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh study --param n_cb --values 5,10,20,40 --out out/study --json"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_the_guides_delay_and_study_lines_as_written",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh study --param abh.youngs_modulus_pa --delay-s 1e-5"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_the_guides_delay_and_study_lines_as_written",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh design --delay-s 1e-5 --out out/design_short"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_the_guides_delay_and_study_lines_as_written",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh design --delay-s 1e-5"): (
+        "tests/vabh/cli/test_design.py::"
+        "test_the_guides_delay_and_study_lines_as_written",),
     ("docs/ros/nodes-by-hand.md",
      ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
         "tests/vabh_ros/test_recipes.py::"
