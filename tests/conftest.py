@@ -1,5 +1,6 @@
 import json
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -80,9 +81,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def doc_line(page: str, *words: str) -> str:
-    """The one ``.venv/bin/vabh`` line of the docs page ``page`` (a repository path)
-    that holds every one of ``words``."""
-    lines = [ln.strip() for ln in (ROOT / page).read_text().splitlines()
+    """The one ``.venv/bin/vabh`` command of the docs page ``page`` (a repository path)
+    that holds every one of ``words``, its continuation lines joined."""
+    text = re.sub(r"\\\n\s*", " ", (ROOT / page).read_text())
+    lines = [ln.strip() for ln in text.splitlines()
              if ln.strip().startswith(".venv/bin/vabh ") and all(w in ln for w in words)]
     assert len(lines) == 1, f"{page}: {len(lines)} lines hold {words}: {lines}"
     return lines[0]

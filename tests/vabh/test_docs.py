@@ -102,6 +102,19 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh design --delay-s 1e-5"): (
         "tests/vabh/cli/test_design.py::"
         "test_the_guides_delay_and_study_lines_as_written",),
+    ("README.md",
+     ".venv/bin/vabh simulate --schedule params/sets_schedule.yaml --out out/sim1"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_simulate_block_loop_recipe_as_written_is_the_rt_loop_at_one_block",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh simulate --schedule params/sets_schedule.yaml --out out/sim1"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_simulate_block_loop_recipe_as_written_is_the_rt_loop_at_one_block",),
+    ("README.md",
+     ".venv/bin/vabh analyze bags/nominal_off_on --params bags/short_multisine.yaml "
+     "--out out/shipped"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_is_missing",),
     ("docs/ros/nodes-by-hand.md",
      ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
         "tests/vabh_ros/test_recipes.py::"

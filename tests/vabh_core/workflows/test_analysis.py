@@ -7,7 +7,6 @@ params, bags and .venv linked in)."""
 from __future__ import annotations
 
 import json
-import shlex
 import subprocess
 from pathlib import Path
 
@@ -19,19 +18,9 @@ from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
+from ...conftest import doc_command
+
 ROOT = Path(__file__).resolve().parents[3]
-
-
-def doc_command(page: str, start: str) -> list[str]:
-    """The command line of the docs page ``page`` (repository path) that starts with
-    ``start`` (its continuation lines joined, its comment dropped), as argv."""
-    lines = (ROOT / page).read_text().splitlines()
-    i = next(k for k, line in enumerate(lines) if line.startswith(start))
-    text = lines[i]
-    while text.rstrip().endswith("\\"):
-        i += 1
-        text = text.rstrip()[:-1] + " " + lines[i]
-    return shlex.split(text, comments=True)
 
 
 def run_as_written(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
@@ -55,6 +44,7 @@ def test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_i
         tmp_path):
     argv = doc_command("docs/guides/bench-and-simulate.md",
                        ".venv/bin/vabh analyze bags/nominal_off_on")
+    assert argv == doc_command("README.md", ".venv/bin/vabh analyze bags/nominal_off_on")
     r = run_as_written(argv, tmp_path)
     assert r.returncode == 0, r.stderr
     rows = attenuation_rows(r.stdout)
@@ -99,6 +89,24 @@ def test_simulate_rt_recipe_as_written_carries_its_params_and_analyzes_alone(tmp
     assert "excitation_generator.period_s: 0.5 here, 10.0 in the run" in other.stderr
     assert json.loads(other.stdout)["segments"][1]["attenuation"] == \
         j["segments"][1]["attenuation"]
+
+
+def test_simulate_block_loop_recipe_as_written_is_the_rt_loop_at_one_block(tmp_path):
+    """The README's (and the bench guide's) `vabh simulate --schedule
+    params/sets_schedule.yaml --out out/sim1`, as written: each configuration on ends with
+    its attenuation table, the model's prediction at one block within 0.1 dB (a twin), and
+    the bag carries the run's whole params document."""
+    argv = doc_command("README.md", ".venv/bin/vabh simulate --schedule")
+    assert argv == doc_command("docs/guides/bench-and-simulate.md",
+                               ".venv/bin/vabh simulate --schedule")
+    r = run_as_written(argv, tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = attenuation_rows(r.stdout)
+    assert len(rows) >= 10 and all(abs(m - p) < 0.1 for _, m, p in rows)
+    run = bags.read_run(tmp_path / "out" / "sim1" / "bag")
+    cfg = params.load(ROOT / "params" / "nominal.yaml")
+    assert analysis.config_from_document(run.params) == cfg
+    assert run.loop_delay_samples == cfg.block_size and len(run.schedule) == 3
 
 
 def test_a_run_with_the_vabh_on_throughout_is_compared_with_the_model(tmp_path):
