@@ -98,12 +98,13 @@ def serve_pending(node: Node) -> int:
                 sub.callback(*(info if with_info else info[:1]))
                 n += 1
         for srv in list(node.services):
+            types: Any = srv.srv_type  # a generated service class: Request and Response
             while True:
                 with srv.handle:
-                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
+                    request, header = srv.handle.service_take_request(types.Request)
                 if header is None:
                     break
-                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+                srv.send_response(srv.callback(request, types.Response()), header)
                 n += 1
     except InvalidHandle:  # destroyed while shutting down: nothing left to serve
         pass
