@@ -118,6 +118,9 @@ class TwoHosts:
 
     out: Path
     monitor: bool = False
+    # the calling process's own end of the link (its address and default route are made
+    # in its namespace): False for hosts that need no bench node on the link
+    bench_port: bool = True
     tag: str = field(default_factory=lambda: f"{os.getpid() % 100000}")
     hosts: dict[str, Host] = field(default_factory=dict)
     bridge: str = ""
@@ -149,11 +152,12 @@ class TwoHosts:
                     ("ip", "link", "set", self.bridge, "up")):
             _run(*self.switch.ns(*cmd))
         # the bench's own port: its node (the runner) and any local monitor on the link
-        self.port = f"vabh-s{self.tag}"
-        self._plug(self.port, f"vabh-sb{self.tag}", os.getpid())
-        _run("ip", "addr", "add", f"{BENCH_ADDR}/24", "dev", self.port)
-        _run("ip", "link", "set", self.port, "up")
-        _run("ip", "route", "add", "default", "dev", self.port)  # multicast: onto the link
+        if self.bench_port:
+            self.port = f"vabh-s{self.tag}"
+            self._plug(self.port, f"vabh-sb{self.tag}", os.getpid())
+            _run("ip", "addr", "add", f"{BENCH_ADDR}/24", "dev", self.port)
+            _run("ip", "link", "set", self.port, "up")
+            _run("ip", "route", "add", "default", "dev", self.port)  # multicast: onto the link
         names = [("plant", "p", PLANT_ADDR), ("controller", "c", CONTROLLER_ADDR)]
         if self.monitor:
             names.append(("monitor", "m", MONITOR_ADDR))

@@ -37,10 +37,25 @@ def schedule(tmp_path_factory):
     return p
 
 
-def _run(small_params, schedule, out, **kw):
-    s = rig.run(small_params, schedule_file=schedule, out=out, progress=False, analyze=False,
-                  **kw)
-    return s, bags.read_run(s["bag"])
+# Every two-host bench runs as `vabh bench` in a network namespace of its own
+# (tools/in_netns.sh), where it plugs its end of the link: a veth and a default route
+# made and removed in the namespace that the other worker's tests share were seen to
+# cut those tests' DDS traffic (a bench's parameter sets went unanswered from the moment
+# a two-host test ended beside it).
+IN_NETNS = str(ROOT / "tools" / "in_netns.sh")
+
+
+def _bench_cmd(small_params, schedule, out, *flags: str) -> list[str]:
+    return [IN_NETNS, sys.executable, "-m", "vabh.cli", "bench", "--params", str(small_params),
+            "--schedule", str(schedule), "--out", str(out), "--no-analyze", "--json", *flags]
+
+
+def _run(small_params, schedule, out, *flags: str):
+    r = subprocess.run(_bench_cmd(small_params, schedule, out, *flags), capture_output=True,
+                       text=True, timeout=300, cwd=ROOT)
+    s = json.loads(r.stdout) if r.stdout.strip() else {"error": r.stderr[-3000:]}
+    assert r.returncode == 0 or "error" in s, r.stderr[-3000:]
+    return s, bags.read_run(s["bag"]) if "bag" in s and "error" not in s else None
 
 
 def _links() -> list[str]:
@@ -58,9 +73,10 @@ def _same(a: bags.Run, b: bags.Run) -> None:
 @pytest.fixture(scope="module")
 def two_host_run(small_params, schedule, tmp_path_factory):
     before = _links()
-    s, run = _run(small_params, schedule, tmp_path_factory.mktemp("two"), topology="two-hosts")
+    s, run = _run(small_params, schedule, tmp_path_factory.mktemp("two"), "--topology",
+                  "two-hosts")
     assert "error" not in s, s
-    assert _links() == before  # no interface outlives its bench
+    assert _links() == before  # nothing of it in this namespace, during or after
     return s, run
 
 
@@ -81,8 +97,8 @@ def test_two_hosts_equal_one_host_and_simulate(two_host_run, small_params, sched
 @pytest.mark.parametrize("loss", [1.0, 10.0])
 def test_packet_loss_loses_no_block(two_host_run, small_params, schedule, tmp_path, loss):
     _, clean = two_host_run
-    s, run = _run(small_params, schedule, tmp_path, topology="two-hosts",
-                  link=rig.LinkFaults(loss_percent=loss))
+    s, run = _run(small_params, schedule, tmp_path, "--topology", "two-hosts", "--link-loss",
+                  str(loss))
     assert "error" not in s, s
     assert s["events"]["topology"]["dropped_packets"] > 0  # the link really lost packets
     acc = run.signals["acceleration"]
@@ -92,8 +108,8 @@ def test_packet_loss_loses_no_block(two_host_run, small_params, schedule, tmp_pa
 
 def test_slow_link_same_result(two_host_run, small_params, schedule, tmp_path):
     s0, clean = two_host_run
-    s, run = _run(small_params, schedule, tmp_path, topology="two-hosts",
-                  link=rig.LinkFaults(rate_bit_s=1e6))
+    s, run = _run(small_params, schedule, tmp_path, "--topology", "two-hosts", "--link-rate",
+                  "1M")
     assert "error" not in s, s
     _same(run, clean)
     assert s["blocks_per_s"] < s0["blocks_per_s"]
@@ -109,8 +125,8 @@ def _diagnostics(bag):
 def test_link_down_two_seconds_stalls_then_resumes_exactly(two_host_run, small_params, schedule,
                                                            tmp_path):
     _, clean = two_host_run
-    s, run = _run(small_params, schedule, tmp_path, topology="two-hosts",
-                  link=rig.LinkFaults(down_at_s=0.05, down_s=2.0, timeout_s=10.0))
+    s, run = _run(small_params, schedule, tmp_path, "--topology", "two-hosts", "--link-down-at",
+                  "0.05", "--link-down-s", "2", "--link-timeout-s", "10")
     assert "error" not in s, s
     log = s["events"]["link"]["log"]
     assert log[0]["down_at_sample"] >= 5000 and log[1]["up_after_s"] >= 2.0
@@ -120,9 +136,10 @@ def test_link_down_two_seconds_stalls_then_resumes_exactly(two_host_run, small_p
 
 def test_link_down_beyond_timeout_stops_cleanly_and_names_the_side(small_params, schedule,
                                                                    tmp_path):
-    r = run_cli("bench", "--params", str(small_params), "--schedule", str(schedule), "--out",
-                str(tmp_path / "run"), "--topology", "two-hosts", "--link-down-at", "0.05",
-                "--link-down-s", "30", "--link-timeout-s", "3", "--json", timeout=180)
+    r = subprocess.run(_bench_cmd(small_params, schedule, tmp_path / "run", "--topology",
+                                  "two-hosts", "--link-down-at", "0.05", "--link-down-s", "30",
+                                  "--link-timeout-s", "3"), capture_output=True, text=True,
+                       timeout=180, cwd=ROOT)
     assert r.returncode == 1
     s = json.loads(r.stdout)
     assert s["status"] == "failed" and "plant host stopped answering" in s["reason"]
@@ -137,9 +154,8 @@ def _long_two_host_bench(small_params, tmp_path, **popen_kw) -> tuple[subprocess
     sf = tmp_path / "s.yaml"
     sf.write_text(yaml.safe_dump([{**OFF_ON[1], "periods": 200}]))
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "vabh.cli", "bench", "--params",
-                          str(small_params), "--schedule", str(sf), "--out", str(out),
-                          "--topology", "two-hosts", "--json"], cwd=ROOT, **popen_kw)
+    p = subprocess.Popen(_bench_cmd(small_params, sf, out, "--topology", "two-hosts"),
+                         cwd=ROOT, **popen_kw)
     return p, out
 
 
@@ -163,21 +179,31 @@ def test_a_host_process_killed_is_named(small_params, tmp_path):
     assert p.returncode == 1 and "node plant_simulator exited with code -9" in s["reason"]
 
 
+def _links_of(pid: int) -> list[str]:
+    r = subprocess.run(["nsenter", "-t", str(pid), "-n", "ip", "-br", "link"],
+                       capture_output=True, text=True)
+    return [ln.split()[0] for ln in r.stdout.splitlines() if ln.strip()]
+
+
 def test_a_bench_killed_outright_leaves_no_interface(small_params, tmp_path):
-    """SIGKILL of a running two-host bench (no cleanup code runs): its namespaces
-    die with it and take the bridge and every veth along."""
+    """SIGKILL of a running two-host bench (no cleanup code runs): the processes holding
+    its namespaces die with it, and with them the bridge and every veth."""
     before = _links()
     p, out = _long_two_host_bench(small_params, tmp_path, stdout=subprocess.DEVNULL,
                                   stderr=subprocess.DEVNULL)
     end = time.monotonic() + 90
     while time.monotonic() < end and not list((out / "bag").glob("*.mcap")):
         time.sleep(0.2)  # until the loop runs: every link is made by then
-    assert [ln for ln in _links() if ln.startswith("vabh-")], "the bench's end of the link"
+    assert [ln for ln in _links_of(p.pid) if ln.startswith("vabh-")], "the bench's end"
+    holders = subprocess.run(["pgrep", "-P", str(p.pid), "-x", "sleep"], capture_output=True,
+                             text=True).stdout.split()
+    assert len(holders) >= 3  # the switch and the two hosts
     p.kill()
     p.wait()
     end = time.monotonic() + 30  # a namespace is freed shortly after its last process
-    while time.monotonic() < end and _links() != before:
+    while time.monotonic() < end and any(Path(f"/proc/{h}").exists() for h in holders):
         time.sleep(0.2)
+    assert not any(Path(f"/proc/{h}").exists() for h in holders)
     assert _links() == before
 
 
@@ -187,7 +213,8 @@ def test_domains_isolated_on_one_link_and_a_monitor_host_gets_every_block(small_
     excitations; a monitoring host on domain 11. Each bag is its own discrete loop
     (no block of the other domain got in), and the monitor got every block of 11."""
     runs = {}
-    with TwoHosts(tmp_path, monitor=True) as hosts:
+    # no bench node here: the namespace the other tests share gets no end of the link
+    with TwoHosts(tmp_path, monitor=True, bench_port=False) as hosts:
         procs = []
         for dom, amp, subs in ((11, 0.01, 3), (12, 0.02, 2)):
             doc = yaml.safe_load(small_params.read_text())
