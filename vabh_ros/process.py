@@ -81,10 +81,9 @@ def serve_pending(node: Node) -> int:
     how many.
 
     rclpy's EventsExecutor takes as many messages (requests) as the middleware's event
-    counted, and a left-over waits until the next one arrives: seen under load as a
-    /clock the excitation generator never took (so the lockstep plant waited for its
-    excitation for ever) and a parameter set the plant never answered (so the bench
-    waited 120 s). Called from a timer of the same executor, so never beside the
+    counted; should the count fall short, the rest waits until the next one arrives, and
+    in a lockstep loop none does (a run stalled with the generator short of a /clock the
+    plant had sent). Called from a timer of the same executor, so never beside the
     entity's own callback; with nothing left over it costs one empty take per entity."""
     n = 0
     try:
