@@ -95,13 +95,20 @@ def doc_command(page: str, *words: str) -> list[str]:
     return shlex.split(doc_line(page, *words), comments=True)
 
 
+def doc_folder(cwd: Path) -> Path:
+    """``cwd`` as a folder a docs line runs in: the repository's params, bags and .venv
+    linked in, so that the line's ``out/`` is the test's."""
+    for name in ("params", "bags", ".venv"):
+        if not (cwd / name).exists():
+            (cwd / name).symlink_to(ROOT / name)
+    return cwd
+
+
 def run_doc_line(page: str, *words: str, cwd: Path,
                  timeout: float = 600) -> subprocess.CompletedProcess:
     """That line of ``page`` run as written (by bash, its comment too) from ``cwd``, a
     folder of its own with the repository's params, bags and .venv linked in, so that its
     ``out/`` is the test's."""
-    for name in ("params", "bags", ".venv"):
-        if not (cwd / name).exists():
-            (cwd / name).symlink_to(ROOT / name)
+    doc_folder(cwd)
     return subprocess.run(["bash", "-c", doc_line(page, *words)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)

@@ -18,6 +18,7 @@ from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
+from ..conftest import doc_folder
 from .conftest import ROOT, offline, rel_err
 from .test_interop import _doc_block
 
@@ -31,13 +32,8 @@ def _rows(stdout: str) -> list[tuple[float, ...]]:
     return out
 
 
-def _folder(tmp_path):
-    for name in ("params", "bags", ".venv"):
-        (tmp_path / name).symlink_to(ROOT / name)
-
-
 def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
-    _folder(tmp_path)
+    doc_folder(tmp_path)
     script = _doc_block("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
     r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
                        text=True, timeout=900)
@@ -68,7 +64,7 @@ def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
 
 
 def test_readme_realtime_recipe_as_written_ends_with_attenuation(tmp_path):
-    _folder(tmp_path)
+    doc_folder(tmp_path)
     page = ROOT / "docs" / "guides" / "hard-loop-and-daq-backend.md"
     line = next(ln for ln in page.read_text().splitlines()
                 if "--pace realtime --schedule" in ln and ln.startswith(".venv/bin/vabh"))

@@ -18,16 +18,13 @@ from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
-from ...conftest import doc_command
+from ...conftest import doc_command, doc_folder
 
 ROOT = Path(__file__).resolve().parents[3]
 
 
 def run_as_written(argv: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    for name in ("params", "bags", ".venv"):
-        if not (cwd / name).exists():
-            (cwd / name).symlink_to(ROOT / name)
-    return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=600)
+    return subprocess.run(argv, cwd=doc_folder(cwd), capture_output=True, text=True, timeout=600)
 
 
 def attenuation_rows(stdout: str) -> list[tuple[float, float, float]]:
