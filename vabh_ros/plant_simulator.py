@@ -8,7 +8,10 @@ delay is exactly one block whatever the wall clock does. Publishes
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
 simulated time; ``hold_at_sample`` > 0 waits before the block that starts
 there (a /clock says where) until the value changes, so that whoever holds the
-loop can change the controller on an exact sample. It owns the clock: its own
+loop can change the controller on an exact sample. While held or done it says the
+same /clock again each second (as a paused simulator does): a node that subscribes
+late, or whose match came after the loop reached the hold, learns where the loop
+stands instead of waiting for a step that no one will take. It owns the clock: its own
 ``use_sim_time`` stays false (it never reads ROS time), every other node may
 follow ``/clock``.
 """
@@ -35,6 +38,7 @@ from .process import run_node
 from .qos import CLOCK_QOS, QosWatch
 
 OWN = vp.PLANT_SPECS
+IDLE_CLOCK_S = 1.0  # /clock said again at this wall period while the loop stands
 
 
 class PlantSimulator(Node):
@@ -74,6 +78,7 @@ class PlantSimulator(Node):
         block_subscription(self, "control_force", self.on_control, self.qos)
         self.add_on_set_parameters_callback(self.on_set)
         self._wait_timer = self.create_timer(0.05, self.step)  # until subscribers match
+        self.create_timer(IDLE_CLOCK_S, self._idle_clock)
         self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
                                f"block {self.B} samples")
 
@@ -175,9 +180,16 @@ class PlantSimulator(Node):
             self.k += 1
             if self.k % self.clock_every and not self.done() and not self.held():
                 continue
-            c = Clock()
-            set_time(c.clock, self.k * self.B / self.fs)
-            self.clock.publish(c)
+            self._publish_clock()
+
+    def _publish_clock(self) -> None:
+        c = Clock()
+        set_time(c.clock, self.k * self.B / self.fs)
+        self.clock.publish(c)
+
+    def _idle_clock(self) -> None:
+        if self.started and (self.held() or self.done()):
+            self._publish_clock()
 
     def _report_done(self) -> None:
         if not self._done_reported:

@@ -84,7 +84,7 @@ def _bench(tmp_path_factory, small_params, schedule_file, composed):
     out = tmp_path_factory.mktemp("composed" if composed else "separate")
     s = rig.run(small_params, schedule_file=schedule_file, out=out, composed=composed,
                   progress=False, analyze=False)
-    assert "error" not in s, s
+    assert "error" not in s, f"{s['error']} (logs: {out / 'ros_logs'})"
     return s
 
 

@@ -493,6 +493,60 @@ class OnlineFRF:
         return out
 
 
+def compare_with_analysis(monitor: dict, analysis: dict) -> dict:
+    """The largest difference (dB) of a monitor's attenuations from a bag's analysis,
+    over the configurations both estimated from the same periods.
+
+    ``monitor`` is :meth:`OnlineFRF.summary` (or the node's ``monitor.json``),
+    ``analysis`` :func:`~vabh_core.workflows.analysis.analyze_bag`'s result. An
+    attenuation is relative to the baseline's FRF, so a configuration is compared only
+    where its own periods and, with a baseline from the run, the baseline's are the
+    same in both: a monitor that skipped a period (a gap, a sample that came too late)
+    legitimately has other figures, and says which (``not_compared``).
+
+    Returns
+    -------
+    dict
+        ``max_difference_from_analysis_db`` (None when nothing compares),
+        ``compared_values`` and ``not_compared`` (config id: why).
+    """
+    by_id = {c["config"]: c for c in monitor.get("configs", [])}
+
+    def differs(seg: dict) -> str | None:
+        c = by_id.get(seg["config"])
+        if c is None:
+            return "the monitor has no estimate"
+        if c.get("periods") != seg["periods"] or c.get("first_sample", seg["start_sample"]) \
+                != seg["start_sample"]:
+            return (f"the monitor used {c.get('periods')} period(s) from sample "
+                    f"{c.get('first_sample')}, the analysis {seg['periods']} from "
+                    f"{seg['start_sample']}")
+        return None
+
+    segs = analysis.get("segments", [])
+    base_why = None
+    base = next((s for s in segs if not s["enabled"] and s["periods"]), None)
+    if analysis.get("baseline") == "run" and base is not None:
+        base_why = differs(base)
+        if base_why is None and monitor.get("baseline") != f"config {base['config']}":
+            base_why = f"the monitor's baseline is {monitor.get('baseline')}"
+    diffs: list[float] = []
+    why: dict[int, str] = {}
+    for seg in segs:
+        if not seg["attenuation"]:
+            continue
+        reason = differs(seg) or (f"baseline (config {base['config']}): {base_why}"
+                                  if base_why and base is not None else None)
+        if reason:
+            why[seg["config"]] = reason
+            continue
+        theirs = by_id[seg["config"]].get("attenuation", [])
+        diffs += [abs(a["attenuation_db"] - b["attenuation_db"])
+                  for a, b in zip(seg["attenuation"], theirs, strict=False)]
+    return {"max_difference_from_analysis_db": max(diffs) if diffs else None,
+            "compared_values": len(diffs), "not_compared": why}
+
+
 def baseline_from_bag(bag: str, cfg: Any, mon: OnlineFRF) -> Array:
     """The FRF of a recorded run's first configuration with the VABH off, on ``mon``'s
     lines (the same multisine), its settling dropped as ``mon`` drops it."""

@@ -602,6 +602,8 @@ def monitor_line(m: dict) -> str:
     d = m.get("max_difference_from_analysis_db")
     if d is not None:
         line += f"; within {d:.2g} dB of the analysis ({m['compared_values']} values)"
+    for config, why in (m.get("not_compared") or {}).items():
+        line += f"; config {config} not compared: {why}"
     return line
 
 
@@ -617,14 +619,7 @@ def _monitor_summary(out: Path, analysis: dict | None) -> dict:
            "configs": [{k: c.get(k) for k in ("config", "periods", "attenuation")}
                        for c in mon.get("configs", [])]}
     if analysis:
-        diffs = []
-        by_id = {c["config"]: c for c in mon.get("configs", [])}
-        for seg in analysis.get("segments", []):
-            c = by_id.get(seg["config"])
-            if c is None or c.get("periods") != seg["periods"] or not seg["attenuation"]:
-                continue
-            for a, b in zip(seg["attenuation"], c.get("attenuation", []), strict=False):
-                diffs.append(abs(a["attenuation_db"] - b["attenuation_db"]))
-        got["max_difference_from_analysis_db"] = max(diffs) if diffs else None
-        got["compared_values"] = len(diffs)
+        from vabh_core.workflows.monitor import compare_with_analysis  # (scipy: when asked)
+
+        got.update(compare_with_analysis(mon, analysis))
     return got

@@ -19,7 +19,7 @@ from vabh_core.params import CONTROLLER_SPECS
 from vabh_core.records.bags import ControllerState, Run, Signal
 from vabh_core.signals.excitation import excitation_force
 from vabh_core.workflows.analysis import analyze_bag
-from vabh_core.workflows.monitor import OnlineFRF, State
+from vabh_core.workflows.monitor import OnlineFRF, State, compare_with_analysis
 
 ROOT = Path(__file__).resolve().parents[3]
 SETTLE_S = 0.4
@@ -165,6 +165,37 @@ def test_a_gap_skips_its_period_and_only_it(cfg):
     X = sum(np.fft.rfft(exc[k:k + n_per])[mon.lines] for k in keep)
     Y = sum(np.fft.rfft(acc[k:k + n_per])[mon.lines] for k in keep)
     assert np.allclose(c1.H, Y / X, rtol=1e-12)
+
+
+def test_the_comparison_with_the_analysis_holds_only_what_used_the_same_periods(cfg):
+    """All blocks in: the monitor is the analysis. A baseline period lost: every
+    configuration's attenuation is against another baseline, so nothing is compared
+    and each is said why (the old comparison took config 1's equal period count
+    for equal figures: 1.6 dB apart on a bench under load)."""
+    run, _ = _run(cfg)
+    ref = analyze_bag("offline", run=run, cfg=cfg, settle_s=SETTLE_S)
+    whole = _monitor(cfg)
+    _feed(whole, run)
+    same = compare_with_analysis(whole.summary(), ref)
+    assert same["max_difference_from_analysis_db"] < 1e-9 and not same["not_compared"]
+    assert same["compared_values"] == sum(len(s["attenuation"]) for s in ref["segments"]) > 0
+    lost = (int(SETTLE_S * cfg.sample_rate_hz) + 100) // 20  # in the baseline's 1st period
+    cut = _monitor(cfg)
+    _feed(cut, run, skip_blocks={lost})
+    got = cut.summary()
+    assert got["configs"][0]["periods"] == PERIODS - 1
+    assert got["configs"][1]["periods"] == PERIODS  # its own periods are all there
+    diff = compare_with_analysis(got, ref)
+    assert diff["max_difference_from_analysis_db"] is None and diff["compared_values"] == 0
+    assert set(diff["not_compared"]) == {s["config"] for s in ref["segments"]
+                                         if s["attenuation"]}
+    assert all(w.startswith("baseline (config 0): the monitor used 2 period(s)")
+               for w in diff["not_compared"].values()), diff["not_compared"]
+    # and the figures do differ: comparing them would have been wrong, not strict
+    a = ref["segments"][1]["attenuation"]
+    b = got["configs"][1]["attenuation"]
+    assert max(abs(x["attenuation_db"] - y["attenuation_db"])
+               for x, y in zip(a, b, strict=True)) > 1e-6
 
 
 def test_an_excitation_that_is_not_periodic_is_said_so(cfg):
