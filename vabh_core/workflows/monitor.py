@@ -514,8 +514,8 @@ def compare_with_analysis(monitor: dict, analysis: dict) -> dict:
 
     def differs(seg: dict) -> str | None:
         c = by_id.get(seg["config"])
-        if c is None:
-            return "the monitor has no estimate"
+        if c is None or not c.get("periods"):
+            return "the monitor has no whole period of it (skip_reasons say why)"
         if c.get("periods") != seg["periods"] or c.get("first_sample", seg["start_sample"]) \
                 != seg["start_sample"]:
             return (f"the monitor used {c.get('periods')} period(s) from sample "
