@@ -29,7 +29,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.optimize as so
 
 from ..errors import MarginError, UnstableLoopError
 from ..model.structures import PlantModal
@@ -191,6 +190,8 @@ def loop_response(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, f_hz: Ar
 
 
 def _roots(fun: Callable[[Array], Array], grid: Array) -> Array:
+    import scipy.optimize as so  # here: a node that never asks for margins skips 0.2 s
+
     vals = fun(grid)
     idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
     scalar = lambda x: float(fun(np.array([x]))[0])  # noqa: E731
