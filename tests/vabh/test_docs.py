@@ -102,6 +102,50 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh design --delay-s 1e-5"): (
         "tests/vabh/cli/test_design.py::"
         "test_the_guides_delay_and_study_lines_as_written",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh lifecycle get vabh_rt"): (
+        "tests/vabh_ros/tools/test_lifecycle.py::"
+        "test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh lifecycle set vabh_rt configure"): (
+        "tests/vabh_ros/tools/test_lifecycle.py::"
+        "test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh lifecycle set vabh_rt activate"): (
+        "tests/vabh_ros/tools/test_lifecycle.py::"
+        "test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh param set vabh_rt abh.length_m 2.0"): (
+        "tests/vabh_ros/tools/test_lifecycle.py::"
+        "test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh lifecycle set vabh_rt deactivate"): (
+        "tests/vabh_ros/tools/test_lifecycle.py::"
+        "test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh param list vabh_controller"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh param get vabh_controller n_cb"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh param set vabh_controller abh.length_m 2.0"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh param set vabh_controller abh.youngs_modulus_pa 2.1e+13"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh param set vabh_controller min_gain_margin_db 0"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("README.md",
+     ".venv/bin/vabh param set vabh_controller gain 0.5"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("README.md",
+     ".venv/bin/vabh param describe vabh_controller abh.length_m"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/watch.md",
+     ".venv/bin/vabh param set vabh_controller gain 0.5"): (
+        "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
     ("README.md",
      ".venv/bin/vabh simulate --schedule params/sets_schedule.yaml --out out/sim1"): (
         "tests/vabh_core/workflows/test_analysis.py::"

@@ -3,10 +3,12 @@ logs it once, says WARN on /diagnostics with matched/needed, and `vabh lifecycle
 prints it; a deactivated node's diagnostics say inactive, not ok."""
 
 import json
+import subprocess
 import sys
 import time
 
-from ..conftest import run_cli, started
+from ...conftest import doc_folder
+from ..conftest import ROOT, run_cli, started
 
 BIN = __import__("pathlib").Path(sys.executable).parent
 
@@ -52,29 +54,58 @@ def _wait(cond, timeout_s=60.0):
         time.sleep(0.2)
 
 
-def test_an_active_node_without_subscribers_says_it_waits_and_an_inactive_one_says_so(
-        small_params, tmp_path):
+GUIDE = "docs/guides/hard-loop-and-daq-backend.md"
+
+
+def _guide_block() -> tuple[str, list[tuple[str, str]]]:
+    """The guide's lifecycle block: its node line (run in the background there) and each
+    ``vabh`` line with its comment."""
+    text = (ROOT / GUIDE).read_text()
+    after = text[text.index("shaped like `ros2 lifecycle`"):]
+    body = after[after.index("```\n") + 4:]
+    lines = body[:body.index("```")].strip().splitlines()
+    node = lines[0].removesuffix("&").strip()
+    return node, [(ln.partition("#")[0].strip(), ln.partition("#")[2].strip())
+                  for ln in lines[1:]]
+
+
+def _sh(line: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", "-c", line], cwd=cwd, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for(tmp_path):
+    """The guide's block, line by line as written: each state line prints its comment;
+    the active node that nobody listens to logs it once, says WARN on /diagnostics with
+    matched/needed; deactivated, its diagnostics say inactive, not ok."""
+    node, lines = _guide_block()
+    assert node.startswith(".venv/bin/vabh_rt ") and "autostart:=false" in node
+    assert [c.split()[2:4] for c, _ in lines] == [
+        ["get", "vabh_rt"], ["set", "vabh_rt"], ["set", "vabh_rt"], ["get", "vabh_rt"],
+        ["set", "vabh_rt"], ["set", "vabh_rt"]], lines
+    doc_folder(tmp_path)
     log, heard = tmp_path / "rt.log", tmp_path / "diagnostics.jsonl"
     (tmp_path / "listen.py").write_text(LISTEN)
     with started([sys.executable, str(tmp_path / "listen.py"), str(heard)],
                  tmp_path / "listen.log"), \
-         started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(small_params),
-                  "-p", "autostart:=false", "-p", "wait_for_subscribers:=1",
-                  "-p", "pace:=realtime"], log):
-        _wait(lambda: run_cli("lifecycle", "get", "vabh_rt").stdout.startswith("unconfigured"))
-        r = run_cli("lifecycle", "set", "vabh_rt", "configure")
-        assert r.returncode == 0 and "now inactive" in r.stdout, r.stdout + r.stderr
-        r = run_cli("lifecycle", "set", "vabh_rt", "activate")
+            started(["bash", "-c", f"exec {node}"], log):
+        (get, unconfigured), *rest = lines
+        _wait(lambda: _sh(get, tmp_path).stdout.strip() == unconfigured)
         waits = "waiting for 1 subscriber (0 matched) on /acceleration"
-        assert r.returncode == 0 and r.stdout.strip() == f"activate: now active, {waits}", \
-            r.stdout + r.stderr
-        r = run_cli("lifecycle", "get", "vabh_rt")
-        assert r.stdout.strip() == f"active [3], {waits}", r.stdout + r.stderr
+        for line, said in rest[:3]:  # configure, activate, get: their comment is the output
+            r = _sh(line, tmp_path)
+            assert r.returncode == 0 and r.stdout.strip() == said, (line, r.stdout, r.stderr)
+        assert waits in rest[1][1]
         st = _status(heard, "active")
         assert st["level"] == 1 and st["message"] == f"active, {waits}", st  # WARN
         assert st["values"]["matched_subscribers"] == "0"
         assert st["values"]["wait_for_subscribers"] == "1"
-        r = run_cli("lifecycle", "set", "vabh_rt", "deactivate")
+        (param, _), (deactivate, _) = rest[3:]
+        r = _sh(param, tmp_path)  # "as with vabh_controller": held to the same checks
+        assert r.returncode == 0 and r.stdout.strip() == "set", r.stdout + r.stderr
+        r = run_cli("param", "get", "vabh_rt", "abh.length_m")
+        assert r.stdout.split()[-1] == "2.0", r.stdout + r.stderr
+        r = _sh(deactivate, tmp_path)
         assert r.returncode == 0 and r.stdout.startswith("deactivate: now inactive, "), r.stdout
         st = _status(heard, "inactive")
         assert st["level"] == 1 and st["message"].startswith("inactive: "), st

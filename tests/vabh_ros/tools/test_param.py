@@ -7,20 +7,28 @@ import numpy as np
 
 from vabh_core.records import bags
 
+from ...conftest import doc_line, run_doc_line
 from ..conftest import ROOT, configurations, run_cli, started
+
+GUIDE = "docs/guides/bench-and-simulate.md"
 
 
 def test_param_list_get_set(small_params, tmp_path):
+    """With the guide's lines (and the README's) as written, against a running controller
+    of the nominal VABH."""
+    def doc(*words: str, page: str = GUIDE):
+        return run_doc_line(page, *words, cwd=tmp_path, timeout=120)
+
     with started([sys.executable, "-m", "vabh_ros.vabh_controller", "--ros-args",
                   "--params-file", str(small_params)], tmp_path / "ctrl.log"):
         deadline = time.monotonic() + 60
         while True:
-            r = run_cli("param", "list", "vabh_controller")
+            r = doc("param list vabh_controller")
             if r.returncode == 0 or time.monotonic() > deadline:
                 break
         assert r.returncode == 0, r.stderr
         assert "abh.length_m" in r.stdout.split() and "n_cb" in r.stdout.split()
-        r = run_cli("param", "get", "vabh_controller", "n_cb")
+        r = doc("param get vabh_controller n_cb")
         assert r.stdout.strip() == "20"
         r = run_cli("param", "set", "vabh_controller", "f_lp_hz", "60000")
         assert r.returncode == 1 and "Nyquist" in r.stdout  # converted, then refused
@@ -33,7 +41,7 @@ def test_param_list_get_set(small_params, tmp_path):
         r = run_cli("param", "set", "vabh_controller", "f_lp_hz_typo", "900")
         assert r.returncode == 1 and "has no parameter 'f_lp_hz_typo'" in r.stderr
         assert "did you mean f_lp_hz?" in r.stderr
-        r = run_cli("param", "describe", "vabh_controller", "abh.length_m")
+        r = doc("param describe vabh_controller abh.length_m", page="README.md")
         assert r.returncode == 0, r.stderr
         assert "type: double" in r.stdout and "range: 0.001 .. 100" in r.stdout
         assert "virtual wedge length L_ABH [m]" in r.stdout
@@ -60,10 +68,29 @@ def test_param_list_get_set(small_params, tmp_path):
         assert r.returncode == 2 and "no node vabh_controler" in r.stderr
         assert "did you mean vabh_controller?" in r.stderr and "Traceback" not in r.stderr
         assert run_cli("param", "set", "vabh_controller", "n_cb", "20").returncode == 0
-        r = run_cli("param", "set", "vabh_controller", "abh.youngs_modulus_pa", "2.1e+13")
-        assert r.returncode == 1 and "closed loop unstable" in r.stdout
+        assert run_cli("param", "set", "vabh_controller", "f_lp_hz", "800.0").returncode == 0
+        # the guide's two refusals from the nominal configuration, each as it says
+        r = doc("param set vabh_controller abh.length_m 2.0")
+        said = doc_line(GUIDE, "param set vabh_controller abh.length_m 2.0")
+        text = (ROOT / GUIDE).read_text()
+        shown = text[text.index(said) + len(said):].split("\n.venv")[0]
+        shown = " ".join(ln.strip("# ") for ln in shown.strip().splitlines()).split(" ...")[0]
+        assert r.returncode == 1 and " ".join(r.stdout.split()).startswith(shown), \
+            (shown, r.stdout)
+        r = doc("param set vabh_controller abh.youngs_modulus_pa 2.1e+13")
+        assert r.returncode == 1 and r.stdout.startswith("refused: closed loop unstable")
         assert "asked: abh.youngs_modulus_pa=2.1e+13; with abh.length_m=1" in r.stdout
-        assert "n_cb=20" in r.stdout and "gain=1" in r.stdout
+        assert "n_cb=20" in r.stdout and "f_lp_hz=800" in r.stdout and "gain=1" in r.stdout
+        assert run_cli("param", "get", "vabh_controller", "abh.length_m").stdout.strip() \
+            == "1.0"  # both refused: the nominal runs on
+        r = doc("param set vabh_controller min_gain_margin_db 0")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert run_cli("param", "get", "vabh_controller",
+                       "min_gain_margin_db").stdout.strip() == "0.0"
+        for page in ("README.md", "docs/guides/watch.md"):
+            r = doc("param set vabh_controller gain 0.5", page=page)
+            assert r.returncode == 0 and r.stdout.strip() == "set", r.stdout + r.stderr
+        assert run_cli("param", "get", "vabh_controller", "gain").stdout.strip() == "0.5"
 
 
 def test_replay_with_nothing_listening_says_so(tmp_path):
