@@ -146,6 +146,9 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
     ("docs/guides/watch.md",
      ".venv/bin/vabh param set vabh_controller gain 0.5"): (
         "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/watch.md", ".venv/bin/vabh watch --attach vabh_monitor"): (
+        "tests/vabh_ros/tools/test_watch_screen.py::"
+        "test_the_guides_attach_line_shows_a_monitor_node_of_its_own",),
     ("README.md",
      ".venv/bin/vabh simulate --schedule params/sets_schedule.yaml --out out/sim1"): (
         "tests/vabh_core/workflows/test_analysis.py::"

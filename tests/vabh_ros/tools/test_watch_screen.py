@@ -4,6 +4,7 @@ stopped (killed) is shown gone."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import signal
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from ...conftest import doc_folder, doc_line
 from ..conftest import Tmux, started, watch_params
 
 BIN = Path(sys.executable).parent
@@ -52,3 +54,27 @@ def test_watch_keeps_logs_out_of_the_view_and_shows_a_killed_node_gone(tmp_path)
     log = next(logs.glob("vabh_watch_*.log"))
     assert str(log) in s.replace("\n", "")
     assert "[vabh_watch]" in log.read_text()  # the monitor's own lines, kept
+
+
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
+                    "installs it as root)")
+def test_the_guides_attach_line_shows_a_monitor_node_of_its_own(tmp_path):
+    """``vabh watch --attach vabh_monitor`` as the watch guide writes it: the view of a
+    vabh_monitor node running beside the loop, its estimates as they come."""
+    line = doc_line("docs/guides/watch.md", "watch --attach vabh_monitor").split("#")[0]
+    pf = watch_params(tmp_path, 1.0)
+    doc_folder(tmp_path)
+    tmux = Tmux(tmp_path / "tmux.sock")
+    tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60", "-c", str(tmp_path),
+         f"env -u COLUMNS -u LINES ROS_LOG_DIR={tmp_path / 'logs'} {line}; sleep 600")
+    try:
+        with started([str(BIN / "vabh_monitor"), "--ros-args", "--params-file", str(pf)],
+                      tmp_path / "monitor.log"), \
+                started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
+                         "-p", "pace:=realtime", "-p", "samples_per_message:=250",
+                         "-p", "wait_for_subscribers:=1"], tmp_path / "rt.log"):
+            s = tmux.wait_for(r"attenuation, config 0, \d+ period", "the monitor's estimate")
+            assert s.count("vabh watch · monitor /vabh_monitor") == 1, s
+            assert re.search(r"vabh_rt\s+ok", s), s
+    finally:
+        tmux("kill-server")
