@@ -48,7 +48,7 @@ from vabh_core.records.bags import (
 
 from .blocks import block_subscription
 from .parameters import StartupError, check_overrides, declare
-from .process import STEADY, run_node
+from .process import run_node, steady
 from .qos import CLOCK_QOS, STATE_QOS, QosWatch
 
 OWN = vp.RECORDER_SPECS
@@ -91,7 +91,7 @@ class BagRecorder(Node):
             for cls, topic, msgtype in ((FrequencyResponse, MONITOR_FRF, FREQUENCY_RESPONSE),
                                         (Attenuation, MONITOR_ATTENUATION, ATTENUATION)):
                 self._subscribe(cls, topic, msgtype, STATE_QOS)
-        self.create_timer(own["flush_s"], self.writer.flush, clock=STEADY)
+        self.create_timer(own["flush_s"], self.writer.flush, clock=steady(self))
 
     def _subscribe(self, cls: type, topic: str, msgtype: str, qos) -> None:
         self.qos.subscription(self, cls, topic, self._cb(topic, msgtype), qos, raw=True)

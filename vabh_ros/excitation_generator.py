@@ -19,7 +19,7 @@ from vabh_core.signals.excitation import Excitation
 
 from .blocks import BlockPublisher, samples_at
 from .parameters import check_overrides, declare
-from .process import STEADY, run_node
+from .process import run_node, steady
 from .qos import CLOCK_QOS, QosWatch
 
 OWN = {k: vp.EXCITATION_NODE_SPECS[k]
@@ -49,7 +49,7 @@ class ExcitationGenerator(Node):
         self.qos.subscription(self, Clock, "/clock", self.on_clock, CLOCK_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         # Keep offering the first blocks until the plant shows up (discovery).
-        self.create_timer(0.05, self.fill, clock=STEADY)
+        self.create_timer(0.05, self.fill, clock=steady(self))
 
     def on_clock(self, c: Clock) -> None:
         self.plant_at = samples_at(c.clock, self.fs)

@@ -21,7 +21,14 @@ from rclpy.subscription import Subscription
 
 from vabh_core import params as vp
 
-STEADY = Clock(clock_type=ClockType.STEADY_TIME)  # timers that must run when sim time stops
+_STEADY: dict[int, Clock] = {}
+
+
+def steady(node: Node) -> Clock:
+    """The node's own steady clock, for timers that must run when sim time stops. One a
+    node, not one a process: the EventsExecutor warns past 7 timers on one clock ("the
+    number of timers associated with this clock is large"), which composed nodes reach."""
+    return _STEADY.setdefault(id(node), Clock(clock_type=ClockType.STEADY_TIME))
 RESCUE_S = 0.1  # how often what the EventsExecutor left in a reader is taken (serve_pending)
 
 
@@ -51,7 +58,7 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
     ex = rclpy.experimental.EventsExecutor()
     rescued = {n.get_name(): 0 for n in nodes}
     for n in nodes:  # the timer before the node joins the executor: it sees every entity
-        n.create_timer(RESCUE_S, _rescuer(n, rescued), clock=STEADY)
+        n.create_timer(RESCUE_S, _rescuer(n, rescued), clock=steady(n))
         ex.add_node(n)
     bg = thread = None
     if background:

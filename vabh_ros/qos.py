@@ -29,7 +29,7 @@ from rclpy.qos_overriding_options import QoSOverridingOptions
 
 from vabh_core.params import QOS_OVERRIDES
 
-from .process import STEADY
+from .process import steady
 
 # (reliable + transient local), which serves every kind of subscription: rclpy's
 # default (reliable, volatile), qos_profile_sensor_data (best effort) and
@@ -88,7 +88,7 @@ class QosWatch:
         self.pending: dict[tuple[str, str, str], float] = {}
         self.lock = threading.Lock()
         self.cleared: list[DiagnosticStatus] = []  # OK statuses not yet published
-        node.create_timer(0.2, self._tick, clock=STEADY)
+        node.create_timer(0.2, self._tick, clock=steady(node))
 
     def _tick(self) -> None:
         self._name_peers()

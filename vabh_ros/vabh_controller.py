@@ -41,7 +41,7 @@ from vabh_core.model.structures import experimental_plant
 
 from .blocks import BlockPublisher, block_data, block_subscription, controller_state
 from .parameters import StartupError, check_overrides, declare, disabled, io_overrides, refused
-from .process import STEADY, run_node
+from .process import run_node, steady
 from .qos import STATE_QOS, QosWatch
 
 Running = tuple[Configuration, BlockFilter | None]  # a configuration and its filter (None: off)
@@ -85,8 +85,8 @@ class VabhController(Node):
         block_subscription(self.io, "acceleration", self.on_acceleration, self.qos)
         self.add_on_set_parameters_callback(self.on_set)
         # steady clocks: diagnostics and the watchdog go on when simulated time stops
-        self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
-        self.create_timer(0.05, self.check_watchdog, clock=STEADY)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady(self))
+        self.create_timer(0.05, self.check_watchdog, clock=steady(self))
         self.publish_state()
 
     # ------------------------------------------------------------------ configuration

@@ -58,7 +58,7 @@ from .parameters import (
     declare,
     section_overrides,
 )
-from .process import STEADY, run_node
+from .process import run_node, steady
 from .qos import OVERRIDABLE, QosWatch
 
 SPECS = {**vp.EXCITATION_SPECS, **vp.MONITOR_SPECS}
@@ -143,7 +143,7 @@ class VabhMonitor(Node):
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self.plotter = threading.Thread(target=self._plotter, daemon=True)
             self.plotter.start()
-        self.create_timer(1.0, self._heartbeat, clock=STEADY)
+        self.create_timer(1.0, self._heartbeat, clock=steady(self))
         self.get_logger().info(
             f"monitoring at {self.fs:g} Hz: {self.core.method}, {self.core.n_period} samples "
             f"a period, {len(self.core.f_hz)} lines, settling {own['settle_s']:g} s")

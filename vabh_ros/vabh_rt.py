@@ -60,7 +60,7 @@ from .parameters import (
     refused,
     section_overrides,
 )
-from .process import STEADY, run_node
+from .process import run_node, steady
 from .qos import CLOCK_QOS, STATE_QOS, QosWatch
 
 LOOP_DELAY = 1  # samples: the force of sample n acts from sample n + 1
@@ -92,7 +92,7 @@ class VabhRt(LifecycleNode):
                        parameter_overrides=io_overrides(self))
         self.pubs = {t: BlockPublisher(self.io, t, self.qos) for t in SIGNAL_TOPICS}
         self.clock = self.qos.publisher(self.io, Clock, "/clock", CLOCK_QOS)
-        self.io.create_timer(DRAIN_S, self._tick, clock=STEADY)
+        self.io.create_timer(DRAIN_S, self._tick, clock=steady(self.io))
         self.state_pub = self.qos.publisher(self, ControllerState, "controller_state",
                                             STATE_QOS)
         self.loop: hardloop.HardLoop | None = None
@@ -110,7 +110,7 @@ class VabhRt(LifecycleNode):
         self.lifecycle = "unconfigured"  # the lifecycle state, for the diagnostics
         self.waiting: tuple[int, int] | None = None  # active, not started: (matched, needed)
         self.add_on_set_parameters_callback(self.on_set)
-        self.create_timer(1.0, self.publish_diagnostics, clock=STEADY)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady(self))
         if self.values["autostart"]:
             self.trigger_configure()
             if self.loop is None:
@@ -187,7 +187,7 @@ class VabhRt(LifecycleNode):
         if self.started:
             self.loop.pause(False)
         elif self._wait is None:
-            self._wait = self.create_timer(0.01, self._start_when_heard, clock=STEADY)
+            self._wait = self.create_timer(0.01, self._start_when_heard, clock=steady(self))
             self._start_when_heard()
         self.publish_diagnostics()  # at once: a `vabh lifecycle set` reads it
         return TransitionCallbackReturn.SUCCESS

@@ -1,5 +1,7 @@
 """Real nodes, real DDS, real bags: the lockstep loop is the discrete loop of vabh_core."""
 
+from pathlib import Path
+
 import numpy as np
 
 from vabh_core import params
@@ -91,3 +93,7 @@ def test_composed_mode_same_samples(composed_run, separate_run, small_params):
     for topic in ("acceleration", "control_force"):
         assert np.array_equal(comp.signals[topic].data, sep.signals[topic].data)
     assert len(SCHEDULE) == 5
+    # every node's timers on a steady clock of its own: the executor's warning for more
+    # than 7 on one clock is not in the composed process's log
+    log = (Path(composed_run["bag"]).parent / "ros_logs" / "composed.log").read_text()
+    assert "timers associated with this clock" not in log, log
