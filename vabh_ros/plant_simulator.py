@@ -34,7 +34,7 @@ from vabh_core.signals.sensors import acceleration_rng, force_rng
 
 from .blocks import BlockPublisher, block_data, block_subscription, set_time, wait_for_acks
 from .parameters import check_overrides, declare
-from .process import run_node
+from .process import run_node, steady
 from .qos import CLOCK_QOS, QosWatch
 
 OWN = vp.PLANT_SPECS
@@ -77,8 +77,10 @@ class PlantSimulator(Node):
         block_subscription(self, "excitation", self.on_excitation, self.qos)
         block_subscription(self, "control_force", self.on_control, self.qos)
         self.add_on_set_parameters_callback(self.on_set)
-        self._wait_timer = self.create_timer(0.05, self.step)  # until subscribers match
-        self.create_timer(IDLE_CLOCK_S, self._idle_clock)
+        # wall-clock timers (steady: a use_sim_time from a /** section would freeze them on
+        # the plant's own /clock, which stands still exactly when they are needed)
+        self._wait_timer = self.create_timer(0.05, self.step, clock=steady(self))
+        self.create_timer(IDLE_CLOCK_S, self._idle_clock, clock=steady(self))
         self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
                                f"block {self.B} samples")
 

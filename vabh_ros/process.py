@@ -7,6 +7,7 @@ import signal
 import sys
 import threading
 import traceback
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,14 +22,18 @@ from rclpy.subscription import Subscription
 
 from vabh_core import params as vp
 
-_STEADY: dict[int, Clock] = {}
+_STEADY: weakref.WeakKeyDictionary[Node, Clock] = weakref.WeakKeyDictionary()
 
 
 def steady(node: Node) -> Clock:
     """The node's own steady clock, for timers that must run when sim time stops. One a
     node, not one a process: the EventsExecutor warns past 7 timers on one clock ("the
     number of timers associated with this clock is large"), which composed nodes reach."""
-    return _STEADY.setdefault(id(node), Clock(clock_type=ClockType.STEADY_TIME))
+    if node not in _STEADY:
+        _STEADY[node] = Clock(clock_type=ClockType.STEADY_TIME)
+    return _STEADY[node]
+
+
 RESCUE_S = 0.1  # how often what the EventsExecutor left in a reader is taken (serve_pending)
 
 

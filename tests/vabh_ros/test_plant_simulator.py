@@ -46,7 +46,8 @@ def test_a_held_loop_tells_a_late_clock_subscriber_where_it_stands(small_params,
             early: list[int] = []
             node.create_subscription(Clock, "/clock",
                                      lambda c: early.append(samples_at(c.clock, fs)), 10)
-            assert _spin_until(ex, lambda: HOLD in early, 120.0), early[-3:]
+            # the controller's first synthesis on a loaded machine: up to the bench's START_S
+            assert _spin_until(ex, lambda: HOLD in early, 180.0), early[-3:]
             late: list[int] = []
             node.create_subscription(Clock, "/clock",
                                      lambda c: late.append(samples_at(c.clock, fs)), 10)

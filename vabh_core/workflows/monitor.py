@@ -495,14 +495,16 @@ class OnlineFRF:
 
 def compare_with_analysis(monitor: dict, analysis: dict) -> dict:
     """The largest difference (dB) of a monitor's attenuations from a bag's analysis,
-    over the configurations both estimated from the same periods.
+    over the configurations both estimated from the same periods against the same baseline.
 
     ``monitor`` is :meth:`OnlineFRF.summary` (or the node's ``monitor.json``),
     ``analysis`` :func:`~vabh_core.workflows.analysis.analyze_bag`'s result. An
     attenuation is relative to the baseline's FRF, so a configuration is compared only
-    where its own periods and, with a baseline from the run, the baseline's are the
-    same in both: a monitor that skipped a period (a gap, a sample that came too late)
-    legitimately has other figures, and says which (``not_compared``).
+    where its own periods (count and first sample) are the same in both, and the
+    baseline is the same: the same configuration over the same periods, or the model in
+    both. A monitor that skipped a period (a gap, a sample that came too late) then
+    legitimately has other figures; each configuration the analysis has figures for and
+    that is not compared is named with the reason (``not_compared``).
 
     Returns
     -------
@@ -516,33 +518,40 @@ def compare_with_analysis(monitor: dict, analysis: dict) -> dict:
         c = by_id.get(seg["config"])
         if c is None or not c.get("periods"):
             return "the monitor has no whole period of it (skip_reasons say why)"
-        if c.get("periods") != seg["periods"] or c.get("first_sample", seg["start_sample"]) \
-                != seg["start_sample"]:
-            return (f"the monitor used {c.get('periods')} period(s) from sample "
+        if (c["periods"], c.get("first_sample")) != (seg["periods"], seg["start_sample"]):
+            return (f"the monitor used {c['periods']} period(s) from sample "
                     f"{c.get('first_sample')}, the analysis {seg['periods']} from "
                     f"{seg['start_sample']}")
         return None
 
     segs = analysis.get("segments", [])
-    base_why = None
+    theirs = monitor.get("baseline")
     base = next((s for s in segs if not s["enabled"] and s["periods"]), None)
     if analysis.get("baseline") == "run" and base is not None:
-        base_why = differs(base)
-        if base_why is None and monitor.get("baseline") != f"config {base['config']}":
-            base_why = f"the monitor's baseline is {monitor.get('baseline')}"
+        base_why = differs(base) or (None if theirs == f"config {base['config']}" else
+                                     f"the monitor's baseline is {theirs}")
+        base_why = base_why and f"baseline (config {base['config']}): {base_why}"
+    else:
+        base_why = None if theirs == analysis.get("baseline") else (
+            f"the analysis's baseline is {analysis.get('baseline')}, the monitor's {theirs}")
     diffs: list[float] = []
     why: dict[int, str] = {}
     for seg in segs:
-        if not seg["attenuation"]:
-            continue
-        reason = differs(seg) or (f"baseline (config {base['config']}): {base_why}"
-                                  if base_why and base is not None else None)
+        mine = seg["attenuation"]
+        if not mine:
+            continue  # nothing to compare with
+        rows = by_id.get(seg["config"], {}).get("attenuation") or []
+        reason = differs(seg) or base_why
+        if reason is None and not (len(rows) == len(mine) and np.allclose(
+                [r["frequency_hz"] for r in rows], [r["frequency_hz"] for r in mine],
+                rtol=1e-9, atol=0.0)):
+            reason = (f"the monitor's {len(rows)} resonance(s) are not the analysis's "
+                      f"{len(mine)}")
         if reason:
             why[seg["config"]] = reason
             continue
-        theirs = by_id[seg["config"]].get("attenuation", [])
         diffs += [abs(a["attenuation_db"] - b["attenuation_db"])
-                  for a, b in zip(seg["attenuation"], theirs, strict=False)]
+                  for a, b in zip(mine, rows, strict=True)]
     return {"max_difference_from_analysis_db": max(diffs) if diffs else None,
             "compared_values": len(diffs), "not_compared": why}
 

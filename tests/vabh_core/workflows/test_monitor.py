@@ -179,6 +179,12 @@ def test_the_comparison_with_the_analysis_holds_only_what_used_the_same_periods(
     same = compare_with_analysis(whole.summary(), ref)
     assert same["max_difference_from_analysis_db"] < 1e-9 and not same["not_compared"]
     assert same["compared_values"] == sum(len(s["attenuation"]) for s in ref["segments"]) > 0
+    # an analysis against the model's plant is not one against the run's baseline
+    model = analyze_bag("offline", run=run, cfg=cfg, settle_s=SETTLE_S, baseline="model")
+    other = compare_with_analysis(whole.summary(), model)
+    assert other["compared_values"] == 0 and other["not_compared"]
+    assert all(w == "the analysis's baseline is model, the monitor's config 0"
+               for w in other["not_compared"].values()), other
     lost = (int(SETTLE_S * cfg.sample_rate_hz) + 100) // 20  # in the baseline's 1st period
     cut = _monitor(cfg)
     _feed(cut, run, skip_blocks={lost})

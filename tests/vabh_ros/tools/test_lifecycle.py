@@ -88,7 +88,7 @@ def test_the_guides_lifecycle_lines_as_written_say_what_the_node_waits_for(tmp_p
     (tmp_path / "listen.py").write_text(LISTEN)
     with started([sys.executable, str(tmp_path / "listen.py"), str(heard)],
                  tmp_path / "listen.log"), \
-            started(["bash", "-c", f"exec {node}"], log):
+            started(["bash", "-c", f"cd {tmp_path} && exec {node}"], log):
         (get, unconfigured), *rest = lines
         _wait(lambda: _sh(get, tmp_path).stdout.strip() == unconfigured)
         waits = "waiting for 1 subscriber (0 matched) on /acceleration"
