@@ -35,10 +35,9 @@ from vabh_core.signals.sensors import acceleration_rng, force_rng
 from .blocks import BlockPublisher, block_data, block_subscription, set_time, wait_for_acks
 from .parameters import check_overrides, declare
 from .process import run_node, steady
-from .qos import CLOCK_QOS, QosWatch
+from .qos import CLOCK_QOS, HELD_CLOCK_S, QosWatch
 
 OWN = vp.PLANT_SPECS
-IDLE_CLOCK_S = 1.0  # /clock said again at this wall period while the loop stands
 
 
 class PlantSimulator(Node):
@@ -80,7 +79,7 @@ class PlantSimulator(Node):
         # wall-clock timers (steady: a use_sim_time from a /** section would freeze them on
         # the plant's own /clock, which stands still exactly when they are needed)
         self._wait_timer = self.create_timer(0.05, self.step, clock=steady(self))
-        self.create_timer(IDLE_CLOCK_S, self._idle_clock, clock=steady(self))
+        self.create_timer(HELD_CLOCK_S, self._idle_clock, clock=steady(self))
         self.get_logger().info(f"plant: {len(self.filter.x) // 2} modes, fs {self.fs:g} Hz, "
                                f"block {self.B} samples")
 

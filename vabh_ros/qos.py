@@ -49,6 +49,7 @@ STATE_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPo
                        depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                        depth=100)
+HELD_CLOCK_S = 1.0  # a held (or done) block loop says its /clock again at this wall period
 # Overridable per topic from a params file, the ROS way:
 #   qos_overrides./acceleration.subscription.reliability: best_effort
 OVERRIDABLE = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH,

@@ -20,7 +20,7 @@ from vabh_core.workflows.schedule import segment_samples
 
 from ..blocks import samples_at
 from ..clients import answered
-from ..qos import CLOCK_QOS, STATE_QOS
+from ..qos import CLOCK_QOS, HELD_CLOCK_S, STATE_QOS
 
 STALL_S = 60.0  # one host: no simulated progress for this long ends the run
 # Discovery and the first matches (across a link, on a loaded machine) may take
@@ -75,6 +75,8 @@ class _Driver:
         self.loop_figures: dict[str, str] = {}  # the last diagnostics of the loop's owner
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._diagnostics, 10)
         self.ctrl = AsyncParameterClient(self.node, ctrl_node)
+        self.loop_node = loop_node
+        self.silent: str | None = None  # a host a set gave up on, not heard (set())
         self.plant = AsyncParameterClient(self.node, loop_node)
         self.ex = rclpy.executors.SingleThreadedExecutor()
         self.ex.add_node(self.node)
@@ -117,9 +119,22 @@ class _Driver:
                     return False
         return True
 
-    def set(self, client: AsyncParameterClient, values: dict) -> list:
+    def set(self, client: AsyncParameterClient, values: dict, *,
+            silent_s: float | None = None) -> list:
+        """The set's (accepted, reason) per value. With ``silent_s``, a set to the block
+        loop's plant gives up once the plant has not been heard for that long (a held
+        plant says its /clock each HELD_CLOCK_S): ``self.silent`` then names it."""
         fut = client.set_parameters([Parameter(k, value=_typed(k, v)) for k, v in values.items()])
-        if not self.spin_until(fut.done, ANSWER_S):
+        limit = None if silent_s is None or self.loop_node != "plant_simulator" else \
+            max(silent_s, 3 * HELD_CLOCK_S)
+
+        def gone() -> bool:
+            return limit is not None and time.monotonic() - self.heard["plant"] > limit
+        self.spin_until(lambda: fut.done() or gone(), ANSWER_S)
+        if not fut.done():
+            if gone():
+                self.silent = "plant"
+                return [(False, f"the plant not heard for {limit:g} s")]
             return [(False, f"no answer from the parameter service in {ANSWER_S:g} s")]
         return [(r.successful, r.reason) for r in fut.result().results]
 
@@ -152,7 +167,7 @@ class LinkControl:
 
 
 def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
-                  events: dict) -> bool:
+                  events: dict, stall_s: float) -> bool:
     """With the plant held at sample ``at``: set the segment's parameters, release the
     hold (at the segment's end, or the run's end for the last one), and check that an
     accepted set took effect at ``at``. False when the run cannot go on."""
@@ -166,7 +181,12 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     end = at + segment_samples(seg, cfg)
     release = ({"duration_s": end / d.fs, "hold_at_sample": 0} if last
                else {"hold_at_sample": end})
-    held = [why for ok, why in d.set(d.plant, release) if not ok]
+    held = [why for ok, why in d.set(d.plant, release, silent_s=stall_s) if not ok]
+    if d.silent:  # a host gone (a link down): a stall, named as one
+        t = time.monotonic()
+        events.update(stalled_at_sample=at, stall_s=stall_s, started=True, silent_hosts=sorted(
+            {d.silent} | {h for h, seen in d.heard.items() if t - seen > stall_s}))
+        return False
     if held:
         events["died"] = exited(d.procs) or (f"the plant did not leave its hold at sample "
                                              f"{at}: {'; '.join(held)}")
@@ -250,7 +270,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 break
             seg += 1
             if not _next_segment(d, cfg, schedule[seg], end, last=seg + 1 == len(schedule),
-                                 events=events):
+                                 events=events, stall_s=stall_s):
                 break
             end += segment_samples(schedule[seg], cfg)
             last_progress = time.monotonic()  # the hold is not a stall

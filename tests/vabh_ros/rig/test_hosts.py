@@ -139,12 +139,16 @@ def test_link_down_two_seconds_stalls_then_resumes_exactly(two_host_run, small_p
     _same(run, clean)  # complete and exact: a contiguous block resumes the filter
 
 
+@pytest.mark.parametrize("down_at_s", ["0.05", "0.1"])
 def test_link_down_beyond_timeout_stops_cleanly_and_names_the_side(small_params, schedule,
-                                                                   tmp_path):
+                                                                   tmp_path, down_at_s):
+    """Down inside the first segment (a stall of the running loop) or at its end, where
+    the plant holds for the next set (the set gives up on a plant not heard for the
+    link timeout, not after the parameter service's 120 s)."""
     r = subprocess.run(_bench_cmd(small_params, schedule, tmp_path / "run", "--topology",
-                                  "two-hosts", "--link-down-at", "0.05", "--link-down-s", "30",
-                                  "--link-timeout-s", "3"), capture_output=True, text=True,
-                       timeout=180, cwd=ROOT)
+                                  "two-hosts", "--link-down-at", down_at_s, "--link-down-s",
+                                  "30", "--link-timeout-s", "3"), capture_output=True,
+                       text=True, timeout=180, cwd=ROOT)
     assert r.returncode == 1
     s = json.loads(r.stdout)
     assert s["status"] == "failed" and "plant host stopped answering" in s["reason"]
