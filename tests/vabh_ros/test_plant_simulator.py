@@ -53,5 +53,7 @@ def test_a_held_loop_tells_a_late_clock_subscriber_where_it_stands(small_params,
                                      lambda c: late.append(samples_at(c.clock, fs)), 10)
             assert _spin_until(ex, lambda: late, 10.0), "no /clock to a late subscriber"
             assert set(late) == {HOLD} and max(early) == HOLD  # held: said again, not moved
+            ex.shutdown()
+            node.destroy_node()  # its readers gone with it: the next test's domain is clean
         finally:
             rclpy.try_shutdown(context=ctx)

@@ -1,6 +1,7 @@
 """vabh_ros.process over real DDS: serve_pending, the rescue of what an executor left in
 a node's readers, and the node's spin with it."""
 
+import os
 import time
 
 import rclpy
@@ -29,10 +30,13 @@ def test_serve_pending_handles_waiting_messages_and_requests_in_order_once():
         node = rclpy.create_node("serve_pending_probe", context=ctx)
         node.declare_parameter("gain", 1.0)
         got: list[int] = []
-        node.create_subscription(Clock, "/clock", lambda c: got.append(
+        # a topic of its own: a /clock of another test's node (one still closing) in this
+        # domain would add readers and messages
+        topic = f"serve_pending_{os.getpid()}"
+        node.create_subscription(Clock, topic, lambda c: got.append(
             samples_at(c.clock, 1000.0)), CLOCK_QOS)
         user = rclpy.create_node("serve_pending_user", context=ctx)
-        pub = user.create_publisher(Clock, "/clock", CLOCK_QOS)
+        pub = user.create_publisher(Clock, topic, CLOCK_QOS)
         client = AsyncParameterClient(user, "serve_pending_probe")
         assert _until(lambda: pub.get_subscription_count() == 1 and client.services_are_ready())
         assert serve_pending(node) == 0  # nothing waits
