@@ -82,6 +82,14 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh export --target cortex-m7 --precision float32 --out out/m7f"): (
         "tests/vabh_core/control/test_targets.py::"
         "test_vabh_export_target_reports_the_as_built_loop",),
+    ("README.md",
+     ".venv/bin/vabh bench --loop rt --params params/nominal.yaml --out out/rt1"): (
+        "tests/vabh_ros/test_vabh_rt.py::test_bench_rt_attenuation_is_the_one_sample_design",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh bench --loop rt --params params/nominal.yaml --out out/rt1"): (
+        "tests/vabh_ros/test_vabh_rt.py::test_bench_rt_attenuation_is_the_one_sample_design",),
+    ("docs/guides/design.md", ".venv/bin/vabh paper --out out/paper"): (
+        "tests/vabh_core/workflows/test_paper.py::test_paper_json_and_figures",),
     ("docs/guides/design.md",
      ".venv/bin/vabh study --param abh.length_m"): (
         "tests/vabh/cli/test_design.py::"

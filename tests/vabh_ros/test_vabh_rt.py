@@ -2,6 +2,7 @@
 recorder, as `vabh bench --loop rt` runs it and as a user drives it."""
 
 import json
+import shlex
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from vabh_core import params
 from vabh_core.model.structures import experimental_plant
 from vabh_core.records import bags
 
+from ..conftest import doc_line, run_doc_line
 from .conftest import ROOT, run_cli, started
 
 BIN = __import__("pathlib").Path(sys.executable).parent
@@ -111,31 +113,37 @@ def test_bench_rt_in_q31_equals_simulate_bit_for_bit(small_params, tmp_path):
 
 
 def test_bench_rt_attenuation_is_the_one_sample_design(tmp_path):
-    """Measured against `vabh design --delay-s 1e-5` (the paper's real-time loop): a
-    2 s multisine (0.5 Hz lines resolve the 17 Hz mode's 0.9 Hz half-power band)."""
-    doc = yaml.safe_load((ROOT / "params" / "nominal.yaml").read_text())
-    doc["excitation_generator"]["ros__parameters"].update(f_min_hz=5.0, period_s=2.0)
-    pf = tmp_path / "p.yaml"
-    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
-    sched = tmp_path / "s.yaml"
-    sched.write_text(yaml.safe_dump([
-        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 1},
-        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 1}]))
-    r = run_cli("bench", "--loop", "rt", "--params", str(pf), "--schedule", str(sched),
-                "--out", str(tmp_path / "run"), "--json", timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    att = json.loads(r.stdout.strip().splitlines()[-1])["analysis"]["segments"][1]["attenuation"]
-    for a in att:  # the exact discrete loop at one sample of delay, on the same lines
-        assert abs(a["attenuation_db"] - a["predicted_db"]) < 0.05, a
+    """The README's hard-loop line as written (the guide's too): params/nominal.yaml on
+    the default schedule, measured against `vabh design --delay-s 1e-5` (the paper's
+    real-time loop) on the multisine's 0.1 Hz lines."""
+    readme = doc_line("README.md", "bench --loop rt --params params/nominal.yaml")
+    guide = doc_line("docs/guides/hard-loop-and-daq-backend.md",
+                     "bench --loop rt --params params/nominal.yaml")
+    assert shlex.split(guide, comments=True) == shlex.split(readme, comments=True)
+    r = run_doc_line("README.md", "bench --loop rt --params params/nominal.yaml", cwd=tmp_path,
+                     timeout=900)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    s = json.loads((tmp_path / "out" / "rt1" / "bench.json").read_text())
+    assert s["status"] == "completed" and s["loop_delay_samples"] == 1
+    assert [seg["enabled"] for seg in s["analysis"]["segments"]] == [False, True]
+    att = s["analysis"]["segments"][1]["attenuation"]
+    # the exact discrete loop at one sample of delay, on the same lines, in steady state:
+    # the default schedule settles 1 s, and the 17 Hz mode (2.65 % damping, 1 / (ζω) =
+    # 0.35 s) keeps e^-2.8 = 6 % of its start-up transient at the baseline's first sample
+    # (0.08 dB here; every other mode within 0.01)
+    for a in att:
+        assert abs(a["attenuation_db"] - a["predicted_db"]) < (0.15 if a["mode"] == 1 else 0.03), a
+    pf = ROOT / "params" / "nominal.yaml"
+    line_hz = 1 / params.load(pf).excitation.period_s
     d = run_cli("design", "--params", str(pf), "--delay-s", "1e-5", "--json")
     design = json.loads(d.stdout)["attenuation"]
     plant = experimental_plant(params.load(pf))
     checked = 0
     for m in design:
-        # the design's figure is the peak of the continuous response; lines 0.5 Hz apart
+        # the design's figure is the peak of the continuous response; lines 0.1 Hz apart
         # see it where one falls within a tenth of the mode's half-power band
         xi = plant.xi[np.argmin(np.abs(plant.frequency_hz - m["frequency_hz"]))]
-        line = round(m["frequency_hz"] / 0.5) * 0.5
+        line = round(m["frequency_hz"] / line_hz) * line_hz
         if abs(line - m["frequency_hz"]) > 0.1 * 2 * xi * m["frequency_hz"]:
             continue
         a = min(att, key=lambda x: abs(x["frequency_hz"] - m["frequency_hz"]))

@@ -33,7 +33,7 @@ from .common import (
 # ----------------------------------------------------------------------------- paper
 def add_paper(sub: Any) -> None:
     pp = sub.add_parser("paper", help="the paper's numerical figures (Sections 3-5)")
-    pp.add_argument("--out", required=True, help="folder for the figures and report.md")
+    pp.add_argument("--out", required=True, help="folder for the figures, report.md and paper.json")
     params_option(pp)
     json_option(pp)
     pp.set_defaults(func=run_paper)

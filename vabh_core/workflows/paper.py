@@ -2,12 +2,13 @@
 
 Section 3: tip FRF, |R|, modal damping and Γ of no ABH, full ABH and VABH
 (paper mesh, Table 1 damping). Section 4: plant, loop with and without the
-low-pass, closed-loop FRF. Section 5: the four parametric studies. Writes PNGs
-and ``report.md``; returns a JSON-ready dict.
+low-pass, closed-loop FRF. Section 5: the four parametric studies. Writes PNGs,
+``report.md`` and ``paper.json`` (the dict it returns).
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -149,6 +150,7 @@ def run(cfg: Config, out: Path, *, progress: bool = True) -> dict:
     result["quantities"] = quantities(cfg, result)
     steps.close()
     (out / "report.md").write_text(report(result))
+    (out / "paper.json").write_text(json.dumps(result, indent=1))
     return result
 
 

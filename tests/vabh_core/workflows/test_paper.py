@@ -9,11 +9,17 @@ import pytest
 
 from vabh_core.workflows import paper
 
+from ...conftest import run_doc_line
+
 
 def test_paper_json_and_figures(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "vabh.cli", "paper", "--out", str(tmp_path),
-                        "--json"], capture_output=True, text=True, check=True)
-    j = json.loads(r.stdout)
+    """docs/guides/design.md's line as written: its report printed, and in out/paper the
+    figures, report.md and paper.json."""
+    r = run_doc_line("docs/guides/design.md", "paper --out", cwd=tmp_path, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = tmp_path / "out" / "paper"
+    j = json.loads((out / "paper.json").read_text())
+    assert r.stdout.strip() == (out / "report.md").read_text().strip()
     assert j["feedback_equivalence_error"] < 1e-5  # as test_formulation (coarse mesh, 1.8e-6)
     fcut = j["cut_on_hz"]
     for name in ("full ABH", "VABH"):
@@ -26,8 +32,8 @@ def test_paper_json_and_figures(tmp_path):
     for png in ("fig7_frf.png", "fig8_reflection.png", "fig9_damping.png",
                 "fig10_energy_ratio.png", "fig14_open_loop.png", "study_n_cb_200us.png",
                 "study_n_cb_10us.png", "design/attenuation_vs_delay.png"):
-        assert (tmp_path / png).stat().st_size > 1000
-    report = (tmp_path / "report.md").read_text()
+        assert (out / png).stat().st_size > 1000
+    report = (out / "report.md").read_text()
     assert "Parametric studies" in report
     q = {row["name"]: row for row in j["quantities"]}
     for mm in (10, 1000, 2000):  # f_cut of the paper's three lengths, eq. (5): 1 / L^2
