@@ -26,6 +26,23 @@ def _one_domain_per_worker() -> None:
 
 _one_domain_per_worker()
 
+
+def _one_blas_thread() -> None:
+    """Each worker, and every process a test starts, computes on one BLAS thread unless
+    the caller chose otherwise: two workers of two OpenBLAS threads each, beside the
+    nodes they start, put more threads than cores on the numerical tests, which then ran
+    twice as long (105 s against 51 s for tests/vabh_core/{control,model}, the optimizer,
+    the studies and the CLI on two cores). The second kernel's run (Makefile) too."""
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # the processes a test starts
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)  # this one: numpy is loaded already
+
+
+_one_blas_thread()
+
 # Session fixtures that cost a run each: the tests that share one stay on one worker.
 SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
                "optimum": "optimum", "long_run": "long_run", "rt_bench": "rt_bench",

@@ -88,6 +88,24 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
     ("docs/guides/hard-loop-and-daq-backend.md",
      ".venv/bin/vabh bench --loop rt --params params/nominal.yaml --out out/rt1"): (
         "tests/vabh_ros/test_vabh_rt.py::test_bench_rt_attenuation_is_the_one_sample_design",),
+    ("docs/guides/identify.md",
+     ".venv/bin/vabh simulate --params params/identify.yaml "
+     "--schedule params/identify_schedule.yaml --out out/id"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("docs/guides/identify.md",
+     ".venv/bin/vabh identify out/id/bag --out out/id/identify"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("docs/guides/identify.md",
+     ".venv/bin/vabh design --params out/id/identify/plant.yaml"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh robust --params out/id/identify/plant.yaml "
+     "--identified out/id/identify/identify.json --out out/robust_id"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
     ("docs/guides/design.md", ".venv/bin/vabh paper --out out/paper"): (
         "tests/vabh_core/workflows/test_paper.py::test_paper_json_and_figures",),
     ("docs/guides/design.md",

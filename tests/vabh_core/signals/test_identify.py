@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 import yaml
 
-from vabh.cli import main as vabh_main
 from vabh_core import params
 from vabh_core.control.design import design
 from vabh_core.control.loop import check_stable, discretize_plant
@@ -29,6 +28,8 @@ from vabh_core.signals.identify import identify, lscf, sub_bands
 from vabh_core.workflows import simulate
 from vabh_core.workflows.identify_bag import identify_bag
 from vabh_core.workflows.schedule import Segment
+
+from ...conftest import run_doc_line
 
 ROOT = Path(__file__).resolve().parents[3]
 IDENTIFY = ROOT / "params" / "identify.yaml"
@@ -100,12 +101,6 @@ def _check_design(cfg_true: params.Config, plant_yaml: Path) -> list[str]:
     return bad
 
 
-def _with_block_20(path: Path) -> dict:
-    d = yaml.safe_load(path.read_text())
-    d["/**"]["ros__parameters"]["loop"]["block_size"] = 20
-    return d
-
-
 def _nominal_with_block(doc: dict) -> params.Config:
     """The setup the identification ran on, with the nominal loop (one 20-sample block)."""
     d = copy.deepcopy(doc)
@@ -148,16 +143,22 @@ def test_sub_bands_cover_the_band_and_overlap():
 
 
 # ----------------------------------------------------------------------------- the chain
-def test_noisy_run_of_the_nominal_plant_identifies_and_designs_like_the_truth(tmp_path):
-    doc = _doc()
-    bag, text = _run(tmp_path, doc)
-    out = tmp_path / "identify"
-    assert vabh_main(["identify", str(bag), "--params", _write(tmp_path, text),
-                      "--out", str(out), "--json"]) == 0
+def test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth(tmp_path):
+    """docs/guides/identify.md's lines as written: the noisy one-minute run simulated into a
+    bag, identified from the bag alone (it carries its params), designed on; then
+    docs/guides/robust-and-optimize.md's robust run over the identification's own
+    uncertainty. Each against the plant the run was simulated with."""
+    page = "docs/guides/identify.md"
+    for words in (("simulate", "--out out/id"), ("identify out/id/bag",),
+                  ("design --params out/id/identify/plant.yaml",)):
+        r = run_doc_line(page, *words, cwd=tmp_path, timeout=600)
+        assert r.returncode == 0, (words, r.stdout[-2000:], r.stderr[-2000:])
+    assert "margins      gain" in r.stdout  # design's report of the identified plant
+    out = tmp_path / "out" / "id" / "identify"
     r = json.loads((out / "identify.json").read_text())
-    truth = experimental_plant(params.parse(text))
+    truth = experimental_plant(params.load(IDENTIFY))
     assert not _check_modes(r, truth), _check_modes(r, truth)
-    assert not _check_design(_nominal_with_block(doc), out / "plant.yaml")
+    assert not _check_design(params.load(IDENTIFY), out / "plant.yaml")
     # what the tool reports is the file it wrote
     cfg_id = params.load(out / "plant.yaml")
     assert cfg_id.plant.model == "modal"
@@ -167,16 +168,18 @@ def test_noisy_run_of_the_nominal_plant_identifies_and_designs_like_the_truth(tm
     # vabh robust over the identification's own uncertainty: the nominal VABH on the
     # identified plant, each mode within 3 of its standard errors
     from vabh_core.workflows import robust
-    from vabh_core.workflows.cluster import Local
 
     plant_id = experimental_plant(cfg_id)
     sp = robust.spread_from_identify(out / "identify.json", plant_id)
     below = [i for i, m in enumerate(r["modes"]) if m["frequency_hz"] < F_CHECK_HZ]
     assert all(0 < sp.frequency[i] < 0.01 for i in below)  # the well-identified modes
     assert len(sp.damping) == len(r["modes"]) and max(sp.modal_constant) <= 0.9
-    res = robust.run(params.parse(yaml.safe_dump(_with_block_20(out / "plant.yaml"))),
-                     n=8, spread=sp, executor=Local(1), progress=False)
-    assert res.unstable == 0
+    guide = "docs/guides/robust-and-optimize.md"
+    rr = run_doc_line(guide, "--identified", cwd=tmp_path, timeout=600)
+    assert rr.returncode == 0, rr.stderr[-2000:]
+    rj = json.loads((tmp_path / "out" / "robust_id" / "robust.json").read_text())
+    assert rj["samples"] == 1000 and rj["unstable"] == 0
+    assert (tmp_path / "out" / "robust_id" / "worst.yaml").exists()
 
 
 def test_a_plant_it_was_not_tuned_for(tmp_path):
