@@ -45,7 +45,7 @@ _one_blas_thread()
 
 # Session fixtures that cost a run each: the tests that share one stay on one worker.
 SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
-               "optimum": "optimum", "long_run": "long_run", "rt_bench": "rt_bench",
+               "optimum": "optimum", "long_run": "long_run",
                "monitored_run": "monitored_run"}
 
 

@@ -34,10 +34,6 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
         "tests/vabh_core/workflows/test_analysis.py::"
         "test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_is_missing",),
     ("docs/guides/hard-loop-and-daq-backend.md",
-     ".venv/bin/vabh simulate --loop rt --schedule params/sets_schedule.yaml --out out/rt_sim"): (
-        "tests/vabh_core/workflows/test_analysis.py::"
-        "test_simulate_rt_recipe_as_written_carries_its_params_and_analyzes_alone",),
-    ("docs/guides/hard-loop-and-daq-backend.md",
      ".venv/bin/vabh bench --loop rt --pace realtime --schedule params/realtime_schedule.yaml "
      "--out out/rt3"): (
         "tests/vabh_ros/test_recipes.py::"
@@ -93,6 +89,9 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      "--schedule params/identify_schedule.yaml --out out/id"): (
         "tests/vabh_core/signals/test_identify.py::"
         "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("README.md", ".venv/bin/vabh identify out/id/bag --out out/id/identify"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
     ("docs/guides/identify.md",
      ".venv/bin/vabh identify out/id/bag --out out/id/identify"): (
         "tests/vabh_core/signals/test_identify.py::"
@@ -106,6 +105,31 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      "--identified out/id/identify/identify.json --out out/robust_id"): (
         "tests/vabh_core/signals/test_identify.py::"
         "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh robust --params params/nominal.yaml --samples 1000 --out out/robust"): (
+        "tests/vabh_core/workflows/test_robust.py::"
+        "test_the_guides_nominal_run_and_its_worst_sample_as_written",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh design --params out/robust/worst.yaml"): (
+        "tests/vabh_core/workflows/test_robust.py::"
+        "test_the_guides_nominal_run_and_its_worst_sample_as_written",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh optimize --params params/nominal.yaml --out out/opt"): (
+        "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh design --params out/opt/optimum.yaml"): (
+        "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
+    ("docs/guides/design.md",
+     ".venv/bin/vabh optimize --out out/optimize"): (
+        "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh bench --loop rt --schedule params/sets_schedule.yaml --out out/rt2"): (
+        "tests/vabh_ros/test_vabh_rt.py::test_bench_rt_equals_simulate_rt_and_lands_on_the_plan",),
+    ("docs/guides/hard-loop-and-daq-backend.md",
+     ".venv/bin/vabh simulate --loop rt --schedule params/sets_schedule.yaml --out out/rt_sim"): (
+        "tests/vabh_core/workflows/test_analysis.py::"
+        "test_simulate_rt_recipe_as_written_carries_its_params_and_analyzes_alone",
+        "tests/vabh_ros/test_vabh_rt.py::test_bench_rt_equals_simulate_rt_and_lands_on_the_plan",),
     ("docs/guides/design.md", ".venv/bin/vabh paper --out out/paper"): (
         "tests/vabh_core/workflows/test_paper.py::test_paper_json_and_figures",),
     ("docs/guides/design.md",

@@ -9,54 +9,41 @@ import sys
 import time
 
 import numpy as np
-import pytest
 import yaml
 
 from vabh_core import params
 from vabh_core.model.structures import experimental_plant
 from vabh_core.records import bags
+from vabh_core.workflows.schedule import load_schedule, segment_samples
 
 from ..conftest import doc_line, run_doc_line
 from .conftest import ROOT, run_cli, started
 
 BIN = __import__("pathlib").Path(sys.executable).parent
-# a change mid-run that must land on its planned sample
-SCHEDULE = [{"name": "plant", "set": {"enabled": False}, "settle_s": 0.1, "periods": 2},
-            {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.1, "periods": 2},
-            {"name": "longer", "set": {"abh.length_m": 2.0}, "settle_s": 0.1, "periods": 2}]
-
-
-@pytest.fixture(scope="module")
-def rt_schedule(tmp_path_factory):
-    p = tmp_path_factory.mktemp("rt") / "schedule.yaml"
-    p.write_text(yaml.safe_dump(SCHEDULE, sort_keys=False))
-    return p
-
-
-@pytest.fixture(scope="module")
-def rt_bench(tmp_path_factory, small_params, rt_schedule):
-    out = tmp_path_factory.mktemp("rt_bench")
-    r = run_cli("bench", "--loop", "rt", "--params", str(small_params), "--schedule",
-                str(rt_schedule), "--out", str(out / "run"), "--json", timeout=600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(r.stdout.strip().splitlines()[-1]), out / "run"
-
-
-def test_bench_rt_equals_simulate_rt_and_lands_on_the_plan(rt_bench, small_params, rt_schedule,
-                                                           tmp_path):
-    s, out = rt_bench
+def test_bench_rt_equals_simulate_rt_and_lands_on_the_plan(tmp_path):
+    """docs/guides/hard-loop-and-daq-backend.md's `vabh bench --loop rt --schedule
+    params/sets_schedule.yaml` and its "same run, no ROS" `vabh simulate --loop rt`, as
+    written: the runtime sets land on their planned samples, nothing is dropped, and the
+    two bags are equal sample for sample."""
+    page = "docs/guides/hard-loop-and-daq-backend.md"
+    for words in (("bench --loop rt --schedule",), ("simulate --loop rt --schedule",)):
+        r = run_doc_line(page, *words, cwd=tmp_path, timeout=900)
+        assert r.returncode == 0, (words, r.stdout[-2000:], r.stderr[-2000:])
+    s = json.loads((tmp_path / "out" / "rt2" / "bench.json").read_text())
+    cfg = params.load(ROOT / "params" / "nominal.yaml")
+    plan = load_schedule(ROOT / "params" / "sets_schedule.yaml", cfg)
+    starts = np.cumsum([0] + [segment_samples(seg, cfg) for seg in plan]).tolist()
     assert s["loop"] == "rt" and s["loop_delay_samples"] == 1 and s["pace"] == "free"
-    assert s["status"] == "completed" and s["samples"] == s["planned"]["samples"] == 90000
-    for e in s["events"]["sets"]:
+    assert s["status"] == "completed" and s["samples"] == s["planned"]["samples"] == starts[-1]
+    sets = s["events"]["sets"]
+    assert len(sets) == len(plan) - 1
+    for e in sets:
         assert e["accepted"] and e["effective_from_sample"] == e["planned_sample"]
-    stats = s["loop_stats"]
-    assert int(stats["samples"]) == 90000 and int(stats["ring_drops"]) == 0
-    r = run_cli("simulate", "--loop", "rt", "--params", str(small_params), "--schedule",
-                str(rt_schedule), "--out", str(tmp_path / "sim"), "--json")
-    assert r.returncode == 0, r.stderr
-    ros, sim = bags.read_run(out / "bag"), bags.read_run(tmp_path / "sim" / "bag")
-    assert [x.effective_from_sample for x in ros.states] == [0, 30000, 60000]
-    assert [x.effective_from_sample for x in sim.states] == [0, 30000, 60000]
+    assert s["loop_stats"]["samples"] == starts[-1] and s["loop_stats"]["ring_drops"] == 0
+    ros = bags.read_run(tmp_path / "out" / "rt2" / "bag")
+    sim = bags.read_run(tmp_path / "out" / "rt_sim" / "bag")
+    assert [x.effective_from_sample for x in ros.states] == starts[:-1]
+    assert [x.effective_from_sample for x in sim.states] == starts[:-1]
     for t in ("excitation", "acceleration", "control_force"):
         a, b = ros.signals[t], sim.signals[t]
         assert a.first_sample == 0 and not a.gaps and a.duplicates == 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,7 @@ from vabh_core.workflows import simulate
 from vabh_core.workflows.identify_bag import identify_bag
 from vabh_core.workflows.schedule import Segment
 
-from ...conftest import run_doc_line
+from ...conftest import doc_line, run_doc_line
 
 ROOT = Path(__file__).resolve().parents[3]
 IDENTIFY = ROOT / "params" / "identify.yaml"
@@ -149,6 +150,8 @@ def test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth(tmp_
     docs/guides/robust-and-optimize.md's robust run over the identification's own
     uncertainty. Each against the plant the run was simulated with."""
     page = "docs/guides/identify.md"
+    assert shlex.split(doc_line("README.md", "identify out/id/bag"), comments=True) == \
+        shlex.split(doc_line(page, "identify out/id/bag"), comments=True)  # the README's too
     for words in (("simulate", "--out out/id"), ("identify out/id/bag",),
                   ("design --params out/id/identify/plant.yaml",)):
         r = run_doc_line(page, *words, cwd=tmp_path, timeout=600)

@@ -28,6 +28,8 @@ from vabh_core.model.structures import experimental_plant
 from vabh_core.workflows import robust
 from vabh_core.workflows.cluster import Dask, Local, SchedulerError
 
+from ...conftest import run_doc_line
+
 ROOT = Path(__file__).resolve().parents[3]
 BIN = Path(sys.executable).parent
 
@@ -98,6 +100,30 @@ def test_the_worst_sample_is_a_params_file_that_vabh_design_reproduces(nominal, 
     assert abs(d.margins.gain_margin_db - row["gain_margin_db"]) < 1e-6
     for f in ("robust.md", "margins.png", "attenuation.png"):
         assert (out / f).stat().st_size > 0
+
+
+def test_the_guides_nominal_run_and_its_worst_sample_as_written(tmp_path):
+    """docs/guides/robust-and-optimize.md's two lines as written: 1000 plants around the
+    nominal one, then `vabh design` of the worst sample's params file, which shows that
+    sample's figures and verdict (exit 1 where the controllers' bounds refuse it)."""
+    page = "docs/guides/robust-and-optimize.md"
+    r = run_doc_line(page, "robust --params params/nominal.yaml", cwd=tmp_path, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    s = json.loads((tmp_path / "out" / "robust" / "robust.json").read_text())
+    assert s["samples"] == len(s["rows"]) == 1000 and s["unstable"] == 0
+    worst = s["worst"]
+    assert s["why_worst"] == "smallest gain margin"
+    assert worst["gain_margin_db"] == min(x["gain_margin_db"] for x in s["rows"])
+    d = run_doc_line(page, "design --params out/robust/worst.yaml", cwd=tmp_path)
+    assert d.returncode == (0 if worst["accepted"] else 1), d.stderr[-2000:]
+    assert f"gain {worst['gain_margin_db']:.3g} dB" in d.stdout, d.stdout
+    assert f"delay {worst['delay_samples']} samples" in d.stdout
+    verdict = "accepted" if worst["accepted"] else "refused by the controllers' bounds"
+    assert f"verdict      {verdict}" in d.stdout
+    # every resonance's attenuation as robust evaluated it (design's finer peak search)
+    table = d.stdout.split("mode  f (Hz)   attenuation (dB)")[1].splitlines()[1:]
+    shown = [float(line.split()[2]) for line in table if line.strip()]
+    assert np.allclose(shown, worst["attenuation_db"], atol=0.05), (shown, worst)
 
 
 def test_any_number_of_workers_gives_the_same_numbers(nominal):
