@@ -57,7 +57,8 @@ demo: setup
 
 # pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
 # (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay
-# on one worker. On two cores, 2 workers ran the suite in 16.5 min against 23.7 serially.
+# on one worker. On two cores, 2 workers of one BLAS thread each (tests/conftest.py) ran
+# the suite in 10.4 min of pytest (3 workers of two threads each: 11.8 min).
 TEST_WORKERS ?= 2
 # more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
 PYTEST_ARGS ?=
