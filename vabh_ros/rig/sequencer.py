@@ -119,6 +119,11 @@ class _Driver:
                     return False
         return True
 
+    def silent_hosts(self, limit_s: float) -> list[str]:
+        """The hosts not heard from for more than ``limit_s`` (wall seconds), sorted."""
+        t = time.monotonic()
+        return sorted(h for h, seen in self.heard.items() if t - seen > limit_s)
+
     def set(self, client: AsyncParameterClient, values: dict, *,
             silent_s: float | None = None) -> list:
         """The set's (accepted, reason) per value. With ``silent_s``, a set to the block
@@ -183,9 +188,8 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
                else {"hold_at_sample": end})
     held = [why for ok, why in d.set(d.plant, release, silent_s=stall_s) if not ok]
     if d.silent:  # a host gone (a link down): a stall, named as one
-        t = time.monotonic()
-        events.update(stalled_at_sample=at, stall_s=stall_s, started=True, silent_hosts=sorted(
-            {d.silent} | {h for h, seen in d.heard.items() if t - seen > stall_s}))
+        events.update(stalled_at_sample=at, stall_s=stall_s, started=True,
+                      silent_hosts=sorted({d.silent, *d.silent_hosts(stall_s)}))
         return False
     if held:
         events["died"] = exited(d.procs) or (f"the plant did not leave its hold at sample "
@@ -260,9 +264,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
                 events["stalled_at_sample"] = d.now
                 events["stall_s"] = limit
                 events["started"] = first is not None
-                t = time.monotonic()
-                events["silent_hosts"] = sorted(h for h, seen in d.heard.items()
-                                                if t - seen > limit)
+                events["silent_hosts"] = d.silent_hosts(limit)
                 break
             if d.now < end:
                 continue
