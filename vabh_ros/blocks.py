@@ -97,14 +97,19 @@ def wait_for_acks(publishers: Sequence[Any], timeout_s: float, *, poll_s: float 
     acknowledged what it was sent, False after ``timeout_s``. Polled with a zero timeout
     and a sleep between: rclpy's own wait holds the interpreter while it waits, which
     starved a node's other threads (a set's synthesis took 30 s instead of 1 s)."""
+    return not unacknowledged(publishers, timeout_s, poll_s=poll_s)
+
+
+def unacknowledged(publishers: Sequence[Any], timeout_s: float, *, poll_s: float = 0.0005
+                   ) -> list[Any]:
+    """The publishers of ``publishers`` whose subscribers have not all acknowledged what
+    they were sent after ``timeout_s`` (:func:`wait_for_acks`); empty once they have."""
     end = time.monotonic() + timeout_s
     pending = list(publishers)
     while True:
         pending = [p for p in pending if not p.wait_for_all_acked(_NO_WAIT)]
-        if not pending:
-            return True
-        if time.monotonic() >= end:
-            return False
+        if not pending or time.monotonic() >= end:
+            return pending
         time.sleep(poll_s)
 
 

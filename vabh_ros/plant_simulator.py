@@ -8,7 +8,9 @@ delay is exactly one block whatever the wall clock does. Publishes
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
 simulated time; ``hold_at_sample`` > 0 waits before the block that starts
 there (a /clock says where) until the value changes, so that whoever holds the
-loop can change the controller on an exact sample. While held or done it says the
+loop can change the controller on an exact sample. The /clock of a hold (and of the
+end) comes once the controller's answer to the last block before it is in, so that a
+set made then, or a stop, follows every block before it. While held or done it says the
 same /clock again each second (as a paused simulator does): a node that subscribes
 late, or whose match came after the loop reached the hold, learns where the loop
 stands instead of waiting for a step that no one will take. It owns the clock: its own
@@ -62,6 +64,7 @@ class PlantSimulator(Node):
         self.force_rng = force_rng(own["noise_seed"])
         self.started = False
         self._done_reported = False
+        self._closing_clock = -1  # the k whose hold/end /clock was said (once, at closing)
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
         self._exc = np.zeros(0)  # excitation samples from index _exc_start on
@@ -126,6 +129,13 @@ class PlantSimulator(Node):
     def done(self) -> bool:
         return self.n_end > 0 and self.k * self.B >= self.n_end
 
+    def closed(self) -> bool:
+        """The controller's answer to the last block published is in: every block before
+        sample k*B has had both halves of the loop. A hold's (the end's) /clock waits for
+        this, so that whoever acts on it (sets the controller, stops the nodes) does so
+        after the controller has answered every block before it."""
+        return self.k == 0 or (self.k - 1) * self.B in self._ctrl
+
     def on_excitation(self, m: SignalBlock) -> None:
         first, d = int(m.first_sample), block_data(m)
         end = self._exc_start + len(self._exc)
@@ -152,10 +162,12 @@ class PlantSimulator(Node):
             self.started = True
             self._wait_timer.cancel()
         while True:
-            if self.done():
-                self._report_done()
-                return
-            if self.held():
+            if self.done() or self.held():
+                if self.done():
+                    self._report_done()
+                if self.closed() and self._closing_clock != self.k:
+                    self._closing_clock = self.k
+                    self._publish_clock()
                 return
             start = self.k * self.B
             off = start - self._exc_start
@@ -179,9 +191,8 @@ class PlantSimulator(Node):
                     if self.force_noise > 0 else f
                 self.force_pub.publish(start, self.fs, fm)
             self.k += 1
-            if self.k % self.clock_every and not self.done() and not self.held():
-                continue
-            self._publish_clock()
+            if self.k % self.clock_every == 0 and not self.done() and not self.held():
+                self._publish_clock()  # at a hold or the end: once the loop is closed (above)
 
     def _publish_clock(self) -> None:
         c = Clock()
@@ -189,7 +200,7 @@ class PlantSimulator(Node):
         self.clock.publish(c)
 
     def _idle_clock(self) -> None:
-        if self.started and (self.held() or self.done()):
+        if self.started and (self.held() or self.done()) and self.closed():
             self._publish_clock()
 
     def _report_done(self) -> None:

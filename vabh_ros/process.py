@@ -77,14 +77,47 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
             ex.spin_once(timeout_sec=0.05)
     finally:
         stopper.stop = True
+        if thread is not None and bg is not None:
+            thread.join(timeout=5.0)  # the services stopped before the message path winds up
+        wind_up(nodes, background)
         for n in nodes:
             if rescued[n.get_name()]:
                 n.get_logger().info(f"{rescued[n.get_name()]} message(s) or request(s) taken by "
                                     "the rescue timer, not by the executor (serve_pending)")
-        if thread is not None and bg is not None:
-            thread.join(timeout=5.0)
+        if bg is not None:
             bg.shutdown()
         ex.shutdown()
+
+
+DRAIN_S = 3.0  # at a stop: how long a node waits for its subscribers to have its last messages
+_NOT_DRAINED = ("/rosout", "/parameter_events")  # the logs' and parameters' own: not the run's
+
+
+def wind_up(nodes: Sequence[Node], background: Sequence[Node] = (), *,
+            timeout_s: float = DRAIN_S) -> bool:
+    """At a stop: what waits in the readers of ``nodes`` is handled (a controller answers
+    the block that came with the SIGINT, a recorder writes it), then every reliable
+    publisher of them and of ``background`` waits until its subscribers have acknowledged
+    all it sent, at most ``timeout_s`` (a lost packet is sent again meanwhile). So a run
+    stopped upstream first (the bench's order) loses no message to the stop. False
+    (and said in the log) when a subscriber did not acknowledge in time."""
+    from .blocks import unacknowledged  # blocks -> qos -> process: imported when used
+
+    for _ in range(10):  # composed nodes feed one another: until a pass takes nothing
+        try:
+            if not sum(serve_pending(n) for n in nodes):
+                break
+        except Exception:  # a callback's bug at the stop: said, and the stop goes on
+            traceback.print_exc()
+            break
+    pubs = [p for n in (*nodes, *background) for p in list(n.publishers)
+            if p.topic_name not in _NOT_DRAINED]
+    late = unacknowledged(pubs, timeout_s, poll_s=0.005)
+    if late:
+        topics = ", ".join(sorted({p.topic_name for p in late}))
+        nodes[0].get_logger().warn(f"stopped with messages on {topics} not acknowledged by "
+                                   f"every subscriber within {timeout_s:g} s")
+    return not late
 
 
 def serve_pending(node: Node) -> int:

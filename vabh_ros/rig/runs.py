@@ -182,7 +182,11 @@ def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
 
 
 def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
-    """SIGINT every node (the recorder last, so it drains), then collect exit codes."""
+    """SIGINT every node, one at a time, the recorder last, then collect exit codes. The
+    controller goes first: the loop's end was said once it had answered the last block
+    (plant_simulator), and each node waits for its subscribers to have its last messages
+    (process.wind_up), so the recorder, still running, gets them all; a plant stopped
+    before it would trip its watchdog at every run's end."""
     codes = {}
     order = sorted(procs, key=lambda p: p.name == "bag_recorder")
     for p in order:

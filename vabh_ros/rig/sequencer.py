@@ -77,6 +77,7 @@ class _Driver:
         self.ctrl = AsyncParameterClient(self.node, ctrl_node)
         self.loop_node = loop_node
         self.silent: str | None = None  # a host a set gave up on, not heard (set())
+        self.link: LinkControl | None = None  # taken down and up on its schedule in any wait
         self.plant = AsyncParameterClient(self.node, loop_node)
         self.ex = rclpy.executors.SingleThreadedExecutor()
         self.ex.add_node(self.node)
@@ -99,12 +100,16 @@ class _Driver:
                         self.heard["plant"] = time.monotonic()
 
     def spin_until(self, cond, timeout_s: float) -> bool:
-        """True once ``cond()``; False after ``timeout_s`` or as soon as a node exits."""
+        """True once ``cond()``; False after ``timeout_s`` or as soon as a node exits. The
+        link keeps its schedule meanwhile (a set made while it is down is answered once it
+        is up again)."""
         end = time.monotonic() + timeout_s
         while not cond():
             if time.monotonic() > end or exited(self.procs):
                 return False
             self.ex.spin_once(timeout_sec=0.02)
+            if self.link is not None:
+                self.link.step(self.now)
         return True
 
     def answers(self, client: AsyncParameterClient, timeout_s: float = ANSWER_S) -> bool:
@@ -177,8 +182,13 @@ def _next_segment(d: _Driver, cfg: vp.Config, seg, at: int, *, last: bool,
     hold (at the segment's end, or the run's end for the last one), and check that an
     accepted set took effect at ``at``. False when the run cannot go on."""
     # the new configuration is the one with a higher id: a state published again (a fault,
-    # the watchdog during a long hold) is not it
-    last_id = max((st.config_id for st in d.states), default=-1)
+    # the watchdog during a long hold) is not it. The one running is known first (its state
+    # is latched): a bench whose state subscription matched late took the first for the new
+    if not d.spin_until(lambda: bool(d.states), ANSWER_S):
+        events["died"] = exited(d.procs) or (f"no controller_state from {d.ctrl_node} in "
+                                             f"{ANSWER_S:g} s (before the set of {seg.name!r})")
+        return False
+    last_id = max(st.config_id for st in d.states)
     t_set = time.monotonic()
     res = d.set(d.ctrl, seg.set)
     t_answer = time.monotonic() - t_set
@@ -228,6 +238,7 @@ def drive(cfg: vp.Config, schedule, bounds: list[int], procs, *, progress: bool,
     ctrl, owner = ("vabh_rt", "vabh_rt") if loop == "rt" else ("vabh_controller",
                                                                 "plant_simulator")
     d = _Driver(cfg, ctrl, owner, procs=procs)
+    d.link = link
     events: dict = {"sets": []}
     ms = d.fs / 1000  # the bar counts whole simulated milliseconds (no float residue)
     bar = tqdm(total=int(bounds[-1] / ms), unit="sim ms", disable=not progress,
