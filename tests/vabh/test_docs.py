@@ -97,6 +97,11 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
         "tests/vabh_core/signals/test_identify.py::"
         "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
     ("docs/guides/identify.md",
+     ".venv/bin/vabh identify daq_bag --force-topic /daq/force --acceleration-topic /daq/accel "
+     "--sample-rate 51200 --band 5:1000 --out out/daq"): (
+        "tests/vabh_core/signals/test_identify.py::"
+        "test_the_guides_daq_line_as_written_identifies_the_plant_it_recorded",),
+    ("docs/guides/identify.md",
      ".venv/bin/vabh design --params out/id/identify/plant.yaml"): (
         "tests/vabh_core/signals/test_identify.py::"
         "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),

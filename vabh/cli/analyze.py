@@ -76,7 +76,8 @@ def add_identify(sub: Any) -> None:
                      "stable one)")
     idf.add_argument("--method", choices=("auto", "multisine", "h1"), default="auto",
                      help="multisine: lines over whole periods; h1: Welch H1 with coherence; "
-                     "auto (default): multisine for a multisine excitation")
+                     "auto (default): multisine for a multisine excitation (h1 for a DAQ "
+                     "bag without --params)")
     idf.add_argument("--hold", choices=("auto", "zoh", "none"), default="auto",
                      help="zoh: the force is held over each sample (the plant twin, a DAC); "
                      "none: sampled from a continuous force; auto: zoh for SignalBlock bags")

@@ -250,7 +250,11 @@ def identify_bag(bag: str | Path, cfg: Config | None, *, params_text: str | None
         run, daq = read_any(bag, force_topic=force_topic, acc_topic=acc_topic,
                             sample_rate_hz=sample_rate_hz)
     cfg_notes: list[str] = []
-    if daq:  # a DAQ's bag carries no params
+    if daq:  # a DAQ's bag carries no params: without them, its excitation is unknown (h1)
+        if cfg is None and method == "auto":
+            method = "h1"
+            cfg_notes.append("a DAQ bag without params: its excitation unknown, estimated by "
+                             "h1 (give the params of the multisine it ran for multisine)")
         cfg = cfg or defaults()
     else:
         from .analysis import run_config

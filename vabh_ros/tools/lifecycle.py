@@ -40,13 +40,16 @@ class _Status:
             if st.name == self.name:
                 self.got.append((time.monotonic(), st.message, st.level))
 
-    def detail(self, node, ex, since: float, *, stale: str = "") -> str:
-        """The node's status message first heard after ``since`` (``""`` when it is ok,
-        when the node publishes no diagnostics, or none came within DIAG_S); a message
-        equal to ``stale`` (what it said before the transition) is not its answer."""
+    def detail(self, node, ex, since: float, *, state: str, stale: str = "") -> str:
+        """The node's status message last heard after ``since`` (``""`` when it is ok,
+        when the node publishes no diagnostics, or none came within DIAG_S). Not its
+        answer: a message equal to ``stale`` (what it said before the transition), or one
+        that names a lifecycle state other than ``state`` (sent before the transition, it
+        can arrive after the answer on a loaded machine)."""
         end = time.monotonic() + DIAG_S
         while time.monotonic() < end:
-            new = [msg for t, msg, _ in self.got if t >= since and msg != stale]
+            new = [msg for t, msg, _ in self.got
+                   if t >= since and msg != stale and _state_of(msg) in (None, state)]
             if new:
                 return "" if new[-1] == "ok" else new[-1]
             if time.monotonic() - since > 1.5 and not self._publishes(node):
@@ -61,6 +64,15 @@ class _Status:
         except Exception:  # NodeNameNonExistentError: not in this node's graph yet
             return True
         return "/diagnostics" in {t for t, _ in topics}
+
+
+STATES = ("unconfigured", "inactive", "active", "finalized")
+
+
+def _state_of(message: str) -> str | None:
+    """The lifecycle state a status message starts with (``inactive: configured, ...``)."""
+    head = message.split(":")[0].split(",")[0].strip()
+    return head if head in STATES else None
 
 
 def _with_detail(label: str, detail: str) -> str:
@@ -97,7 +109,7 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
     if action == "get":
         st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
         label = st.current_state.label
-        more = _with_detail(label, status.detail(node, ex, t0))
+        more = _with_detail(label, status.detail(node, ex, t0, state=label))
         print(f"{label} [{st.current_state.id}]" + (f", {more}" if more else ""))
         return 0
     if action == "list":
@@ -132,11 +144,12 @@ def _run(node, ex, action: str, target: str, transition: str | None) -> int:
     t_set = time.monotonic()
     st = _call(node, ex, GetState, f"{target}/get_state", GetState.Request())
     if not ok:  # the node's own reason when its diagnostics give one
-        why = status.detail(node, ex, t_set, stale=label) or "the node's log says why"
+        why = status.detail(node, ex, t_set, state=st.current_state.label,
+                            stale=label) or "the node's log says why"
         print(f"refused: {transition} from {st.current_state.label} ({why})")
         return 1
     label = st.current_state.label
-    more = _with_detail(label, status.detail(node, ex, t_set)) \
+    more = _with_detail(label, status.detail(node, ex, t_set, state=label)) \
         if label in ("active", "inactive") else ""
     print(f"{transition}: now {label}" + (f", {more}" if more else ""))
     return 0

@@ -320,6 +320,61 @@ def test_a_daq_bag_of_float64_multi_arrays(tmp_path):
         [round(m["frequency_hz"], 6) for m in r_vabh["modes"]]
 
 
+# H1 through a Hann window spreads a peak over about two lines either side: the 79 Hz
+# mode's half-power bandwidth (0.44 Hz) is four of the 0.1 Hz lines, and its damping ratio
+# comes out 8 % low; mode 1 (17 Hz, at the foot of its sub-band) 0.11 % high in frequency.
+TOL_F_H1, TOL_XI_H1, TOL_A_H1 = 2e-3, 0.15, 0.01
+
+
+def _daq_bag(path: Path, truth: PlantModal, *, fs: float, seconds: float) -> None:
+    """A DAQ's recording of the true plant: a periodic random force of flat spectrum in
+    2-2000 Hz and the acceleration to it, exact at the samples (computed at its lines),
+    as std_msgs/Float64MultiArray messages of 0.1 s on /daq/force and /daq/accel."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    n = int(seconds * fs)
+    f = np.fft.rfftfreq(n, 1 / fs)
+    band = (f >= 2.0) & (f <= 2000.0)
+    spectrum = np.zeros(len(f), complex)
+    spectrum[band] = np.exp(2j * np.pi * np.random.default_rng(1).random(band.sum()))
+    force = np.fft.irfft(spectrum, n)
+    acc = np.fft.irfft(np.where(band, spectrum * truth.freqresp(np.where(band, f, 1.0)), 0), n)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    M = ts.types["std_msgs/msg/Float64MultiArray"]
+    L = ts.types["std_msgs/msg/MultiArrayLayout"]
+    per_msg = int(0.1 * fs)
+    with Writer(path, version=9) as w:
+        conns = {t: w.add_connection(t, "std_msgs/msg/Float64MultiArray", typestore=ts)
+                 for t in ("/daq/force", "/daq/accel")}
+        for i in range(0, n, per_msg):
+            for topic, x in (("/daq/force", force), ("/daq/accel", acc)):
+                w.write(conns[topic], int((i + per_msg) / fs * 1e9), ts.serialize_cdr(
+                    M(layout=L(dim=[], data_offset=0), data=x[i:i + per_msg]), M.__msgtype__))
+
+
+def test_the_guides_daq_line_as_written_identifies_the_plant_it_recorded(tmp_path):
+    """docs/guides/identify.md's DAQ line as written, on a DAQ bag of the nominal plant
+    (51.2 kHz, one minute): without params the excitation is unknown, so H1, and every
+    mode of the band is the true one."""
+    page = "docs/guides/identify.md"
+    truth = experimental_plant(params.defaults())
+    _daq_bag(tmp_path / "daq_bag", truth, fs=51200.0, seconds=60.0)
+    r = run_doc_line(page, "identify daq_bag", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "h1 FRF" in r.stdout and "its excitation unknown" in r.stderr, (r.stdout, r.stderr)
+    res = json.loads((tmp_path / "out" / "daq" / "identify.json").read_text())
+    assert yaml.safe_load((tmp_path / "out" / "daq" / "plant.yaml").read_text())
+    f_id = np.array([m["frequency_hz"] for m in res["modes"]])
+    for f, xi, b in zip(truth.frequency_hz, truth.xi, truth.b, strict=True):
+        if not 5.0 < f < 0.85 * 1000.0:  # --band 5:1000; a mode at its edge is half in it
+            continue
+        m = res["modes"][int(np.argmin(np.abs(f_id - f)))]
+        assert abs(m["frequency_hz"] / f - 1) < TOL_F_H1, (f, m)
+        assert abs(m["damping_ratio"] / xi - 1) < TOL_XI_H1, (f, m)
+        assert abs(m["modal_constant_per_kg"] / b**2 - 1) < TOL_A_H1, (f, m)
+
+
 # ----------------------------------------------------------------------------- params
 @pytest.mark.parametrize(("plant", "match"), [
     ({"model": "modal"}, "plant.modal_frequencies_hz: plant.model is modal"),
