@@ -96,6 +96,11 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh identify out/id/bag --out out/id/identify"): (
         "tests/vabh_core/signals/test_identify.py::"
         "test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth",),
+    ("docs/ros/two-hosts.md",
+     ".venv/bin/vabh bench --topology two-hosts --link-down-at 1.0 --link-down-s 30 "
+     "--link-timeout-s 5 --out out/cut"): (
+        "tests/vabh_ros/rig/test_hosts.py::"
+        "test_the_pages_cut_link_line_as_written_stops_and_names_the_plant_host",),
     ("docs/guides/identify.md",
      ".venv/bin/vabh identify daq_bag --force-topic /daq/force --acceleration-topic /daq/accel "
      "--sample-rate 51200 --band 5:1000 --out out/daq"): (

@@ -20,6 +20,7 @@ from vabh_core.records import bags
 from vabh_ros import rig
 from vabh_ros.rig.hosts import TwoHosts
 
+from ...conftest import doc_folder, doc_line
 from ..conftest import MONITOR_RTF, ROOT, offline, rel_err, run_cli
 
 pytestmark = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("nft"),
@@ -156,6 +157,26 @@ def test_link_down_beyond_timeout_stops_cleanly_and_names_the_side(small_params,
     run = bags.read_run(tmp_path / "run" / "bag")
     assert not run.warnings and s["samples"] == len(run.signals["acceleration"].data)
     assert (tmp_path / "run" / "bag" / "metadata.yaml").exists()  # closed, readable
+
+
+def test_the_pages_cut_link_line_as_written_stops_and_names_the_plant_host(tmp_path):
+    """docs/ros/two-hosts.md's cut link as written (the embedded defaults, in a namespace
+    of its own as every two-host bench here): the link down at 1 s simulated for longer
+    than the timeout stops the run there, names the silent host, and what ran is in a
+    closed bag that bench.json describes."""
+    line = doc_line("docs/ros/two-hosts.md", "--link-timeout-s 5")
+    r = subprocess.run([IN_NETNS, "bash", "-c", line], cwd=doc_folder(tmp_path),
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, (r.stdout, r.stderr[-3000:])
+    s = json.loads((tmp_path / "out" / "cut" / "bench.json").read_text())
+    assert s["status"] == "failed" and "plant host stopped answering" in s["reason"], s
+    assert s["events"]["link"]["name"] in s["reason"] and s["reason"] in r.stderr
+    fs = params.defaults().sample_rate_hz
+    run = bags.read_run(tmp_path / "out" / "cut" / "bag")
+    assert not run.warnings and s["samples"] == len(run.signals["acceleration"].data)
+    planned = s["planned"]["samples"]
+    assert 1.0 * fs <= s["samples"] < planned, s  # down at 1 s: stopped there
+    assert f"({s['samples']} of {planned} samples)" in r.stdout
 
 
 def _long_two_host_bench(small_params, tmp_path, **popen_kw) -> tuple[subprocess.Popen, Path]:
