@@ -234,6 +234,14 @@ def test_colcon_workspace_builds_and_runs(tmp_path):
                  tmp_path / "c.log", env=run_env):
         got = run_daq(tmp_path / "daq.json", "--blocks", "40", env=run_env)
     check_answers(got, params.load(params_file))
+    # docs/ros/colcon.md's `ros2 run vabh_ros vabh design`: what it starts (ros2 is not on
+    # PyPI), the installed CLI beside the nodes, designs as the repository's does
+    installed = subprocess.run([str(inst / "lib" / "vabh_ros" / "vabh"), "design", "--json"],
+                               env=run_env, cwd=tmp_path, capture_output=True, text=True)
+    ours = subprocess.run([str(BIN / "vabh"), "design", "--json"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert installed.returncode == 0 and ours.returncode == 0, installed.stderr + ours.stderr
+    assert json.loads(installed.stdout) == json.loads(ours.stdout)
 
 
 def _doc_block(page: str, heading: str) -> str:
