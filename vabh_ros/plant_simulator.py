@@ -40,6 +40,7 @@ from .process import run_node, steady
 from .qos import CLOCK_QOS, HELD_CLOCK_S, QosWatch
 
 OWN = vp.PLANT_SPECS
+CLOSE_S = 5.0  # exit_at_end: how long the end's /clock waits for the last block's answer
 
 
 class PlantSimulator(Node):
@@ -65,6 +66,8 @@ class PlantSimulator(Node):
         self.started = False
         self._done_reported = False
         self._closing_clock = -1  # the k whose hold/end /clock was said (once, at closing)
+        self._done_at = float("inf")  # when the end was reached (monotonic)
+        self.stopping = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
         self.k = 0
         self._exc = np.zeros(0)  # excitation samples from index _exc_start on
@@ -113,9 +116,18 @@ class PlantSimulator(Node):
         return SetParametersResult(successful=True)
 
     def finished(self) -> bool:
-        """Done, asked to exit then, and every subscriber has every block (run_node ends)."""
+        """Done, asked to exit then, the end said on /clock (once the loop closed, or
+        CLOSE_S after the end without the controller's last answer), and every subscriber
+        has every block (run_node ends)."""
         if not (self.exit_at_end and self.done()):
             return False
+        if self._closing_clock != self.k:
+            if time.monotonic() - self._done_at < CLOSE_S:
+                return False
+            self.get_logger().warn(f"no answer to the last block in {CLOSE_S:g} s: the end "
+                                   "said on /clock without it")
+            self._closing_clock = self.k
+            self._publish_clock()
         return wait_for_acks([self.pub.pub], 5.0)
 
     def held(self) -> bool:
@@ -152,6 +164,8 @@ class PlantSimulator(Node):
         self.step()
 
     def step(self) -> None:
+        if self.stopping:  # at a stop (process.wind_up): the messages that wait, no new block
+            return
         if not self.started:
             if self.pub.get_subscription_count() < self.n_subs:
                 return
@@ -206,6 +220,7 @@ class PlantSimulator(Node):
     def _report_done(self) -> None:
         if not self._done_reported:
             self._done_reported = True
+            self._done_at = time.monotonic()
             self.get_logger().info(f"reached duration_s: {self.k * self.B} samples "
                                    f"({self.k * self.B / self.fs:g} s) simulated")
 

@@ -59,7 +59,8 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
     """Spin ``nodes`` on one EventsExecutor in a spin_once loop (its spin() ignores
     signals, ROS_NOTES) until stopped, or until ``until()`` is true; ``background``
     nodes (configuration, parameter services) get a SingleThreadedExecutor in a
-    thread of their own."""
+    thread of their own. A stop then winds the nodes up (:func:`wind_up`: at most
+    DRAIN_S more, after the background thread's end, at most 5 s)."""
     ex = rclpy.experimental.EventsExecutor()
     rescued = {n.get_name(): 0 for n in nodes}
     for n in nodes:  # the timer before the node joins the executor: it sees every entity
@@ -77,16 +78,19 @@ def spin(nodes: list[Node], stopper: Stopper, *, background: Sequence[Node] = ()
             ex.spin_once(timeout_sec=0.05)
     finally:
         stopper.stop = True
-        if thread is not None and bg is not None:
-            thread.join(timeout=5.0)  # the services stopped before the message path winds up
-        wind_up(nodes, background)
-        for n in nodes:
-            if rescued[n.get_name()]:
-                n.get_logger().info(f"{rescued[n.get_name()]} message(s) or request(s) taken by "
-                                    "the rescue timer, not by the executor (serve_pending)")
-        if bg is not None:
-            bg.shutdown()
-        ex.shutdown()
+        try:
+            if thread is not None:
+                thread.join(timeout=5.0)  # the services stop before the message path winds up
+            wind_up(nodes, background)
+            for n in nodes:
+                if rescued[n.get_name()]:
+                    n.get_logger().info(f"{rescued[n.get_name()]} message(s) or request(s) "
+                                        "taken by the rescue timer, not by the executor "
+                                        "(serve_pending)")
+        finally:
+            if bg is not None:
+                bg.shutdown()
+            ex.shutdown()
 
 
 DRAIN_S = 3.0  # at a stop: how long a node waits for its subscribers to have its last messages
@@ -96,13 +100,20 @@ _NOT_DRAINED = ("/rosout", "/parameter_events")  # the logs' and parameters' own
 def wind_up(nodes: Sequence[Node], background: Sequence[Node] = (), *,
             timeout_s: float = DRAIN_S) -> bool:
     """At a stop: what waits in the readers of ``nodes`` is handled (a controller answers
-    the block that came with the SIGINT, a recorder writes it), then every reliable
-    publisher of them and of ``background`` waits until its subscribers have acknowledged
-    all it sent, at most ``timeout_s`` (a lost packet is sent again meanwhile). So a run
-    stopped upstream first (the bench's order) loses no message to the stop. False
-    (and said in the log) when a subscriber did not acknowledge in time."""
+    the block that came with the SIGINT, a recorder writes it; a node with a ``stopping``
+    flag has it set first: the plant steps no further), then every reliable publisher of
+    them and of ``background`` waits until its subscribers have acknowledged all it sent,
+    at most ``timeout_s`` (a lost packet is sent again meanwhile). So with its consumers
+    stopped last (the bench stops the recorder last) a run loses no message to the stop.
+    False (and said in the log) when a subscriber did not acknowledge in time, or the
+    nodes were gone already (a stop that raced the process's shutdown)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
     from .blocks import unacknowledged  # blocks -> qos -> process: imported when used
 
+    for n in nodes:
+        if hasattr(n, "stopping"):
+            n.stopping = True
     for _ in range(10):  # composed nodes feed one another: until a pass takes nothing
         try:
             if not sum(serve_pending(n) for n in nodes):
@@ -110,13 +121,16 @@ def wind_up(nodes: Sequence[Node], background: Sequence[Node] = (), *,
         except Exception:  # a callback's bug at the stop: said, and the stop goes on
             traceback.print_exc()
             break
-    pubs = [p for n in (*nodes, *background) for p in list(n.publishers)
-            if p.topic_name not in _NOT_DRAINED]
-    late = unacknowledged(pubs, timeout_s, poll_s=0.005)
-    if late:
-        topics = ", ".join(sorted({p.topic_name for p in late}))
-        nodes[0].get_logger().warn(f"stopped with messages on {topics} not acknowledged by "
-                                   f"every subscriber within {timeout_s:g} s")
+    try:
+        pubs = [p for n in (*nodes, *background) for p in list(n.publishers)
+                if p.topic_name not in _NOT_DRAINED]
+        late = unacknowledged(pubs, timeout_s, poll_s=0.005)
+        if late:
+            topics = ", ".join(sorted({p.topic_name for p in late}))
+            nodes[0].get_logger().warn(f"stopped with messages on {topics} not acknowledged "
+                                       f"by every subscriber within {timeout_s:g} s")
+    except (InvalidHandle, _rclpy.RCLError):  # destroyed or shut down meanwhile
+        return False
     return not late
 
 

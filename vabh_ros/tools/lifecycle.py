@@ -41,11 +41,12 @@ class _Status:
                 self.got.append((time.monotonic(), st.message, st.level))
 
     def detail(self, node, ex, since: float, *, state: str, stale: str = "") -> str:
-        """The node's status message last heard after ``since`` (``""`` when it is ok,
-        when the node publishes no diagnostics, or none came within DIAG_S). Not its
-        answer: a message equal to ``stale`` (what it said before the transition), or one
-        that names a lifecycle state other than ``state`` (sent before the transition, it
-        can arrive after the answer on a loaded machine)."""
+        """The latest status message of the node heard after ``since``, once one is
+        (``""`` when it is ok, when the node publishes no diagnostics, or none came
+        within DIAG_S). Not its answer: a message equal to ``stale`` (what it said
+        before the transition), or one that names a lifecycle state other than
+        ``state`` (sent before the transition, it can arrive after the answer on a
+        loaded machine)."""
         end = time.monotonic() + DIAG_S
         while time.monotonic() < end:
             new = [msg for t, msg, _ in self.got
@@ -70,7 +71,10 @@ STATES = ("unconfigured", "inactive", "active", "finalized")
 
 
 def _state_of(message: str) -> str | None:
-    """The lifecycle state a status message starts with (``inactive: configured, ...``)."""
+    """The lifecycle state a status message starts with (``inactive: configured, ...``;
+    a plain ``ok`` is said only while active and running)."""
+    if message == "ok":
+        return "active"
     head = message.split(":")[0].split(",")[0].strip()
     return head if head in STATES else None
 
