@@ -46,7 +46,7 @@ _one_blas_thread()
 # Session fixtures that cost a run each: the tests that share one stay on one worker.
 SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
                "optimum": "optimum", "long_run": "long_run",
-               "monitored_run": "monitored_run"}
+               "monitored_run": "monitored_run", "nominal_bench": "nominal_bench"}
 
 
 def pytest_collection_modifyitems(config, items):

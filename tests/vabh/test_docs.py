@@ -130,7 +130,7 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh design --params out/opt/optimum.yaml"): (
         "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
     ("docs/guides/design.md",
-     ".venv/bin/vabh optimize --out out/optimize"): (
+     ".venv/bin/vabh optimize --params params/nominal.yaml --out out/opt"): (
         "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
     ("docs/guides/hard-loop-and-daq-backend.md",
      ".venv/bin/vabh bench --loop rt --schedule params/sets_schedule.yaml --out out/rt2"): (
@@ -206,6 +206,10 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
     ("docs/guides/watch.md",
      ".venv/bin/vabh param set vabh_controller gain 0.5"): (
         "tests/vabh_ros/tools/test_param.py::test_param_list_get_set",),
+    ("docs/guides/watch.md",
+     ".venv/bin/vabh watch --params my.yaml --settle-s 1 --plot frf.png"): (
+        "tests/vabh_ros/tools/test_watch.py::"
+        "test_watch_in_tmux_follows_param_sets_and_matches_the_analysis",),
     ("docs/guides/watch.md", ".venv/bin/vabh watch --attach vabh_monitor"): (
         "tests/vabh_ros/tools/test_watch_screen.py::"
         "test_the_guides_attach_line_shows_a_monitor_node_of_its_own",),
@@ -222,6 +226,29 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      "--out out/shipped"): (
         "tests/vabh_core/workflows/test_analysis.py::"
         "test_shipped_bag_recipe_ends_with_attenuation_and_without_params_says_what_is_missing",),
+    ("README.md", ".venv/bin/vabh bench --params params/nominal.yaml --out out/bench1"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_nominal_bench_as_written_is_the_discrete_loop_and_lands_on_its_plan",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh bench --params params/nominal.yaml --out out/bench1"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_nominal_bench_as_written_is_the_discrete_loop_and_lands_on_its_plan",),
+    ("README.md", ".venv/bin/vabh analyze out/bench1/bag --out out/analysis"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_analyze_lines_of_its_bag_as_written_give_the_benchs_figures",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh analyze out/bench1/bag --params params/nominal.yaml --out out/analysis"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_analyze_lines_of_its_bag_as_written_give_the_benchs_figures",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh bench --params params/nominal.yaml --out out/bench2 --composed"): (
+        "tests/vabh_ros/test_recipes.py::test_the_composed_line_as_written_records_the_same_bag",),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh replay out/bench1/bag --topics acceleration --rate 0 --lockstep "
+     "control_force --from-sample 1100000 --out out/echo"): (
+        "tests/vabh_ros/test_recipes.py::test_the_replay_block_as_written_answers_as_recorded",),
+    ("docs/guides/bench-and-simulate.md", ".venv/bin/vabh analyze out/echo"): (
+        "tests/vabh_ros/test_recipes.py::test_the_replay_block_as_written_answers_as_recorded",),
     ("docs/ros/nodes-by-hand.md",
      ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
         "tests/vabh_ros/test_recipes.py::"

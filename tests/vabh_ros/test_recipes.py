@@ -1,25 +1,29 @@
 """The ROS recipes of docs/ run as written, each ending with attenuation figures
 (issue 26, item 6): the four nodes by hand (12 s simulated: one settling second and
-one whole 10 s period of params/nominal.yaml), and the hard loop at realtime pace on
-the shipped one-segment schedule (11 s). Both run the VABH from the start, so the
-analysis compares them with the model's plant, and says so; both bags carry their
-run's params (the recorder's --params-file files), so `vabh analyze BAG` takes nothing
-else. The recipes with a longer schedule (params/sets_schedule.yaml, 33 s: minutes
-over ROS) are held by the recorded equivalence instead: a bench bag equals vabh
-simulate's of the same schedule sample for sample (test_loop, test_rt), and the
-simulate recipe runs as written in tests/vabh_core/workflows/test_analysis.py."""
+one whole 10 s period of params/nominal.yaml), the hard loop at realtime pace on the
+shipped one-segment schedule (11 s), and the bench guide's (and the README's) nominal
+bench (22 s: the plant, then the VABH) with the lines that read its bag: both analyze
+lines, the composed bench (the same bag), and the replay into a fresh controller. The
+first two run the VABH from the start, so the analysis compares them with the model's
+plant, and says so; every bag carries its run's params (the recorder's --params-file
+files), so `vabh analyze BAG` takes nothing else. The recipes with a longer schedule
+(params/sets_schedule.yaml, 33 s: minutes over ROS) are held by the recorded
+equivalence instead: a bench bag equals vabh simulate's of the same schedule sample for
+sample (test_loop, test_rt), and the simulate recipe runs as written in
+tests/vabh_core/workflows/test_analysis.py."""
 
 import json
 import subprocess
 
 import numpy as np
+import pytest
 
 from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import analysis
 
-from ..conftest import doc_folder
-from .conftest import ROOT, offline, rel_err
+from ..conftest import doc_command, doc_folder, run_doc_line
+from .conftest import ROOT, configurations, offline, rel_err
 from .test_interop import _doc_block
 
 
@@ -83,3 +87,89 @@ def test_readme_realtime_recipe_as_written_ends_with_attenuation(tmp_path):
     for key in ("attenuation_db", "predicted_db"):
         assert [a[key] for a in alone["segments"][0]["attenuation"]] == \
             [a[key] for a in seg["attenuation"]]
+
+
+# ---------------------------------------------------------------- the nominal bench's lines
+BENCH_PAGE = "docs/guides/bench-and-simulate.md"
+ROWS_DB = 0.5  # measured beside predicted, one whole period after 1 s of settling
+
+
+@pytest.fixture(scope="session")
+def nominal_bench(tmp_path_factory):
+    """docs/guides/bench-and-simulate.md's (and the README's) first bench, run as written
+    once: 22 s simulated, the plant then the nominal VABH (a few minutes over ROS). The
+    lines that read its bag run in the same folder."""
+    cwd = doc_folder(tmp_path_factory.mktemp("guide"))
+    words = "bench --params params/nominal.yaml --out out/bench1"
+    assert doc_command("README.md", words) == doc_command(BENCH_PAGE, words)
+    r = run_doc_line(BENCH_PAGE, words, cwd=cwd, timeout=1800)
+    return cwd, r
+
+
+def _close(rows, bound_db: float = ROWS_DB) -> bool:
+    return len(rows) >= 5 and all(abs(m - p) < bound_db for _, m, p in rows)
+
+
+def test_the_nominal_bench_as_written_is_the_discrete_loop_and_lands_on_its_plan(nominal_bench):
+    cwd, r = nominal_bench
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = cwd / "out" / "bench1"
+    j = json.loads((out / "bench.json").read_text())
+    assert j["status"] == "completed" and j["samples"] == j["planned"]["samples"] == 2_200_000
+    (s,) = j["events"]["sets"]
+    assert s["accepted"] and s["effective_from_sample"] == s["planned_sample"] == 1_100_000
+    run = bags.read_run(out / "bag")
+    cfg = params.load(ROOT / "params" / "nominal.yaml")
+    a_ref, f_ref = offline(cfg, run)
+    assert len(run.signals["acceleration"].data) == 2_200_000
+    assert rel_err(run.signals["acceleration"].data, a_ref) < 1e-9
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
+    assert _close(_rows(r.stdout)), r.stdout[-3000:]
+
+
+def test_the_analyze_lines_of_its_bag_as_written_give_the_benchs_figures(nominal_bench):
+    cwd, bench = nominal_bench
+    assert bench.returncode == 0
+    a = run_doc_line("README.md", "analyze out/bench1/bag --out out/analysis", cwd=cwd)
+    assert a.returncode == 0, a.stderr[-3000:]
+    assert "params: recorded with the run" in a.stdout
+    assert _rows(a.stdout) == _rows(bench.stdout) and _close(_rows(a.stdout))
+    g = run_doc_line(BENCH_PAGE, "analyze out/bench1/bag --params params/nominal.yaml", cwd=cwd)
+    assert g.returncode == 0, g.stderr[-3000:]
+    assert "disagree" not in g.stdout + g.stderr  # the params are the run's own
+    assert _rows(g.stdout) == _rows(bench.stdout)
+    assert (cwd / "out" / "analysis" / "report.md").exists()
+
+
+def test_the_composed_line_as_written_records_the_same_bag(nominal_bench):
+    """One process or four: the same run, sample for sample (the guide's "Runs repeat")."""
+    cwd, bench = nominal_bench
+    assert bench.returncode == 0
+    r = run_doc_line(BENCH_PAGE, "--out out/bench2 --composed", cwd=cwd, timeout=1800)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert json.loads((cwd / "out" / "bench2" / "bench.json").read_text())["composed"]
+    one, four = (bags.read_run(cwd / "out" / b / "bag") for b in ("bench2", "bench1"))
+    for t in ("excitation", "acceleration", "control_force"):
+        assert np.array_equal(one.signals[t].data, four.signals[t].data), t
+    assert [c[:2] for c in configurations(one)] == [c[:2] for c in configurations(four)]
+    assert _rows(r.stdout) == _rows(bench.stdout)
+
+
+def test_the_replay_block_as_written_answers_as_recorded(nominal_bench):
+    """A fresh controller, fed the recorded acceleration from the sample the VABH came on,
+    answers what the recorded one did, to the last bit; the echo analyzes alone."""
+    cwd, bench = nominal_bench
+    assert bench.returncode == 0
+    script = _doc_block(BENCH_PAGE, "## Replay")
+    assert "--from-sample 1100000" in script and "kill -INT %1" in script
+    r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=cwd, capture_output=True,
+                       text=True, timeout=1800)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "largest difference 0 over 1100000 samples" in r.stdout, r.stdout[-3000:]
+    run = bags.read_run(cwd / "out" / "bench1" / "bag")
+    echo = bags.read_run(cwd / "out" / "echo", require=("control_force",))
+    assert np.array_equal(echo.signals["control_force"].data,
+                          run.signals["control_force"].data[1_100_000:])
+    assert echo.signals["control_force"].first_sample == 1_100_000
+    assert "compared with the model's plant" in r.stdout
+    assert _close(_rows(r.stdout)), r.stdout[-3000:]

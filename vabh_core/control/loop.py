@@ -9,8 +9,8 @@ delay ``z^-d``). Everything here is evaluated on state spaces and modal sums:
 * the loop's frequency response ``L = z^-d P Q`` from the modal forms, so the
   margins never go through transfer-function polynomials (which break for
   high-order systems: python-control's ``margin`` does);
-* gain, phase and delay margins located with brentq on ``Im L`` and
-  ``|L| - 1`` between grid points;
+* gain, phase and delay margins located on ``Im L`` and ``|L| - 1`` between grid
+  points, every bracket refined at once (``scipy.optimize.elementwise.find_root``);
 * the verdict (:func:`verdict`): stable, then each margin against its bound
   (:class:`Bounds`: ``min_gain_margin_db``, ``min_delay_margin_s``, 0 for none),
   with the reasons of a refusal in one set of words;
@@ -190,13 +190,25 @@ def loop_response(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, f_hz: Ar
 
 
 def _roots(fun: Callable[[Array], Array], grid: Array) -> Array:
-    import scipy.optimize as so  # here: a node that never asks for margins skips 0.2 s
+    """Every sign change of ``fun`` between neighbours of ``grid``, refined to the root.
+
+    All brackets at once with scipy's elementwise Chandrupatla solver: one vectorized
+    call of ``fun`` per iteration, where brentq made one scalar call per step and
+    bracket (tens of brackets on a VABH's loop; bench/margins.py), to the same
+    tolerances."""
+    from scipy.optimize import elementwise  # here: a node that never asks for margins skips 0.2 s
 
     vals = fun(grid)
     idx = np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)
-    scalar = lambda x: float(fun(np.array([x]))[0])  # noqa: E731
-    return np.array([so.brentq(scalar, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-13)
-                     for i in idx])
+    if not len(idx):
+        return np.zeros(0)
+    res = elementwise.find_root(fun, (grid[idx], grid[idx + 1]),
+                                tolerances=dict(xatol=1e-12, xrtol=4e-13, fatol=0.0))
+    if not np.all(res.success):
+        bad = idx[~res.success]
+        raise RuntimeError(f"margins: no root refined between {grid[bad[0]]:g} and "
+                           f"{grid[bad[0] + 1]:g} Hz (status {res.status[~res.success][0]})")
+    return np.asarray(res.x, float)
 
 
 def margin_grid(sample_rate_hz: float, n_grid: int = 20000, f_min_hz: float = 0.1) -> Array:

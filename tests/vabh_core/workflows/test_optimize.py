@@ -12,7 +12,7 @@ from vabh_core import params
 from vabh_core.errors import ParamsError
 from vabh_core.workflows import optimize as op
 
-from ...conftest import run_doc_line
+from ...conftest import doc_command, run_doc_line
 
 
 def test_one_free_parameter_optimum_matches_a_fine_sweep(cfg):
@@ -59,9 +59,11 @@ def test_free_parameter_syntax():
 def test_the_guides_optimize_lines_as_written(tmp_path):
     """docs/guides/robust-and-optimize.md's optimize on the nominal rig and its `vabh
     design` of optimum.yaml, as written: the design shows the optimum's margins, within
-    the constraints it was held to, and accepts it; docs/guides/design.md's `vabh optimize
-    --out out/optimize` (its default params: the nominal file) finds the same optimum."""
+    the constraints it was held to, and accepts it. docs/guides/design.md shows the same
+    line, so this run is its run too."""
     page = "docs/guides/robust-and-optimize.md"
+    assert doc_command("docs/guides/design.md", "optimize") == \
+        doc_command(page, "optimize --params params/nominal.yaml --out out/opt")
     r = run_doc_line(page, "optimize --params params/nominal.yaml --out out/opt", cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     j = json.loads((tmp_path / "out" / "opt" / "optimize.json").read_text())
@@ -74,10 +76,6 @@ def test_the_guides_optimize_lines_as_written(tmp_path):
     assert d.returncode == 0, d.stderr[-2000:]
     assert f"gain {best['gain_margin_db']:.3g} dB" in d.stdout, d.stdout
     assert "verdict      accepted by the controllers' bounds" in d.stdout
-    o = run_doc_line("docs/guides/design.md", "optimize --out out/optimize", cwd=tmp_path)
-    assert o.returncode == 0, o.stderr[-2000:]
-    jd = json.loads((tmp_path / "out" / "optimize" / "optimize.json").read_text())
-    assert jd["optimum"] == best and jd["problem"] == j["problem"]
 
 
 def test_returned_design_meets_every_constraint_in_vabh_design(optimum):

@@ -8,6 +8,7 @@ import collections
 import json
 import os
 import re
+import shlex
 import shutil
 import signal
 import sys
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from ...conftest import doc_command, doc_folder
 from ..conftest import Tmux, run_cli, started, watch_params
 
 BIN = Path(sys.executable).parent
@@ -51,18 +53,22 @@ def _num(screen: str, pattern: str) -> int:
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
                     "installs it as root)")
 def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
-    pf = watch_params(tmp_path, PERIOD_S, FS)
+    """docs/guides/watch.md's `watch --params my.yaml` line as written, my.yaml a cheap
+    loop of the reader's (watch_params), from a folder of its own."""
+    pf = watch_params(tmp_path, PERIOD_S, FS).rename(tmp_path / "my.yaml")
+    doc_folder(tmp_path)
+    watch = doc_command("docs/guides/watch.md", "--params my.yaml", "--plot frf.png")
+    assert watch[watch.index("--settle-s") + 1] == f"{SETTLE_S:g}"
     bag = tmp_path / "bag"
     tmux = Tmux(tmp_path / "tmux.sock")
-    watch = [sys.executable, "-m", "vabh.cli", "watch", "--params", str(pf), "--settle-s",
-             str(SETTLE_S), "--plot", str(tmp_path / "frf.png")]
     log = tmp_path / "watch.log"
     with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
                   "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
         # the loop starts once the recorder and the watch's monitor listen
         tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
              # the pane's own size (a COLUMNS inherited from the caller would override it)
-             f"env -u COLUMNS -u LINES {' '.join(watch)} 2> {log}; sleep 600")
+             f"cd {tmp_path} && env -u COLUMNS -u LINES {shlex.join(watch)} 2> {log}; "
+             "sleep 600")
         try:
             with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
                           "-p", "pace:=realtime", "-p", "samples_per_message:=250",
