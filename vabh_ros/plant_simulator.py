@@ -4,7 +4,9 @@ Block k (samples kB .. kB+B-1) is computed only when the excitation for block
 k and the control force of block k-1 are in (block -1: zero), so the loop
 delay is exactly one block whatever the wall clock does. Publishes
 ``acceleration`` and ``/clock`` (every ``clock_every_blocks`` blocks: each
-/clock message costs every Python subscriber a callback); ``real_time_factor`` 0 runs as fast as
+/clock message costs every Python subscriber a callback; and whenever it waits for
+excitation, which the generator sends up to ``lead_samples`` ahead of the last /clock
+it saw, so that no value of the two stalls the loop); ``real_time_factor`` 0 runs as fast as
 possible, 1 paces to the wall clock; ``duration_s`` > 0 stops after that much
 simulated time; ``hold_at_sample`` > 0 waits before the block that starts
 there (a /clock says where) until the value changes, so that whoever holds the
@@ -66,6 +68,7 @@ class PlantSimulator(Node):
         self.started = False
         self._done_reported = False
         self._closing_clock = -1  # the k whose hold/end /clock was said (once, at closing)
+        self._starved_clock = -1  # the k whose /clock was said waiting for excitation
         self._done_at = float("inf")  # when the end was reached (monotonic)
         self.stopping = False
         self.filter = plant_filter(discretize_plant(experimental_plant(cfg), self.fs))
@@ -186,6 +189,7 @@ class PlantSimulator(Node):
             start = self.k * self.B
             off = start - self._exc_start
             if off + self.B > len(self._exc):
+                self._starved()
                 return
             f_exc = self._exc[off:off + self.B]
             prev = start - self.B
@@ -207,6 +211,14 @@ class PlantSimulator(Node):
             self.k += 1
             if self.k % self.clock_every == 0 and not self.done() and not self.held():
                 self._publish_clock()  # at a hold or the end: once the loop is closed (above)
+
+    def _starved(self) -> None:
+        """Short of excitation for block k: /clock now (once a block). The generator leads
+        the last /clock it saw by ``lead_samples``; with ``clock_every_blocks`` blocks longer
+        than that lead, both would wait for the other."""
+        if self.k > 0 and self._starved_clock != self.k:
+            self._starved_clock = self.k
+            self._publish_clock()
 
     def _publish_clock(self) -> None:
         c = Clock()

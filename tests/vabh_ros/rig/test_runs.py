@@ -3,11 +3,13 @@
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from vabh_core import params
 from vabh_core.records import bags
 from vabh_core.workflows import simulate
 from vabh_core.workflows.schedule import load_schedule, segment_samples
+from vabh_ros import rig
 
 from ..conftest import SCHEDULE, configurations, offline, rel_err
 
@@ -97,3 +99,27 @@ def test_composed_mode_same_samples(composed_run, separate_run, small_params):
     # than 7 on one clock is not in the composed process's log
     log = (Path(composed_run["bag"]).parent / "ros_logs" / "composed.log").read_text()
     assert "timers associated with this clock" not in log, log
+
+
+def test_a_clock_sparser_than_the_generators_lead_still_runs_the_loop(small_params, tmp_path):
+    """clock_every_blocks x block_size beyond the generator's lead_samples (1000 blocks of
+    20 against 4000 samples): the generator waits for a /clock the plant would only send
+    after excitation it has not got; the plant says its time when it waits for
+    excitation, so the loop runs, and is the discrete loop."""
+    doc = yaml.safe_load(small_params.read_text())
+    doc.setdefault("plant_simulator", {"ros__parameters": {}})["ros__parameters"][
+        "clock_every_blocks"] = 1000
+    pf = tmp_path / "sparse.yaml"
+    pf.write_text(yaml.safe_dump(doc, sort_keys=False))
+    sched = tmp_path / "s.yaml"
+    sched.write_text(yaml.safe_dump([
+        {"name": "plant", "set": {"enabled": False}, "settle_s": 0.0, "periods": 3},
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0, "periods": 3}]))
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    assert "error" not in s, s
+    cfg = params.load(pf)
+    run = bags.read_run(s["bag"])
+    assert len(run.signals["acceleration"].data) == 60_000 == s["samples"]
+    a_ref, f_ref = offline(cfg, run)
+    assert rel_err(run.signals["acceleration"].data, a_ref) < 1e-9
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
