@@ -6,7 +6,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out/demo
 
-.PHONY: setup netfilter demo test lint bench clean
+.PHONY: setup netfilter demo test test-guides lint bench clean
 
 setup: $(STAMP) netfilter
 
@@ -57,8 +57,7 @@ demo: setup
 
 # pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
 # (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay
-# on one worker. On two cores, 2 workers of one BLAS thread each (tests/conftest.py) ran
-# the suite in 10.4 min of pytest (3 workers of two threads each: 11.8 min).
+# on one worker. Two workers of one BLAS thread each (tests/conftest.py) on two cores.
 TEST_WORKERS ?= 2
 # more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
 PYTEST_ARGS ?=
@@ -75,11 +74,20 @@ KERNEL_TESTS  := tests/vabh_core/model/test_fem.py tests/vabh_core/records/test_
   tests/vabh_core/signals/test_identify.py::test_lscf_and_lsfd_are_exact_on_a_model_of_their_class \
   tests/vabh_core/signals/test_identify.py::test_sdypy_ema_lscf_agrees_with_our_poles
 
+PYTEST := tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25
+
+# The suite, less the guides tier: the docs' commands of minutes run as written
+# (pytest -m guides, docs/dev/testing.md), each held here by a test of the same
+# lines on a short run.
 test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25 $(PYTEST_ARGS) tests
+	$(PYTEST) -m "not guides" $(PYTEST_ARGS) tests
 	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
+
+# The guides tier alone: before a release, or after a change to a page of docs/.
+test-guides: setup
+	$(PYTEST) -m guides $(PYTEST_ARGS) tests
 
 lint: setup
 	$(VENV)/bin/ruff check .

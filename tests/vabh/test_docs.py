@@ -369,14 +369,36 @@ def _synopsis(argv: list[str]) -> list[str]:
     return out
 
 
-OTHERS = [(p, c, a) for p, c, a in COMMANDS if (p, c) not in RUN_BY_TEST]
+def _function(test_id: str) -> ast.FunctionDef:
+    path, _, name = test_id.partition("::")
+    return next(n for n in ast.walk(ast.parse((ROOT / path).read_text()))
+                if isinstance(n, ast.FunctionDef) and n.name == name)
+
+
+def in_guides_tier(test_id: str) -> bool:
+    """Whether the test ``test_id`` is marked ``pytest.mark.guides`` (run by
+    ``make test-guides``, left out of ``make test``)."""
+    return any(ast.unparse(d) == "pytest.mark.guides" for d in _function(test_id).decorator_list)
+
+
+GUIDES = sorted({t for ids in RUN_BY_TEST.values() for t in ids if in_guides_tier(t)})
+# parsed here: the lines no test runs, and those only the guides tier runs
+OTHERS = [(p, c, a) for p, c, a in COMMANDS
+          if not any(not in_guides_tier(t) for t in RUN_BY_TEST.get((p, c), ()))]
+
+
+def test_the_testing_page_names_each_test_of_the_guides_tier():
+    """`make test` leaves them out; the page says which they are, and what holds their
+    lines in `make test`."""
+    page = (ROOT / "docs" / "dev" / "testing.md").read_text()
+    assert GUIDES and all(t.partition("::")[2] in page for t in GUIDES), GUIDES
 
 
 @pytest.mark.parametrize(("page", "command", "argv"), OTHERS,
                          ids=[f"{p}:{c}" for p, c, _ in OTHERS])
 def test_every_other_command_parses(page, command, argv):
-    """Not run here (a bench, a cluster, a node to reach): `vabh`'s own parser takes it
-    as written (a synopsis with its optional groups in)."""
+    """Not run here (a bench, a cluster, a node to reach) or only by the guides tier:
+    `vabh`'s own parser takes it as written (a synopsis with its optional groups in)."""
     try:
         build_parser().parse_args(_synopsis(argv[1:]))
     except SystemExit as e:

@@ -10,13 +10,17 @@ files), so `vabh analyze BAG` takes nothing else. The recipes with a longer sche
 (params/sets_schedule.yaml, 33 s: minutes over ROS) are held by the recorded
 equivalence instead: a bench bag equals vabh simulate's of the same schedule sample for
 sample (test_loop, test_rt), and the simulate recipe runs as written in
-tests/vabh_core/workflows/test_analysis.py."""
+tests/vabh_core/workflows/test_analysis.py. The runs of minutes (the nominal bench and
+its lines, the four nodes by hand) are the guides tier (``pytest -m guides``, ``make
+test-guides``); ``make test`` runs the by-hand block on a 0.5 s run file."""
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from vabh_core import params
 from vabh_core.records import bags
@@ -36,22 +40,22 @@ def _rows(stdout: str) -> list[tuple[float, ...]]:
     return out
 
 
-def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
-    doc_folder(tmp_path)
-    script = _doc_block("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
-    r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=tmp_path, capture_output=True,
+def _by_hand(script: str, cwd: Path, setup: Path) -> tuple[subprocess.CompletedProcess,
+                                                            bags.Run]:
+    """The nodes-by-hand block ``script`` run by bash from ``cwd``; its bag, which must be
+    vabh_core's discrete loop of ``setup`` from the first sample to the run file's
+    duration_s, with the recorder's files as the run's document."""
+    r = subprocess.run(["bash", "-c", "set -em\n" + script], cwd=cwd, capture_output=True,
                        text=True, timeout=900)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    assert "-p bag_path:=out/hand1/bag" in script
-    assert not (tmp_path / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
+    assert not (cwd / "out" / "by_hand").exists()  # by_hand.yaml's own bag_path lost
     assert "incompatible QoS" not in r.stdout + r.stderr
-    run = bags.read_run(tmp_path / "out" / "hand1" / "bag")
-    # the recorder's files, nominal + by_hand, are the run's document; -p bag_path its own
+    run = bags.read_run(cwd / "out" / "hand1" / "bag")
     cfg = analysis.config_from_document(run.params)
-    assert cfg == params.load(ROOT / "params" / "nominal.yaml")
+    assert cfg == params.load(setup)
     assert run.params["bag_recorder"]["ros__parameters"]["bag_path"] == "out/hand1/bag"
     # the four console scripts, started in any order, are vabh_core's discrete loop from
-    # the first sample to by_hand.yaml's duration_s (the plant exits by itself)
+    # the first sample to the run file's duration_s (the plant exits by itself)
     acc = run.signals["acceleration"]
     duration_s = run.params["plant_simulator"]["ros__parameters"]["duration_s"]
     assert acc.first_sample == 0 and not acc.gaps
@@ -60,11 +64,38 @@ def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
     assert rel_err(acc.data, a_ref) < 1e-9 and np.abs(f_ref).max() > 0
     assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
     assert "params: recorded with the run" in r.stdout
+    assert (cwd / "out" / "hand1" / "analysis" / "report.md").exists()
+    return r, run
+
+
+BY_HAND = ("docs/ros/nodes-by-hand.md", "# The four nodes by hand")
+
+
+@pytest.mark.guides
+def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
+    script = _doc_block(*BY_HAND)
+    assert "-p bag_path:=out/hand1/bag" in script
+    r, _ = _by_hand(script, doc_folder(tmp_path), ROOT / "params" / "nominal.yaml")
     assert "compared with the model's plant" in r.stdout
     rows = _rows(r.stdout)  # one whole period: each resonance measured beside the model
     assert len(rows) >= 5 and np.isfinite(rows).all()
     assert all(abs(m - p) < 0.5 for _, m, p in rows), rows  # a twin: its own model
-    assert (tmp_path / "out" / "hand1" / "analysis" / "report.md").exists()
+
+
+def test_the_by_hand_block_on_a_short_run_is_the_discrete_loop(tmp_path, small_params):
+    """The guides tier runs the block as written (12 s simulated, minutes over ROS); here
+    the same four lines, with the setup of a 0.1 s multisine and a run file of 0.5 s:
+    every key the page names but duration_s is by_hand.yaml's."""
+    cwd = doc_folder(tmp_path)
+    run_keys = yaml.safe_load((ROOT / "params" / "by_hand.yaml").read_text())
+    run_keys["plant_simulator"]["ros__parameters"]["duration_s"] = 0.5
+    (cwd / "short_run.yaml").write_text(yaml.safe_dump(run_keys))
+    script = _doc_block(*BY_HAND)
+    assert script.count("params/by_hand.yaml") == script.count("params/nominal.yaml") == 1
+    script = script.replace("params/nominal.yaml", str(small_params)).replace(
+        "params/by_hand.yaml", "short_run.yaml")
+    _, run = _by_hand(script, cwd, small_params)
+    assert len(run.signals["acceleration"].data) == 50_000
 
 
 def test_readme_realtime_recipe_as_written_ends_with_attenuation(tmp_path):
@@ -110,6 +141,7 @@ def _close(rows, bound_db: float = ROWS_DB) -> bool:
     return len(rows) >= 5 and all(abs(m - p) < bound_db for _, m, p in rows)
 
 
+@pytest.mark.guides
 def test_the_nominal_bench_as_written_is_the_discrete_loop_and_lands_on_its_plan(nominal_bench):
     cwd, r = nominal_bench
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -127,6 +159,7 @@ def test_the_nominal_bench_as_written_is_the_discrete_loop_and_lands_on_its_plan
     assert _close(_rows(r.stdout)), r.stdout[-3000:]
 
 
+@pytest.mark.guides
 def test_the_analyze_lines_of_its_bag_as_written_give_the_benchs_figures(nominal_bench):
     cwd, bench = nominal_bench
     assert bench.returncode == 0
@@ -141,6 +174,7 @@ def test_the_analyze_lines_of_its_bag_as_written_give_the_benchs_figures(nominal
     assert (cwd / "out" / "analysis" / "report.md").exists()
 
 
+@pytest.mark.guides
 def test_the_composed_line_as_written_records_the_same_bag(nominal_bench):
     """One process or four: the same run, sample for sample (the guide's "Runs repeat")."""
     cwd, bench = nominal_bench
@@ -155,6 +189,7 @@ def test_the_composed_line_as_written_records_the_same_bag(nominal_bench):
     assert _rows(r.stdout) == _rows(bench.stdout)
 
 
+@pytest.mark.guides
 def test_the_replay_block_as_written_answers_as_recorded(nominal_bench):
     """A fresh controller, fed the recorded acceleration from the sample the VABH came on,
     answers what the recorded one did, to the last bit; the echo analyzes alone."""

@@ -144,6 +144,7 @@ def test_sub_bands_cover_the_band_and_overlap():
 
 
 # ----------------------------------------------------------------------------- the chain
+@pytest.mark.guides
 def test_the_guides_recipe_as_written_identifies_and_designs_like_the_truth(tmp_path):
     """docs/guides/identify.md's lines as written: the noisy one-minute run simulated into a
     bag, identified from the bag alone (it carries its params), designed on; then

@@ -56,6 +56,7 @@ def test_free_parameter_syntax():
         op.parse_free("gain=1")
 
 
+@pytest.mark.guides
 def test_the_guides_optimize_lines_as_written(tmp_path):
     """docs/guides/robust-and-optimize.md's optimize on the nominal rig and its `vabh
     design` of optimum.yaml, as written: the design shows the optimum's margins, within

@@ -102,6 +102,7 @@ def test_the_worst_sample_is_a_params_file_that_vabh_design_reproduces(nominal, 
         assert (out / f).stat().st_size > 0
 
 
+@pytest.mark.guides
 def test_the_guides_nominal_run_and_its_worst_sample_as_written(tmp_path):
     """docs/guides/robust-and-optimize.md's two lines as written: 1000 plants around the
     nominal one, then `vabh design` of the worst sample's params file, which shows that
