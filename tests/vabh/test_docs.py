@@ -220,7 +220,29 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
     ("docs/guides/bench-and-simulate.md",
      ".venv/bin/vabh simulate --schedule params/sets_schedule.yaml --out out/sim1"): (
         "tests/vabh_core/workflows/test_analysis.py::"
-        "test_simulate_block_loop_recipe_as_written_is_the_rt_loop_at_one_block",),
+        "test_simulate_block_loop_recipe_as_written_is_the_rt_loop_at_one_block",
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_sets_schedule_bench_as_written_is_the_simulate_line_s_run"),
+    ("docs/guides/bench-and-simulate.md",
+     ".venv/bin/vabh bench --schedule params/sets_schedule.yaml --out out/bench3"): (
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_sets_schedule_bench_as_written_is_the_simulate_line_s_run",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh bench --params out/opt/optimum.yaml --out out/opt_bench"): (
+        "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),
+    ("docs/ros/two-hosts.md",
+     ".venv/bin/vabh bench --topology two-hosts --link-loss 10 --out out/loss10"): (
+        "tests/vabh_ros/rig/test_hosts.py::"
+        "test_the_pages_link_fault_lines_as_written_record_the_discrete_loop",),
+    ("docs/ros/two-hosts.md",
+     ".venv/bin/vabh bench --topology two-hosts --link-rate 10M --out out/slow"): (
+        "tests/vabh_ros/rig/test_hosts.py::"
+        "test_the_pages_link_fault_lines_as_written_record_the_discrete_loop",),
+    ("docs/ros/two-hosts.md",
+     ".venv/bin/vabh bench --topology two-hosts --link-down-at 1.0 --link-down-s 2 "
+     "--out out/down"): (
+        "tests/vabh_ros/rig/test_hosts.py::"
+        "test_the_pages_link_fault_lines_as_written_record_the_discrete_loop",),
     ("README.md",
      ".venv/bin/vabh analyze bags/nominal_off_on --params bags/short_multisine.yaml "
      "--out out/shipped"): (

@@ -208,3 +208,30 @@ def test_the_replay_block_as_written_answers_as_recorded(nominal_bench):
     assert echo.signals["control_force"].first_sample == 1_100_000
     assert "compared with the model's plant" in r.stdout
     assert _close(_rows(r.stdout)), r.stdout[-3000:]
+
+
+@pytest.mark.guides
+def test_the_sets_schedule_bench_as_written_is_the_simulate_line_s_run(tmp_path):
+    """The guide's bench of params/sets_schedule.yaml over ROS (33 s simulated: the plant,
+    the nominal VABH, its wedge at 50 % damping) and the next line, its `vabh simulate`,
+    "same run, no ROS": every set lands on its planned sample, and the two bags hold the
+    same samples, bit for bit."""
+    cwd = doc_folder(tmp_path)
+    sim = run_doc_line(BENCH_PAGE, "simulate --schedule params/sets_schedule.yaml", cwd=cwd)
+    assert sim.returncode == 0, sim.stderr[-2000:]
+    r = run_doc_line(BENCH_PAGE, "bench --schedule params/sets_schedule.yaml", cwd=cwd,
+                     timeout=2400)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    j = json.loads((cwd / "out" / "bench3" / "bench.json").read_text())
+    assert j["status"] == "completed" and j["samples"] == j["planned"]["samples"] == 3_300_000
+    sets = j["events"]["sets"]
+    assert len(sets) == 2 and all(s["accepted"] for s in sets), sets
+    assert [s["effective_from_sample"] for s in sets] == [s["planned_sample"] for s in sets] \
+        == [1_100_000, 2_200_000]
+    bench, simulated = (bags.read_run(cwd / "out" / d / "bag") for d in ("bench3", "sim1"))
+    assert [c[1] for c in configurations(bench)] == [c[1] for c in configurations(simulated)] \
+        == [0, 1_100_000, 2_200_000]
+    for topic in ("acceleration", "control_force"):
+        assert np.array_equal(bench.signals[topic].data, simulated.signals[topic].data), topic
+    assert np.array_equal(bench.signals["excitation"].data[:3_300_000],
+                          simulated.signals["excitation"].data)

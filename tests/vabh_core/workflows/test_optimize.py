@@ -10,9 +10,11 @@ import pytest
 
 from vabh_core import params
 from vabh_core.errors import ParamsError
+from vabh_core.records import bags
 from vabh_core.workflows import optimize as op
 
 from ...conftest import doc_command, run_doc_line
+from ...vabh_ros.conftest import offline, rel_err
 
 
 def test_one_free_parameter_optimum_matches_a_fine_sweep(cfg):
@@ -61,7 +63,8 @@ def test_the_guides_optimize_lines_as_written(tmp_path):
     """docs/guides/robust-and-optimize.md's optimize on the nominal rig and its `vabh
     design` of optimum.yaml, as written: the design shows the optimum's margins, within
     the constraints it was held to, and accepts it. docs/guides/design.md shows the same
-    line, so this run is its run too."""
+    line, so this run is its run too. Then the page's bench of optimum.yaml: the optimum
+    over ROS is the discrete loop of the optimum the optimizer returned."""
     page = "docs/guides/robust-and-optimize.md"
     assert doc_command("docs/guides/design.md", "optimize") == \
         doc_command(page, "optimize --params params/nominal.yaml --out out/opt")
@@ -77,6 +80,20 @@ def test_the_guides_optimize_lines_as_written(tmp_path):
     assert d.returncode == 0, d.stderr[-2000:]
     assert f"gain {best['gain_margin_db']:.3g} dB" in d.stdout, d.stdout
     assert "verdict      accepted by the controllers' bounds" in d.stdout
+    # the third line: the optimum over ROS (22 s simulated: the plant, then the optimum)
+    b = run_doc_line(page, "bench --params out/opt/optimum.yaml", cwd=tmp_path, timeout=2400)
+    assert b.returncode == 0, b.stdout[-3000:] + b.stderr[-3000:]
+    s = json.loads((tmp_path / "out" / "opt_bench" / "bench.json").read_text())
+    (st,) = s["events"]["sets"]
+    assert s["status"] == "completed" and st["accepted"]
+    assert st["effective_from_sample"] == st["planned_sample"]
+    run = bags.read_run(tmp_path / "out" / "opt_bench" / "bag")
+    (on,) = {c.config_id: c for c in run.states if c.enabled}.values()  # one, maybe said twice
+    for k, v in best["values"].items():
+        assert on.parameters[k] == pytest.approx(v, rel=1e-12), k  # YAML/JSON round trip
+    a_ref, f_ref = offline(params.load(tmp_path / "out" / "opt" / "optimum.yaml"), run)
+    assert rel_err(run.signals["acceleration"].data, a_ref) < 1e-9  # the discrete loop
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
 
 
 def test_returned_design_meets_every_constraint_in_vabh_design(optimum):

@@ -292,3 +292,30 @@ def test_domains_isolated_on_one_link_and_a_monitor_host_gets_every_block(small_
     for topic in bags.SIGNAL_TOPICS:
         assert sorted(m["blocks"][topic]) == sorted(int(x) for x in
                                                     run11.signals[topic].block_starts), topic
+
+
+@pytest.mark.guides
+@pytest.mark.parametrize("words", ["--link-loss 10", "--link-rate 10M",
+                                   "--link-down-at 1.0 --link-down-s 2"])
+def test_the_pages_link_fault_lines_as_written_record_the_discrete_loop(words, tmp_path):
+    """docs/ros/two-hosts.md's lossy, slow and briefly cut links as written (the embedded
+    defaults: 22 s simulated, the plant then the VABH, each bench in a namespace of its
+    own): the run completes, the set lands on its planned sample, and the bag is
+    vabh_core's discrete loop sample for sample, as on one host (the page's claim)."""
+    line = doc_line("docs/ros/two-hosts.md", words)
+    r = subprocess.run([IN_NETNS, "bash", "-c", line], cwd=doc_folder(tmp_path),
+                       capture_output=True, text=True, timeout=3600)
+    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
+    out = tmp_path / line.split("--out ")[1].split()[0]
+    s = json.loads((out / "bench.json").read_text())
+    assert s["status"] == "completed" and s["samples"] == s["planned"]["samples"] == 2_200_000
+    (st,) = s["events"]["sets"]
+    assert st["accepted"] and st["effective_from_sample"] == st["planned_sample"]
+    if "--link-loss" in words:
+        assert s["events"]["topology"]["dropped_packets"] > 0  # the link really lost packets
+    run = bags.read_run(out / "bag")
+    acc = run.signals["acceleration"]
+    assert acc.first_sample == 0 and not acc.gaps and len(acc.data) == 2_200_000
+    a_ref, f_ref = offline(params.defaults(), run)
+    assert rel_err(acc.data, a_ref) < 1e-9
+    assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
