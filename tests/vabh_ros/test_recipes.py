@@ -78,8 +78,7 @@ def test_readme_by_hand_recipe_as_written_ends_with_attenuation(tmp_path):
     r, _ = _by_hand(script, doc_folder(tmp_path), ROOT / "params" / "nominal.yaml")
     assert "compared with the model's plant" in r.stdout
     rows = _rows(r.stdout)  # one whole period: each resonance measured beside the model
-    assert len(rows) >= 5 and np.isfinite(rows).all()
-    assert all(abs(m - p) < 0.5 for _, m, p in rows), rows  # a twin: its own model
+    assert np.isfinite(rows).all() and _close(rows), rows  # a twin: its own model
 
 
 def test_the_by_hand_block_on_a_short_run_is_the_discrete_loop(tmp_path, small_params):
