@@ -130,6 +130,7 @@ class VabhMonitor(Node):
         self.frf_pub = self.qos.publisher(self, FrequencyResponse, "~/frf", OUT_QOS)
         self.att_pub = self.qos.publisher(self, Attenuation, "~/attenuation", OUT_QOS)
         self.plot_slot: list[Any] = []
+        self.plotted: Any = None  # the estimate frf.png shows
         self.plot_wake = threading.Event()
         # predictions (a synthesis each) from a thread of their own: estimates never wait
         self.pool: Any = None
@@ -334,12 +335,15 @@ class VabhMonitor(Node):
 
     def _plot(self, live_frf: Any, est: Any) -> None:
         assert self.out_dir is not None
+        if est is self.plotted:  # drawn already: a render costs seconds on a loaded machine
+            return
         st = est.state
         live_frf(self.out_dir / "frf.png", est.f_hz, db(est.H),
                  baseline_db=db(est.baseline_H) if est.baseline_H is not None else None,
                  predicted_db=db(est.predicted) if est.predicted is not None else None,
                  title=f"config {st.config_id} ({'on' if st.enabled else 'off'}), "
                  f"{est.periods} period(s), to t = {est.end_sample / self.fs:.2f} s")
+        self.plotted = est
 
     # ------------------------------------------------------------------ end
     def close(self) -> None:

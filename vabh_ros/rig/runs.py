@@ -181,8 +181,10 @@ def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
     return procs
 
 
-def stop_nodes(procs: list[Proc], *, timeout_s: float = 15.0) -> dict[str, int]:
-    """SIGINT every node, one at a time, the recorder last, then collect exit codes. The
+def stop_nodes(procs: list[Proc], *, timeout_s: float = 30.0) -> dict[str, int]:
+    """SIGINT every node, one at a time, the recorder last, then collect exit codes (a
+    node still running ``timeout_s`` after its SIGINT is killed; each bounds its own stop
+    below that: the wind-up's DRAIN_S, the monitor's threads 10 s each). The
     controller goes first: the loop's end was said once it had answered the last block
     (plant_simulator), and each node waits for its subscribers to have its last messages
     (process.wind_up), so the recorder, still running, gets them all; a plant stopped
