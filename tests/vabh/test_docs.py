@@ -274,7 +274,9 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
     ("docs/ros/nodes-by-hand.md",
      ".venv/bin/vabh analyze out/hand1/bag --out out/hand1/analysis"): (
         "tests/vabh_ros/test_recipes.py::"
-        "test_readme_by_hand_recipe_as_written_ends_with_attenuation",),
+        "test_readme_by_hand_recipe_as_written_ends_with_attenuation",
+        "tests/vabh_ros/test_recipes.py::"
+        "test_the_by_hand_block_on_a_short_run_is_the_discrete_loop"),
 }
 
 
@@ -397,23 +399,41 @@ def _function(test_id: str) -> ast.FunctionDef:
                 if isinstance(n, ast.FunctionDef) and n.name == name)
 
 
+def _marked(decorators: list[ast.expr]) -> bool:
+    return any(ast.unparse(d).startswith("pytest.mark.guides") for d in decorators)
+
+
 def in_guides_tier(test_id: str) -> bool:
     """Whether the test ``test_id`` is marked ``pytest.mark.guides`` (run by
     ``make test-guides``, left out of ``make test``)."""
-    return any(ast.unparse(d) == "pytest.mark.guides" for d in _function(test_id).decorator_list)
+    return _marked(_function(test_id).decorator_list)
 
 
-GUIDES = sorted({t for ids in RUN_BY_TEST.values() for t in ids if in_guides_tier(t)})
+def _guides_tier() -> set[str]:
+    """Every test of tests/ marked ``pytest.mark.guides`` (``path::name``, path from
+    tests/); a module's ``pytestmark`` of it is refused: each test says so itself."""
+    out = set()
+    for f in sorted((ROOT / "tests").rglob("test_*.py")):
+        tree = ast.parse(f.read_text())
+        assert not any(isinstance(n, ast.Assign) and "guides" in ast.unparse(n.value)
+                       and "pytestmark" in ast.unparse(n.targets[0]) for n in tree.body), f
+        out |= {f"{f.relative_to(ROOT / 'tests')}::{n.name}" for n in ast.walk(tree)
+                if isinstance(n, ast.FunctionDef) and _marked(n.decorator_list)}
+    return out
+
+
 # parsed here: the lines no test runs, and those only the guides tier runs
 OTHERS = [(p, c, a) for p, c, a in COMMANDS
           if not any(not in_guides_tier(t) for t in RUN_BY_TEST.get((p, c), ()))]
 
 
 def test_the_testing_page_names_each_test_of_the_guides_tier():
-    """`make test` leaves them out; the page says which they are, and what holds their
-    lines in `make test`."""
+    """`make test` leaves them out; the page's table names exactly them (its first
+    column), with what holds their lines in `make test`."""
     page = (ROOT / "docs" / "dev" / "testing.md").read_text()
-    assert GUIDES and all(t.partition("::")[2] in page for t in GUIDES), GUIDES
+    table = page[page.index("## The guides tier"):].split("\n## ")[0]
+    named = {m.group(1) for m in re.finditer(r"^\| `([^`]+)`", table, re.M)}
+    assert named == _guides_tier() != set(), named ^ _guides_tier()
 
 
 @pytest.mark.parametrize(("page", "command", "argv"), OTHERS,

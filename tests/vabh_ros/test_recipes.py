@@ -1,18 +1,18 @@
 """The ROS recipes of docs/ run as written, each ending with attenuation figures
 (issue 26, item 6): the four nodes by hand (12 s simulated: one settling second and
 one whole 10 s period of params/nominal.yaml), the hard loop at realtime pace on the
-shipped one-segment schedule (11 s), and the bench guide's (and the README's) nominal
+shipped one-segment schedule (11 s), the bench guide's (and the README's) nominal
 bench (22 s: the plant, then the VABH) with the lines that read its bag: both analyze
-lines, the composed bench (the same bag), and the replay into a fresh controller. The
-first two run the VABH from the start, so the analysis compares them with the model's
-plant, and says so; every bag carries its run's params (the recorder's --params-file
-files), so `vabh analyze BAG` takes nothing else. The recipes with a longer schedule
-(params/sets_schedule.yaml, 33 s: minutes over ROS) are held by the recorded
-equivalence instead: a bench bag equals vabh simulate's of the same schedule sample for
-sample (test_loop, test_rt), and the simulate recipe runs as written in
-tests/vabh_core/workflows/test_analysis.py. The runs of minutes (the nominal bench and
-its lines, the four nodes by hand) are the guides tier (``pytest -m guides``, ``make
-test-guides``); ``make test`` runs the by-hand block on a 0.5 s run file."""
+lines, the composed bench (the same bag), and the replay into a fresh controller; and
+the guide's bench of params/sets_schedule.yaml (33 s) beside its `vabh simulate`, the
+same samples bit for bit. The by-hand and realtime recipes run the VABH from the start,
+so the analysis compares them with the model's plant, and says so; every bag carries its
+run's params (the recorder's --params-file files), so `vabh analyze BAG` takes nothing
+else. The runs of minutes (the nominal bench and its lines, the sets bench, the four
+nodes by hand) are the guides tier (``pytest -m guides``, ``make test-guides``); ``make
+test`` runs the by-hand block on a 0.5 s run file, and holds the others by the short
+runs of tests/vabh_ros/rig/test_runs.py (a bench bag equals vabh simulate's of the same
+schedule, sample for sample)."""
 
 import json
 import subprocess

@@ -183,8 +183,9 @@ def start_nodes(run_params: Path, env: dict, out: Path, *, composed: bool,
 
 def stop_nodes(procs: list[Proc], *, timeout_s: float = 30.0) -> dict[str, int]:
     """SIGINT every node, one at a time, the recorder last, then collect exit codes (a
-    node still running ``timeout_s`` after its SIGINT is killed; each bounds its own stop
-    below that: the wind-up's DRAIN_S, the monitor's threads 10 s each). The
+    node still running ``timeout_s`` after its SIGINT is killed: above what a node's own
+    stop may take on a loaded machine, the wind-up's DRAIN_S, the monitor's two thread
+    joins of at most 10 s each and its last render). The
     controller goes first: the loop's end was said once it had answered the last block
     (plant_simulator), and each node waits for its subscribers to have its last messages
     (process.wind_up), so the recorder, still running, gets them all; a plant stopped

@@ -86,13 +86,16 @@ def test_the_guides_optimize_lines_as_written(tmp_path):
     s = json.loads((tmp_path / "out" / "opt_bench" / "bench.json").read_text())
     (st,) = s["events"]["sets"]
     assert s["status"] == "completed" and st["accepted"]
+    assert s["samples"] == s["planned"]["samples"] == 2_200_000
     assert st["effective_from_sample"] == st["planned_sample"]
     run = bags.read_run(tmp_path / "out" / "opt_bench" / "bag")
+    acc = run.signals["acceleration"]
+    assert acc.first_sample == 0 and not acc.gaps and len(acc.data) == 2_200_000
     (on,) = {c.config_id: c for c in run.states if c.enabled}.values()  # one, maybe said twice
     for k, v in best["values"].items():
         assert on.parameters[k] == pytest.approx(v, rel=1e-12), k  # YAML/JSON round trip
     a_ref, f_ref = offline(params.load(tmp_path / "out" / "opt" / "optimum.yaml"), run)
-    assert rel_err(run.signals["acceleration"].data, a_ref) < 1e-9  # the discrete loop
+    assert rel_err(acc.data, a_ref) < 1e-9  # the discrete loop
     assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
 
 
