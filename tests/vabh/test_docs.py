@@ -393,20 +393,8 @@ def _synopsis(argv: list[str]) -> list[str]:
     return out
 
 
-def _function(test_id: str) -> ast.FunctionDef:
-    path, _, name = test_id.partition("::")
-    return next(n for n in ast.walk(ast.parse((ROOT / path).read_text()))
-                if isinstance(n, ast.FunctionDef) and n.name == name)
-
-
 def _marked(decorators: list[ast.expr]) -> bool:
     return any(ast.unparse(d).startswith("pytest.mark.guides") for d in decorators)
-
-
-def in_guides_tier(test_id: str) -> bool:
-    """Whether the test ``test_id`` is marked ``pytest.mark.guides`` (run by
-    ``make test-guides``, left out of ``make test``)."""
-    return _marked(_function(test_id).decorator_list)
 
 
 def _guides_tier() -> set[str]:
@@ -422,6 +410,15 @@ def _guides_tier() -> set[str]:
     return out
 
 
+GUIDES = _guides_tier()
+
+
+def in_guides_tier(test_id: str) -> bool:
+    """Whether the test ``test_id`` (``tests/path::name``) is marked ``pytest.mark.guides``
+    (run by ``make test-guides``, left out of ``make test``)."""
+    return test_id.removeprefix("tests/") in GUIDES
+
+
 # parsed here: the lines no test runs, and those only the guides tier runs
 OTHERS = [(p, c, a) for p, c, a in COMMANDS
           if not any(not in_guides_tier(t) for t in RUN_BY_TEST.get((p, c), ()))]
@@ -433,7 +430,7 @@ def test_the_testing_page_names_each_test_of_the_guides_tier():
     page = (ROOT / "docs" / "dev" / "testing.md").read_text()
     table = page[page.index("## The guides tier"):].split("\n## ")[0]
     named = {m.group(1) for m in re.finditer(r"^\| `([^`]+)`", table, re.M)}
-    assert named == _guides_tier() != set(), named ^ _guides_tier()
+    assert named == GUIDES != set(), named ^ GUIDES
 
 
 @pytest.mark.parametrize(("page", "command", "argv"), OTHERS,
