@@ -80,7 +80,6 @@ def run_bench(args: argparse.Namespace) -> int:
     code = _in_netns_or_reexec(args.argv)
     if code is not None:
         return code
-    from vabh_core.workflows.analysis import table
     from vabh_core.workflows.schedule import set_lines
     from vabh_ros import rig
 
@@ -101,6 +100,10 @@ def run_bench(args: argparse.Namespace) -> int:
     else:
         print("\n".join([rig.summary_line(s), *set_lines(s["events"].get("sets", []))]))
         if "analysis" in s:  # the delay before the table, what it lacks and where after
+            # scipy.signal's import (2 s of CPU) only when there is a table to print: not
+            # beside the nodes' start-up
+            from vabh_core.workflows.analysis import table
+
             before, after = rig.analysis_lines(s)
             print("\n".join([*before, table(s["analysis"]), *after]))
         if "monitor" in s:
