@@ -123,6 +123,24 @@ RUN_BY_TEST: dict[tuple[str, str], tuple[str, ...]] = {
      ".venv/bin/vabh design --params out/robust/worst.yaml"): (
         "tests/vabh_core/workflows/test_robust.py::"
         "test_the_guides_nominal_run_and_its_worst_sample_as_written",),
+    ("README.md", ".venv/bin/vabh watch --params params/nominal.yaml"): (
+        "tests/vabh_ros/tools/test_watch.py::"
+        "test_the_nominal_watch_line_as_written_shows_the_attenuation_one_period_after_a_set",),
+    ("docs/guides/watch.md", ".venv/bin/vabh watch --params params/nominal.yaml"): (
+        "tests/vabh_ros/tools/test_watch.py::"
+        "test_the_nominal_watch_line_as_written_shows_the_attenuation_one_period_after_a_set",),
+    ("docs/guides/watch.md", ".venv/bin/vabh bench --live --record-monitor --out out/live"): (
+        "tests/vabh_ros/test_vabh_monitor.py::"
+        "test_the_guides_live_bench_line_as_written_records_the_monitor_beside_the_analysis",),
+    ("docs/guides/identify.md",
+     ".venv/bin/vabh bench --params params/identify.yaml "
+     "--schedule params/identify_schedule.yaml --out out/id_ros"): (
+        "tests/vabh_ros/test_identify_ros.py::"
+        "test_the_guides_identification_bench_line_as_written_is_its_simulate_line",),
+    ("docs/guides/robust-and-optimize.md",
+     ".venv/bin/vabh optimize --robust-samples 50 --out out/opt_robust"): (
+        "tests/vabh_core/workflows/test_optimize.py::"
+        "test_the_guides_robust_optimize_line_as_written_holds_every_constraint_on_50_plants",),
     ("docs/guides/robust-and-optimize.md",
      ".venv/bin/vabh optimize --params params/nominal.yaml --out out/opt"): (
         "tests/vabh_core/workflows/test_optimize.py::test_the_guides_optimize_lines_as_written",),

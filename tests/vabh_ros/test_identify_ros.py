@@ -10,9 +10,11 @@ identified modal plant: their bag equals ``vabh simulate`` of that params file.
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 
 from vabh_core import params
@@ -20,8 +22,10 @@ from vabh_core.model.structures import experimental_plant
 from vabh_core.records import bags
 from vabh_core.workflows import simulate
 from vabh_core.workflows.identify_bag import identify_bag
-from vabh_core.workflows.schedule import load_schedule
+from vabh_core.workflows.schedule import load_schedule, segment_samples
 from vabh_ros import rig
+
+from ..conftest import run_doc_line
 
 ROOT = Path(__file__).resolve().parents[2]
 TOL_F, TOL_XI, TOL_A = 1e-3, 0.10, 0.05
@@ -132,3 +136,27 @@ if __name__ == "__main__":
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                        timeout=180)
     assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stderr[-3000:]
+
+
+@pytest.mark.guides
+def test_the_guides_identification_bench_line_as_written_is_its_simulate_line(tmp_path):
+    """docs/guides/identify.md's `vabh bench ... --out out/id_ros` beside its `vabh
+    simulate ... --out out/id`, as written: the one-minute identification run over ROS
+    is the simulated one to the last bit, both sensors' noise included, so what the page
+    then identifies from out/id/bag it would identify from out/id_ros/bag."""
+    page = "docs/guides/identify.md"
+    for words in (("bench", "--out out/id_ros"), ("simulate", "--out out/id")):
+        r = run_doc_line(page, *words, cwd=tmp_path, timeout=3600)
+        assert r.returncode == 0, (words, r.stdout[-2000:], r.stderr[-2000:])
+    s = json.loads((tmp_path / "out" / "id_ros" / "bench.json").read_text())
+    cfg = params.load(ROOT / "params" / "identify.yaml")
+    plan = load_schedule(ROOT / "params" / "identify_schedule.yaml", cfg)
+    assert s["status"] == "completed" and s["samples"] == s["planned"]["samples"] == sum(
+        segment_samples(seg, cfg) for seg in plan)
+    ros = bags.read_run(tmp_path / "out" / "id_ros" / "bag")
+    sim = bags.read_run(tmp_path / "out" / "id" / "bag")
+    for topic in ("excitation", "acceleration", bags.FORCE_TOPIC):
+        a = ros.signals[topic]
+        assert a.first_sample == 0 and not a.gaps and a.duplicates == 0, topic
+        assert np.array_equal(a.data[:s["samples"]], sim.signals[topic].data[:s["samples"]]), \
+            topic

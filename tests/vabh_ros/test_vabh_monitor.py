@@ -12,10 +12,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from vabh_core.records import bags
 
+from ..conftest import run_doc_line
 from .conftest import ROOT, started
 
 BIN = Path(sys.executable).parent
@@ -112,3 +114,34 @@ def test_the_foxglove_layout_opens_the_monitors_topics_from_a_bag(tmp_path, smal
             assert hasattr(seen[topic], field)
     assert len(seen["/vabh_monitor/frf"].magnitude_db) == len(
         seen["/vabh_monitor/frf"].frequency_hz) > 10
+
+
+@pytest.mark.guides
+def test_the_guides_live_bench_line_as_written_records_the_monitor_beside_the_analysis(
+        tmp_path):
+    """docs/guides/watch.md's `vabh bench --live --record-monitor --out out/live` as
+    written (the nominal rig on its default schedule, 22 s simulated): the monitor ran
+    beside the loop, each last estimate of a configuration is the analysis of the bag to
+    1e-6 dB (a period it had to skip is named), and its topics are in the bag, as the
+    page says, for Foxglove."""
+    r = run_doc_line("docs/guides/watch.md", "bench --live --record-monitor", cwd=tmp_path,
+                     timeout=1800)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = tmp_path / "out" / "live"
+    s = json.loads((out / "bench.json").read_text())
+    assert s["status"] == "completed" and s["samples"] == s["planned"]["samples"]
+    mon = s["monitor"]
+    if mon["skipped_periods"]:
+        assert mon["skip_reasons"], mon
+    else:
+        assert not mon["not_compared"], mon
+    assert mon["compared_values"] >= 5 and mon["max_difference_from_analysis_db"] < 1e-6, mon
+    assert (out / "monitor" / "monitor.json").exists()
+    assert "monitor" in r.stdout  # the summary's monitor line
+    run = bags.read_run(out / "bag")
+    assert not run.signals["acceleration"].gaps
+    meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())
+    counts = {t["topic_metadata"]["name"].lstrip("/"): t["message_count"]
+              for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    assert counts.get("vabh_monitor/frf", 0) >= 2 and counts.get(
+        "vabh_monitor/attenuation", 0) >= 1, counts

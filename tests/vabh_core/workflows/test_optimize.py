@@ -99,6 +99,37 @@ def test_the_guides_optimize_lines_as_written(tmp_path):
     assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
 
 
+@pytest.mark.guides
+def test_the_guides_robust_optimize_line_as_written_holds_every_constraint_on_50_plants(
+        tmp_path):
+    """docs/guides/robust-and-optimize.md's `vabh optimize --robust-samples 50` as written
+    (the nominal rig): the optimum holds stability, the margins and the peak force at
+    every one of the 50 plant samples (the default quantile), the params' VABH is reported
+    beside; and `vabh robust` of optimum.yaml over the same draws (the seed and spreads
+    it recorded) finds none of them unstable."""
+    from vabh_core.workflows import robust
+
+    page = "docs/guides/robust-and-optimize.md"
+    r = run_doc_line(page, "optimize --robust-samples 50", cwd=tmp_path, timeout=3600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "held over 50 plant samples" in r.stdout, r.stdout
+    out = tmp_path / "out" / "opt_robust"
+    j = json.loads((out / "optimize.json").read_text())
+    rb, c, best = j["problem"]["robust"], j["problem"]["constraints"], j["optimum"]
+    assert rb["samples"] == 50 and rb["quantile"] == 1.0 and not j["interrupted"]
+    held = best["robust"]
+    assert best["feasible"] and held["unstable"] == 0 and held["allowed_failures"] == 0
+    assert held["gain_margin_db"] >= c["min_gain_margin_db"]
+    assert held["delay_margin_s"] >= c["min_delay_margin_s"]
+    assert held["peak_force_n"] <= c["max_force_n"]
+    assert j["nominal"]["robust"]["samples"] == 50  # the params' VABH, beside
+    spread = robust.Spread(**{k: tuple(v) if isinstance(v, list) else v
+                              for k, v in rb["spread"].items()})
+    again = robust.run(params.load(out / "optimum.yaml"), n=50, seed=rb["seed"],
+                       spread=spread, progress=False)
+    assert [row["stable"] for row in again.rows] == [True] * 50
+
+
 def test_returned_design_meets_every_constraint_in_vabh_design(optimum):
     out, j = optimum
     for f in ("optimum.yaml", "optimize.json", "optimize.md", "frf.png", "tradeoff.png"):

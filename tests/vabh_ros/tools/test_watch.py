@@ -108,6 +108,64 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
     assert (tmp_path / "frf.png").stat().st_size > 10_000
 
 
+@pytest.mark.guides
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
+                    "installs it as root)")
+def test_the_nominal_watch_line_as_written_shows_the_attenuation_one_period_after_a_set(
+        tmp_path):
+    """The README's and docs/guides/watch.md's `vabh watch --params params/nominal.yaml` as
+    written, beside the reader's hard loop of params/nominal.yaml at real time (the VABH
+    off first, then `vabh param set vabh_rt enabled true`): the view shows the
+    baseline's period, then the VABH's attenuation once one 10 s period after its
+    settling is in, and these are `vabh analyze`'s figures of the recorded bag."""
+    words = ("watch --params params/nominal.yaml",)
+    watch = doc_command("README.md", *words)
+    assert doc_command("docs/guides/watch.md", *words) == watch
+    doc_folder(tmp_path)
+    pf = tmp_path / "params" / "nominal.yaml"
+    bag, log = tmp_path / "bag", tmp_path / "watch.log"
+    tmux = Tmux(tmp_path / "tmux.sock")
+
+    def wait_for(cond, what: str) -> str:
+        return tmux.wait_for(cond, what, 120.0, lambda: f"\n{log.read_text()[-2000:]}")
+
+    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
+                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
+        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
+             f"cd {tmp_path} && env -u COLUMNS -u LINES {shlex.join(watch)} 2> {log}; "
+             "sleep 600")
+        try:
+            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
+                          "-p", "pace:=realtime", "-p", "samples_per_message:=1000",
+                          "-p", "enabled:=false", "-p", "wait_for_subscribers:=2"],
+                         tmp_path / "rt.log") as rt:
+                wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 1, "the baseline")
+                r = run_cli("param", "set", "vabh_rt", "enabled", "true")
+                assert r.returncode == 0, r.stdout + r.stderr
+                on = wait_for(lambda s: (_current(s) or (-1,))[0] == 1, "the VABH's estimate")
+                rt.send_signal(signal.SIGINT)
+                rt.wait(timeout=30)
+            final = _settled(tmux)
+        finally:
+            tmux("kill-server")
+    (tmp_path / "screens.txt").write_text(f"{on}\n\n=====\n\n{final}")
+    start = _num(on, r"config 1\s+VABH on\s+from sample (\d+)")
+    fs, n_period = 100_000, 1_000_000  # params/nominal.yaml: 100 kHz, a 10 s multisine
+    whole, rest = divmod(_num(on, r"estimated to sample (\d+)") - start - fs, n_period)
+    assert rest == 0 and whole >= 1, on  # its own period, after the 1 s settling
+    hist = _history(final)
+    r = run_cli("analyze", str(bag), "--params", str(pf), "--settle-s", "1", "--json")
+    assert r.returncode == 0, r.stderr
+    ref = json.loads(r.stdout.strip().splitlines()[-1])
+    seg = next(x for x in ref["segments"] if x["config"] == 1)
+    state, periods, values = hist[1]
+    lost = _skipped(log).get(1, 0)
+    assert state == "on" and 1 <= periods <= seg["periods"] <= periods + lost, (seg, hist)
+    assert len(values) == len(seg["attenuation"]) >= 5
+    for v, a in zip(values, seg["attenuation"], strict=True):
+        assert abs(v - a["attenuation_db"]) < 0.2, (v, a)
+
+
 def _settled(tmux: Tmux, quiet_s: float = 3.0, timeout_s: float = 60.0) -> str:
     """The screen once its history has stayed the same for ``quiet_s`` (a loaded machine's
     monitor may take longer to estimate its last periods); the last screen after
