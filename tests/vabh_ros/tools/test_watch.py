@@ -5,6 +5,7 @@ capture-pane and checked against `vabh analyze` of the run's bag."""
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import os
 import re
@@ -13,6 +14,7 @@ import shutil
 import signal
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -50,6 +52,35 @@ def _num(screen: str, pattern: str) -> int:
     return int(m[1])
 
 
+@contextlib.contextmanager
+def _watching(tmp_path: Path, tmux: Tmux, watch: list[str], pf: Path, bag: Path, log: Path,
+              *rt_overrides: str) -> Iterator[dict[str, str]]:
+    """The recorder into ``bag``, the watch line ``watch`` in the tmux pane from
+    ``tmp_path`` (its stderr in ``log``), then the reader's loop: vabh_rt of ``pf`` at real
+    time, with ``-p`` of each of ``rt_overrides``. Once the block is left, the loop is
+    stopped and the dict yielded holds the screen as it settles (``final``: the monitor
+    estimates what is whole)."""
+    after: dict[str, str] = {}
+    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
+                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
+        # the loop starts once the recorder and the watch's monitor listen
+        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
+             # the pane's own size (a COLUMNS inherited from the caller would override it)
+             f"cd {tmp_path} && env -u COLUMNS -u LINES {shlex.join(watch)} 2> {log}; "
+             "sleep 600")
+        try:
+            rt_args = [a for o in rt_overrides for a in ("-p", o)]
+            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
+                          "-p", "pace:=realtime", *rt_args, "-p", "wait_for_subscribers:=2"],
+                         tmp_path / "rt.log") as rt:
+                yield after
+                rt.send_signal(signal.SIGINT)
+                rt.wait(timeout=30)
+            after["final"] = _settled(tmux)
+        finally:
+            tmux("kill-server")
+
+
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is missing (make setup "
                     "installs it as root)")
 def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
@@ -59,27 +90,11 @@ def test_watch_in_tmux_follows_param_sets_and_matches_the_analysis(tmp_path):
     doc_folder(tmp_path)
     watch = doc_command("docs/guides/watch.md", "--params my.yaml", "--plot frf.png")
     assert watch[watch.index("--settle-s") + 1] == f"{SETTLE_S:g}"
-    bag = tmp_path / "bag"
+    bag, log = tmp_path / "bag", tmp_path / "watch.log"
     tmux = Tmux(tmp_path / "tmux.sock")
-    log = tmp_path / "watch.log"
-    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
-                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
-        # the loop starts once the recorder and the watch's monitor listen
-        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
-             # the pane's own size (a COLUMNS inherited from the caller would override it)
-             f"cd {tmp_path} && env -u COLUMNS -u LINES {shlex.join(watch)} 2> {log}; "
-             "sleep 600")
-        try:
-            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
-                          "-p", "pace:=realtime", "-p", "samples_per_message:=250",
-                          "-p", "wait_for_subscribers:=2"], tmp_path / "rt.log") as rt:
-                screens = _session(tmux, tmp_path)
-                rt.send_signal(signal.SIGINT)
-                rt.wait(timeout=30)
-            # the loop has stopped: the monitor estimates what is whole, the screen settles
-            final = _settled(tmux)
-        finally:
-            tmux("kill-server")
+    with _watching(tmp_path, tmux, watch, pf, bag, log, "samples_per_message:=250") as after:
+        screens = _session(tmux, tmp_path)
+    final = after["final"]
     (tmp_path / "screens.txt").write_text("\n\n=====\n\n".join([*screens, final]))
     hist = _history(final)
     skipped = _skipped(log)
@@ -129,25 +144,13 @@ def test_the_nominal_watch_line_as_written_shows_the_attenuation_one_period_afte
     def wait_for(cond, what: str) -> str:
         return tmux.wait_for(cond, what, 120.0, lambda: f"\n{log.read_text()[-2000:]}")
 
-    with started([str(BIN / "bag_recorder"), "--ros-args", "--params-file", str(pf),
-                  "-p", f"bag_path:={bag}"], tmp_path / "rec.log"):
-        tmux("new-session", "-d", "-s", "watch", "-x", "200", "-y", "60",
-             f"cd {tmp_path} && env -u COLUMNS -u LINES {shlex.join(watch)} 2> {log}; "
-             "sleep 600")
-        try:
-            with started([str(BIN / "vabh_rt"), "--ros-args", "--params-file", str(pf),
-                          "-p", "pace:=realtime", "-p", "samples_per_message:=1000",
-                          "-p", "enabled:=false", "-p", "wait_for_subscribers:=2"],
-                         tmp_path / "rt.log") as rt:
-                wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 1, "the baseline")
-                r = run_cli("param", "set", "vabh_rt", "enabled", "true")
-                assert r.returncode == 0, r.stdout + r.stderr
-                on = wait_for(lambda s: (_current(s) or (-1,))[0] == 1, "the VABH's estimate")
-                rt.send_signal(signal.SIGINT)
-                rt.wait(timeout=30)
-            final = _settled(tmux)
-        finally:
-            tmux("kill-server")
+    with _watching(tmp_path, tmux, watch, pf, bag, log, "samples_per_message:=1000",
+                   "enabled:=false") as after:
+        wait_for(lambda s: _history(s).get(0, ("", 0, []))[1] >= 1, "the baseline")
+        r = run_cli("param", "set", "vabh_rt", "enabled", "true")
+        assert r.returncode == 0, r.stdout + r.stderr
+        on = wait_for(lambda s: (_current(s) or (-1,))[0] == 1, "the VABH's estimate")
+    final = after["final"]
     (tmp_path / "screens.txt").write_text(f"{on}\n\n=====\n\n{final}")
     start = _num(on, r"config 1\s+VABH on\s+from sample (\d+)")
     fs, n_period = 100_000, 1_000_000  # params/nominal.yaml: 100 kHz, a 10 s multisine
