@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from vabh_core import params
+
 from ...conftest import doc_command, doc_folder
 from ..conftest import Tmux, run_cli, started, watch_params
 
@@ -153,8 +155,10 @@ def test_the_nominal_watch_line_as_written_shows_the_attenuation_one_period_afte
     final = after["final"]
     (tmp_path / "screens.txt").write_text(f"{on}\n\n=====\n\n{final}")
     start = _num(on, r"config 1\s+VABH on\s+from sample (\d+)")
-    fs, n_period = 100_000, 1_000_000  # params/nominal.yaml: 100 kHz, a 10 s multisine
-    whole, rest = divmod(_num(on, r"estimated to sample (\d+)") - start - fs, n_period)
+    cfg = params.load(pf)  # the settling is the watch's default, 1 s
+    fs = int(cfg.sample_rate_hz)
+    whole, rest = divmod(_num(on, r"estimated to sample (\d+)") - start - fs,
+                         int(round(cfg.excitation.period_s * fs)))
     assert rest == 0 and whole >= 1, on  # its own period, after the 1 s settling
     hist = _history(final)
     r = run_cli("analyze", str(bag), "--params", str(pf), "--settle-s", "1", "--json")
