@@ -83,7 +83,7 @@ test: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(PYTEST) -m "not guides" $(PYTEST_ARGS) tests
-	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider $(KERNEL_TESTS)
+	OPENBLAS_CORETYPE=$(SECOND_KERNEL) $(PY) -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) $(KERNEL_TESTS)
 
 # The guides tier alone: before a release, or after a change to a page of docs/.
 test-guides: setup

@@ -43,9 +43,10 @@ def _one_blas_thread() -> None:
 
 _one_blas_thread()
 
-# Session fixtures that cost a run each: the tests that share one stay on one worker.
+# Session fixtures that cost a run each: the tests that share one stay on one worker
+# (long_run sets the optimum at runtime: with it).
 SHARED_RUNS = {"separate_run": "bench_runs", "composed_run": "bench_runs",
-               "optimum": "optimum", "long_run": "long_run",
+               "optimum": "optimum", "long_run": "optimum",
                "monitored_run": "monitored_run", "nominal_bench": "nominal_bench"}
 
 

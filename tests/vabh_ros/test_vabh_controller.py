@@ -172,8 +172,10 @@ def test_divergence_guard_disables_a_loop_beyond_its_delay_margin(small_params, 
     pf = tmp_path / "p.yaml"
     pf.write_text(yaml.safe_dump(doc))
     sf = tmp_path / "s.yaml"
+    # the guard trips within 0.1 s, the plant rings down to the excitation's level in the
+    # 0.4 s after: 0.8 s holds both and the last 0.2 s to compare
     sf.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0,
-                                   "periods": 30}]))
+                                   "periods": 8}]))
     s = rig.run(pf, schedule_file=sf, out=tmp_path / "run", progress=False, analyze=False)
     assert "error" not in s
     run = bags.read_run(s["bag"])

@@ -131,7 +131,10 @@ def state_l1_norms(E: Array, B: Array, *, tol: float = 1e-13) -> Array:
 
     A pole pair ``r e^{±jθ}`` with ``B = [1, 0]``: ``Σ r^k |cos kθ|`` and
     ``Σ r^k |sin kθ|``, summed until ``r^k`` is below ``tol`` (the tail is
-    bounded and added); real poles: ``|B_i| / (1 - |p_i|)``.
+    bounded and added); real poles: ``|B_i| / (1 - |p_i|)``. Each sum is taken
+    by runs of ``k`` over which the cosine keeps its sign, each run a geometric
+    series (:func:`_abs_cos_sum`): the slowest section at 100 kHz has 1.6e6 terms
+    but 190 runs.
 
     Raises
     ------
@@ -150,11 +153,23 @@ def state_l1_norms(E: Array, B: Array, *, tol: float = 1e-13) -> Array:
         raise DesignError(f"a controller pole pair sits at |z| = {r:.9f} >= 1: its states "
                           "grow without bound on any input")
     n = int(np.ceil(np.log(tol) / np.log(r))) + 1
-    k = np.arange(n)
-    rk = np.exp(k * np.log(r))
     tail = r**n / (1 - r)
-    return np.array([np.sum(rk * np.abs(np.cos(k * th))), np.sum(rk * np.abs(np.sin(k * th)))]) \
-        + tail
+    return np.array([_abs_cos_sum(r, th, n, 0.0), _abs_cos_sum(r, th, n, np.pi / 2)]) + tail
+
+
+def _abs_cos_sum(r: float, th: float, n: int, phi: float) -> float:
+    """``Σ_{k<n} r^k |cos(kθ - φ)|`` for ``0 < θ < π``: between two zeros of the cosine
+    the sign holds, and ``Σ_{a<=k<e} r^k cos(kθ - φ) = Re e^{-jφ} (z^a - z^e) / (1 - z)``,
+    ``z = r e^{jθ}`` (``1 - z`` from ``expm1``: ``r cos θ`` is within 1e-5 of 1)."""
+    m = np.arange(max(int(np.floor(((n - 1) * th - phi - np.pi / 2) / np.pi)), -1) + 1)
+    zeros = np.ceil((phi + np.pi / 2 + m * np.pi) / th)
+    edges = np.concatenate([[0.0], zeros[(zeros > 0) & (zeros < n)], [float(n)]])
+    a, e = edges[:-1], edges[1:]
+    u = complex(np.log(r), th)
+    one_minus_z = -(np.expm1(u.real) * np.cos(th) - 2 * np.sin(th / 2) ** 2
+                    + 1j * r * np.sin(th))
+    runs = ((np.exp(a * u) - np.exp(e * u)) * np.exp(-1j * phi) / one_minus_z).real
+    return float(np.sum(np.sign(np.cos(0.5 * (a + e - 1) * th - phi)) * runs))
 
 
 def coupled_sections(q: DiscreteVabh, input_range_m_s2: float) -> Sections:

@@ -56,6 +56,26 @@ def test_coupled_form_is_the_design(q, limits):
         assert l1 == pytest.approx(1 / rz.L1_MARGIN, rel=1e-6)
 
 
+@pytest.mark.parametrize("r, th", [(1 - 1.89e-5, 3.768e-4),  # the nominal's slowest section
+                                   (0.999, np.pi / 2), (0.99, np.pi / 3), (0.9, 3.1),
+                                   (1 - 3e-4, 0.0123), (0.5, 1e-3)])
+def test_state_l1_norms_are_the_sums_of_the_impulse_responses(r, th):
+    """Summed by runs of one sign: the term-by-term sums of ``r^k |cos kθ|`` and
+    ``r^k |sin kθ|`` to the same length, with the same tail bound, to rounding; and on
+    outside the unit circle, refused."""
+    E = np.array([[r * np.cos(th) - 1, r * np.sin(th)], [-r * np.sin(th), r * np.cos(th) - 1]])
+    n = int(np.ceil(np.log(1e-13) / np.log(r))) + 1
+    k = np.arange(n)
+    rk = r ** k.astype(float)
+    brute = np.array([np.sum(rk * np.abs(np.cos(k * th))), np.sum(rk * np.abs(np.sin(k * th)))])
+    got = rz.state_l1_norms(E, np.array([1.0, 0.0]))
+    assert got == pytest.approx(brute + r**n / (1 - r), rel=1e-12)
+    out = 1 + 1e-4
+    with pytest.raises(DesignError, match="pole pair sits at"):
+        rz.state_l1_norms(np.array([[out * np.cos(th) - 1, out * np.sin(th)],
+                                    [-out * np.sin(th), out * np.cos(th) - 1]]), np.ones(2))
+
+
 @pytest.mark.parametrize("precision", ["float32", "q31"])
 def test_float32_and_q31_reach_1e_4_as_predicted(q, limits, precision):
     """On the nominal design, the float32 and q31 coupled forms err by at most 1e-4 RMS

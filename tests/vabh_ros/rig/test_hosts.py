@@ -81,17 +81,12 @@ def two_host_run(small_params, schedule, tmp_path_factory):
     return s, run
 
 
-def test_two_hosts_equal_one_host_and_simulate(two_host_run, small_params, schedule,
-                                                tmp_path):
+def test_two_hosts_equal_simulate_as_one_host_does(two_host_run, small_params, schedule,
+                                                  tmp_path):
+    """The two-host bag is `vabh simulate`'s of the same schedule, bit for bit, and the
+    discrete loop: as a one-host bench's is (rig/test_runs.py holds that equality)."""
     s2, two = two_host_run
     assert s2["events"]["topology"]["hosts"]["plant"]["address"] == "192.0.2.1"
-    # the one-host bench in this namespace, as every one-host test: run in a fresh one
-    # (shared memory on, unlike the two hosts' UDP-only profile) it was twice seen to cut
-    # the other worker's bench off its nodes while it ran
-    s1 = rig.run(small_params, schedule_file=schedule, out=tmp_path / "one", progress=False,
-                 analyze=False)
-    assert "error" not in s1, s1
-    _same(two, bags.read_run(s1["bag"]))
     r = run_cli("simulate", "--params", str(small_params), "--schedule", str(schedule),
                 "--out", str(tmp_path / "sim"), "--json")
     assert r.returncode == 0, r.stderr

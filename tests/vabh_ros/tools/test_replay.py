@@ -60,16 +60,34 @@ def test_replay_acceleration_into_fresh_controller(separate_run, small_params, t
     assert seg["attenuation"] or "0 whole periods" in seg["note"]
 
 
+def _four_time_constants(params_file: Path) -> float:
+    """Four time constants 1 / (xi w) of the slowest plant resonance below 500 Hz (79 Hz
+    at 0.28 %: 0.72 s) and of the slowest closed-loop pole, for ``params_file``'s VABH."""
+    from vabh_core.control.design import design
+
+    cfg = params.load(params_file)
+    d = design(cfg, delay_search=False)
+    low = d.plant.frequency_hz < 500
+    tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
+              -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
+    return 4 * tau
+
+
 @pytest.fixture(scope="session")
-def long_run(tmp_path_factory, small_params):
-    """Baseline then nominal VABH, settled (2 s), over 4 multisine periods: noise off."""
+def long_run(tmp_path_factory, small_params, optimum):
+    """Baseline then the nominal VABH, settled (2 s), over 4 multisine periods each; then
+    `vabh optimize`'s optimum set at runtime, settled four time constants, over 2 periods
+    (one run for both: the baseline is the same plant). Noise off."""
+    out, j = optimum
     sched = tmp_path_factory.mktemp("long") / "s.yaml"
     sched.write_text(yaml.safe_dump([
         {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 4},
-        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 4}]))
-    out = tmp_path_factory.mktemp("long_run")
-    s = rig.run(small_params, schedule_file=sched, out=out, progress=False, analyze=False)
-    assert "error" not in s
+        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 4},
+        {"name": "optimum", "set": dict(j["optimum"]["values"]),
+         "settle_s": _four_time_constants(out / "optimum.yaml"), "periods": 2}]))
+    run_out = tmp_path_factory.mktemp("long_run")
+    s = rig.run(small_params, schedule_file=sched, out=run_out, progress=False, analyze=False)
+    assert "error" not in s, s
     return s
 
 
@@ -84,7 +102,7 @@ ATTENUATION_DB = 0.5
 def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
     r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), settle_s=2.0)
     seg = [s for s in r["segments"] if s["attenuation"]]
-    assert len(seg) == 1 and seg[0]["periods"] == 4
+    assert len(seg) == 2 and seg[0]["periods"] == 4  # the nominal VABH, then the optimum
     att = seg[0]["attenuation"]
     _check_resonances_found(att, small_params)
     for a in att:
@@ -191,8 +209,12 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     (cut / "metadata.yaml").unlink()
     mcap = next(cut.glob("*.mcap"))
     data = mcap.read_bytes()
-    mcap.write_bytes(data[: int(len(data) * 0.6)])
     cfg = params.load(small_params)
+    on_from = configurations(bags.read_run(long_run["bag"]))[1][1]
+    # 1 s into the VABH's 2 s settling (the messages are interleaved in time: the bytes
+    # go with the samples)
+    cut_at = (on_from + cfg.sample_rate_hz) / long_run["samples"]
+    mcap.write_bytes(data[: int(len(data) * cut_at)])
     run = bags.read_run(cut)
     on_id, on_from, _ = configurations(run)[1]
     left_s = (len(run.signals["acceleration"].data) - on_from) / 1e5
@@ -227,31 +249,16 @@ def _check_resonances_found(found, params_file):
         assert np.min(np.abs(f - fm)) <= line_hz, (fm, f)
 
 
-def test_bench_with_an_optimum_measures_its_prediction(optimum, tmp_path):
-    """An optimum of `vabh optimize`, run over ROS: measured attenuation = predicted."""
-    from vabh_core.control.design import design
-
+def test_bench_with_an_optimum_measures_its_prediction(long_run, optimum):
+    """An optimum of `vabh optimize`, set at runtime over ROS: measured attenuation =
+    predicted, analysed with the settling the run recorded for each segment."""
     out, j = optimum
     pf = out / "optimum.yaml"
-    # settle four time constants 1 / (xi w) of the slowest plant resonance below 500 Hz
-    # (79 Hz at 0.28 %: 0.72 s), and of the slowest closed-loop pole
-    cfg = params.load(pf)
-    d = design(cfg, delay_search=False)
-    low = d.plant.frequency_hz < 500
-    tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
-              -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
-    settle = 4 * tau
-    sched = tmp_path / "s.yaml"
-    sched.write_text(yaml.safe_dump([
-        {"name": "plant", "set": {"enabled": False}, "settle_s": settle, "periods": 2},
-        {"name": "optimum", "set": {"enabled": True}, "settle_s": settle, "periods": 2}]))
-    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
-    assert "error" not in s, s
-    r = analyze_bag(s["bag"], cfg=cfg, settle_s=settle)
-    seg = [x for x in r["segments"] if x["attenuation"]]
-    assert len(seg) == 1
+    r = analyze_bag(long_run["bag"], cfg=params.load(pf))
+    seg = r["segments"][-1]
+    assert seg["periods"] == 2 and r["settle_from"] == "recorded with the run"
     for k, v in j["optimum"]["values"].items():
-        assert seg[0]["parameters"][k] == pytest.approx(v, rel=1e-12)  # YAML/JSON round trip
-    _check_resonances_found(seg[0]["attenuation"], pf)
-    for a in seg[0]["attenuation"]:
+        assert seg["parameters"][k] == pytest.approx(v, rel=1e-12)  # YAML/JSON round trip
+    _check_resonances_found(seg["attenuation"], pf)
+    for a in seg["attenuation"]:
         assert abs(a["attenuation_db"] - a["predicted_db"]) < ATTENUATION_DB, a
