@@ -131,10 +131,10 @@ def state_l1_norms(E: Array, B: Array, *, tol: float = 1e-13) -> Array:
 
     A pole pair ``r e^{±jθ}`` with ``B = [1, 0]``: ``Σ r^k |cos kθ|`` and
     ``Σ r^k |sin kθ|``, summed until ``r^k`` is below ``tol`` (the tail is
-    bounded and added); real poles: ``|B_i| / (1 - |p_i|)``. Each sum is taken
-    by runs of ``k`` over which the cosine keeps its sign, each run a geometric
-    series (:func:`_abs_cos_sum`): the slowest section at 100 kHz has 1.6e6 terms
-    but 190 runs.
+    bounded and added); real poles: ``|B_i| / (1 - |p_i|)``. Up to 2^16 terms
+    the sums are taken term by term; longer ones by runs of ``k`` over which the
+    cosine keeps its sign, each run a geometric series (:func:`_abs_cos_sum`):
+    the slowest section at 100 kHz has 1.6e6 terms but 190 runs.
 
     Raises
     ------
@@ -148,12 +148,17 @@ def state_l1_norms(E: Array, B: Array, *, tol: float = 1e-13) -> Array:
                               "its states grow without bound on any input")
         return np.abs(B) / (1.0 - np.abs(p))
     s, w = 1.0 + E[0, 0], E[0, 1]
-    r, th = float(np.hypot(s, w)), float(np.arctan2(w, s))
+    r, th = float(np.hypot(s, w)), abs(float(np.arctan2(w, s)))  # the sums are even in θ
     if r >= 1:
         raise DesignError(f"a controller pole pair sits at |z| = {r:.9f} >= 1: its states "
                           "grow without bound on any input")
     n = int(np.ceil(np.log(tol) / np.log(r))) + 1
     tail = r**n / (1 - r)
+    if n <= 1 << 16:  # a few ms, and exact where runs are short or the poles nearly real
+        k = np.arange(n)
+        rk = np.exp(k * np.log(r))
+        return np.array([np.sum(rk * np.abs(np.cos(k * th))),
+                         np.sum(rk * np.abs(np.sin(k * th)))]) + tail
     return np.array([_abs_cos_sum(r, th, n, 0.0), _abs_cos_sum(r, th, n, np.pi / 2)]) + tail
 
 

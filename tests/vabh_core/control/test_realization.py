@@ -60,16 +60,23 @@ def test_coupled_form_is_the_design(q, limits):
                                    (0.999, np.pi / 2), (0.99, np.pi / 3), (0.9, 3.1),
                                    (1 - 3e-4, 0.0123), (0.5, 1e-3)])
 def test_state_l1_norms_are_the_sums_of_the_impulse_responses(r, th):
-    """Summed by runs of one sign: the term-by-term sums of ``r^k |cos kθ|`` and
-    ``r^k |sin kθ|`` to the same length, with the same tail bound, to rounding; and on
+    """Term by term up to 2^16 terms, by runs of one sign beyond (the nominal's slowest
+    section and the 0.0123 rad one): the term-by-term sums of ``r^k |cos kθ|`` and
+    ``r^k |sin kθ|`` to the same length, with the same tail bound, to rounding; and
     outside the unit circle, refused."""
     E = np.array([[r * np.cos(th) - 1, r * np.sin(th)], [-r * np.sin(th), r * np.cos(th) - 1]])
+    # the pole as the function reads it from E's rounded entries (near |z| = 1 an ulp of r
+    # moves the sums by 6e-12)
+    r, th = np.hypot(1 + E[0, 0], E[0, 1]), np.arctan2(E[0, 1], 1 + E[0, 0])
     n = int(np.ceil(np.log(1e-13) / np.log(r))) + 1
     k = np.arange(n)
     rk = r ** k.astype(float)
     brute = np.array([np.sum(rk * np.abs(np.cos(k * th))), np.sum(rk * np.abs(np.sin(k * th)))])
     got = rz.state_l1_norms(E, np.array([1.0, 0.0]))
     assert got == pytest.approx(brute + r**n / (1 - r), rel=1e-12)
+    E_conj = E.copy()
+    E_conj[0, 1], E_conj[1, 0] = E[1, 0], E[0, 1]  # the pair's other pole: the same sums
+    assert rz.state_l1_norms(E_conj, np.array([1.0, 0.0])) == pytest.approx(got, rel=1e-15)
     out = 1 + 1e-4
     with pytest.raises(DesignError, match="pole pair sits at"):
         rz.state_l1_norms(np.array([[out * np.cos(th) - 1, out * np.sin(th)],

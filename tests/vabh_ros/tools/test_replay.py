@@ -70,7 +70,7 @@ def _four_time_constants(params_file: Path) -> float:
     low = d.plant.frequency_hz < 500
     tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
               -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
-    return 4 * tau
+    return float(4 * tau)  # a plain float for the schedule's YAML
 
 
 @pytest.fixture(scope="session")
