@@ -46,6 +46,7 @@ import re
 import shutil
 import signal
 import subprocess
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,6 +111,24 @@ class Host:
     def ns(self, *cmd: str) -> list[str]:
         """``cmd`` run inside this host's network namespace."""
         return ["nsenter", "-t", str(self.pid), "-n", *cmd]
+
+
+def _await_own_namespace(holder: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """Until ``unshare -n`` has made its namespace: before, ``nsenter -t <pid> -n`` enters
+    ours, and a command meant for the new host lands here (seen under load: the bridge
+    made in the bench's namespace, then not found in the switch's)."""
+    ours = os.readlink("/proc/self/ns/net")
+    end = time.monotonic() + timeout_s
+    while True:
+        with contextlib.suppress(OSError):
+            if os.readlink(f"/proc/{holder.pid}/ns/net") != ours:
+                return
+        if holder.poll() is not None:
+            raise HostsError(f"unshare -n exited with code {holder.returncode}: no namespace")
+        if time.monotonic() > end:
+            holder.kill()
+            raise HostsError(f"unshare -n made no namespace within {timeout_s:g} s")
+        time.sleep(0.002)
 
 
 @dataclass
@@ -181,6 +200,7 @@ class TwoHosts:
         """A new network namespace, held by a ``sleep`` that dies with the bench."""
         holder = subprocess.Popen(["unshare", "-n", "sleep", "86400"],
                                   preexec_fn=die_with_parent)
+        _await_own_namespace(holder)
         return Host(name, addr, dev, peer, holder)
 
     def _plug(self, dev: str, peer: str, pid: int) -> None:

@@ -46,6 +46,22 @@ def schedule(tmp_path_factory):
 IN_NETNS = str(ROOT / "tools" / "in_netns.sh")
 
 
+def test_a_host_is_in_its_own_namespace_when_made(tmp_path):
+    """A host's holder is returned once ``unshare -n`` has made the namespace, so what is
+    run in the host never lands in ours (a bridge made here, then not found in the
+    switch, was seen under load); twenty in a row, each its own."""
+    ours = os.readlink("/proc/self/ns/net")
+    hosts = TwoHosts(tmp_path)
+    made = [hosts._holder(f"h{i}") for i in range(20)]
+    try:
+        spaces = [os.readlink(f"/proc/{h.pid}/ns/net") for h in made]
+        assert ours not in spaces and len(set(spaces)) == len(made)
+    finally:
+        for h in made:
+            h.holder.kill()
+            h.holder.wait()
+
+
 def _bench_cmd(small_params, schedule, out, *flags: str) -> list[str]:
     return [IN_NETNS, sys.executable, "-m", "vabh.cli", "bench", "--params", str(small_params),
             "--schedule", str(schedule), "--out", str(out), "--no-analyze", "--json", *flags]
