@@ -110,13 +110,20 @@ def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_pat
     assert (tmp_path / "frf.png").exists() and (tmp_path / "report.md").exists()
 
 
-def test_cut_bag_reads_to_last_whole_message(long_run, tmp_path):
+def _cut_copy(bag: str, tmp_path: Path, fraction: float) -> Path:
+    """A copy of ``bag`` as a recorder killed mid-run leaves it: no metadata.yaml, its
+    MCAP file cut after ``fraction`` of its bytes."""
     cut = tmp_path / "cut"
-    shutil.copytree(long_run["bag"], cut)
+    shutil.copytree(bag, cut)
     (cut / "metadata.yaml").unlink()
     mcap = next(cut.glob("*.mcap"))
     data = mcap.read_bytes()
-    mcap.write_bytes(data[: len(data) // 3])
+    mcap.write_bytes(data[: int(len(data) * fraction)])
+    return cut
+
+
+def test_cut_bag_reads_to_last_whole_message(long_run, tmp_path):
+    cut = _cut_copy(long_run["bag"], tmp_path, 1 / 3)
     full = bags.read_run(long_run["bag"])
     run = bags.read_run(cut)
     assert any("cut short" in w for w in run.warnings)
@@ -204,20 +211,15 @@ def test_analysis_with_sensor_noise_within_derived_tolerance(small_params, tmp_p
 def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_params, tmp_path):
     """Cut inside the VABH segment's settling: the baseline and its resonances are still
     reported, and the cut segment says why it has no table."""
-    cut = tmp_path / "cut"
-    shutil.copytree(long_run["bag"], cut)
-    (cut / "metadata.yaml").unlink()
-    mcap = next(cut.glob("*.mcap"))
-    data = mcap.read_bytes()
     cfg = params.load(small_params)
-    on_from = configurations(bags.read_run(long_run["bag"]))[1][1]
-    # 1 s into the VABH's 2 s settling (the messages are interleaved in time: the bytes
-    # go with the samples)
-    cut_at = (on_from + cfg.sample_rate_hz) / long_run["samples"]
-    mcap.write_bytes(data[: int(len(data) * cut_at)])
+    # 1 s into the VABH's 2 s settling, from where its set landed (the messages are
+    # interleaved in time: the bytes go with the samples)
+    on_at = long_run["events"]["sets"][0]["effective_from_sample"]
+    cut = _cut_copy(long_run["bag"], tmp_path, (on_at + cfg.sample_rate_hz) / long_run["samples"])
     run = bags.read_run(cut)
     on_id, on_from, _ = configurations(run)[1]
-    left_s = (len(run.signals["acceleration"].data) - on_from) / 1e5
+    assert on_from == on_at
+    left_s = (len(run.signals["acceleration"].data) - on_from) / cfg.sample_rate_hz
     assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
     r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
     _check_resonances_found(r["resonances"], small_params)
