@@ -58,6 +58,19 @@ class DiscretePlant:
         """Discrete accelerance on the unit circle (closed-form 2x2 inverses)."""
         return self.D + np.sum(self.mode_responses(f_hz), axis=1)
 
+    def on_margin_grid(self, n_grid: int, f_min_hz: float) -> Array:
+        """:meth:`freqresp` on :func:`margin_grid`, computed once per plant and grid: a
+        node checks every set against one plant, and the plant's modes on 20 000 lines
+        are most of a check's cost."""
+        cache = self.__dict__.setdefault("_on_margin_grid", {})
+        key = (int(n_grid), float(f_min_hz))
+        if key not in cache:
+            cache[key] = self.freqresp(margin_grid(self.sample_rate_hz, n_grid, f_min_hz))
+        return cache[key]
+
+    def __getstate__(self) -> dict[str, Any]:  # the cache stays behind (Dask, pools)
+        return {k: v for k, v in self.__dict__.items() if k != "_on_margin_grid"}
+
     def mode_responses(self, f_hz: Array) -> Array:
         """Each mode's term of the accelerance, ``D`` left out (lines x modes)."""
         z = np.exp(2j * np.pi * np.asarray(f_hz, float)[:, None] / self.sample_rate_hz)
@@ -227,21 +240,19 @@ def margins(plant: DiscretePlant, ctrl: DiscreteVabh, delay: int, *, f_min_hz: f
     crossover onto -1, ``((arg L + 180°) mod 360°) / ω``.
 
     ``P_on_grid``: the plant on :func:`margin_grid` (``f_min_hz``, ``n_grid``),
-    when many controllers are checked against one plant; ``Q_on_grid``: the
+    when many controllers are checked against one plant (default: the plant's own,
+    :meth:`DiscretePlant.on_margin_grid`, computed once per plant); ``Q_on_grid``: the
     controller there, when one controller is checked against many plants.
     """
     fs = plant.sample_rate_hz
     grid = margin_grid(fs, n_grid, f_min_hz)
-    on_grid: dict[int, Array] = {}
-    if P_on_grid is not None:
-        zd = np.exp(-2j * np.pi * grid * delay / fs)
-        Q = ctrl.freqresp(grid) if Q_on_grid is None else Q_on_grid
-        on_grid[len(grid)] = zd * P_on_grid * Q
+    # L on the grid once, where both crossings are bracketed (as loop_response computes it)
+    P = plant.on_margin_grid(n_grid, f_min_hz) if P_on_grid is None else P_on_grid
+    Q = ctrl.freqresp(grid) if Q_on_grid is None else Q_on_grid
+    L_grid = np.exp(-2j * np.pi * grid * delay / fs) * P * Q
 
     def L(f: Array) -> Array:
-        if f is grid and len(grid) in on_grid:
-            return on_grid[len(grid)]
-        return loop_response(plant, ctrl, delay, f)
+        return L_grid if f is grid else loop_response(plant, ctrl, delay, f)
     gm = gm_f = pm = pm_f = dm = dm_f = None
     gains: tuple[tuple[float, float], ...] = ()
     phases: tuple[tuple[float, float], ...] = ()

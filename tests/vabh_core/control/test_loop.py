@@ -33,3 +33,29 @@ def test_delay_sweep_equals_designs_at_each_delay(cfg, nominal):
         # the same computation by two call paths: equal up to summation order
         assert s["attenuation_db"] == pytest.approx([a.attenuation_db for a in d.attenuation],
                                                     abs=1e-12)
+
+
+def test_margins_take_the_plant_on_their_grid_once_and_are_unchanged(nominal):
+    """The plant's response on the margins' grid is computed once per plant (every set of
+    a node is checked against one plant): the margins from it are those of the loop
+    response computed afresh, their crossings are roots of that response, and a copy of
+    the plant sent to another process (Dask, a pool) leaves the cache behind."""
+    import pickle
+
+    pd = pickle.loads(pickle.dumps(nominal.plant_d))
+    q, d = nominal.controller, nominal.delay_samples
+    assert "_on_margin_grid" not in pd.__dict__
+    grid = lp.margin_grid(pd.sample_rate_hz)
+    first = lp.margins(pd, q, d)
+    P = pd.on_margin_grid(len(grid), 0.1)
+    assert np.array_equal(P, pd.freqresp(grid)) and list(pd.__dict__["_on_margin_grid"]) == \
+        [(20000, 0.1)]
+    assert lp.margins(pd, q, d) == first  # from the cache
+    assert lp.margins(pd, q, d, P_on_grid=pd.freqresp(grid), Q_on_grid=q.freqresp(grid)) == first
+    L = lp.loop_response(pd, q, d, np.array([first.gain_margin_hz, first.phase_margin_hz]))
+    assert abs(L[0].imag) < 1e-9 * abs(L[0]) and L[0].real < 0
+    assert -20 * np.log10(abs(L[0])) == pytest.approx(first.gain_margin_db, abs=1e-9)
+    assert abs(L[1]) == pytest.approx(1.0, abs=1e-9)
+    again = pickle.loads(pickle.dumps(pd))
+    assert "_on_margin_grid" not in again.__dict__ and lp.margins(again, q, d) == first
+    assert len(pd.on_margin_grid(5000, 1.0)) == 5000 and len(pd.__dict__["_on_margin_grid"]) == 2
