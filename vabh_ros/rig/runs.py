@@ -80,6 +80,35 @@ def ros_env(out: Path, domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
+# Fast DDS acknowledges a reliable writer's last sample at its next heartbeat, 3 s apart by
+# default: each node's stop (process.wind_up waits for its subscribers' acknowledgements)
+# took 0.5 to 2 s in that wait alone. The bench's nodes on one host get heartbeats ten
+# times a second, unless the user has a profile of their own, or a subscriber that is
+# never waited for listens: a best-effort one (the live monitor, a user's --monitors) has
+# a writer's last messages only while the writer lives, and a stop that much shorter
+# ended the writers before a loaded monitor had taken them.
+HEARTBEAT_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="vabh_bench_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
+</profiles>
+"""
+
+
+def with_heartbeat_profile(env: dict[str, str], out: Path) -> dict[str, str]:
+    """``env`` with ``FASTRTPS_DEFAULT_PROFILES_FILE`` = HEARTBEAT_PROFILE (written into
+    ``out``), unless it names a profile already or another RMW than Fast DDS is chosen."""
+    if env.get("FASTRTPS_DEFAULT_PROFILES_FILE") or \
+            env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return env
+    profile = out / "fastdds_one_host.xml"
+    profile.write_text(HEARTBEAT_PROFILE)
+    return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+
+
 def run_params_file(params_file: Path, cfg: vp.Config, schedule: list[Segment], out: Path,
                     *, record: bool = True, monitors: int = 0,
                     compression: str = "none", loop: str = "block",
@@ -451,6 +480,8 @@ def run(params_file: Path, *, schedule_file: Path | None = None, out: Path,
         env = hosts.env(env)
     saved = {k: os.environ.get(k) for k in ROS_KEYS}
     os.environ.update({k: env[k] for k in ROS_KEYS if k in env})
+    if hosts is None and not live and not monitors:  # the nodes' only, not this process's
+        env = with_heartbeat_profile(env, out)
     from .sequencer import STALL_S, LinkControl, drive  # rclpy only past here, in the namespace
 
     stop = {"flag": False}  # SIGINT at any time: stop the run, close the bag, report

@@ -295,11 +295,12 @@ def test_every_command_s_text_mode_on_a_real_cluster_equals_its_in_process_run(t
         addr = ex.address
         on = {k: _cli(*a, "--scheduler", addr, "--out", str(tmp_path / f"{k}_dask"))
               for k, a in runs.items()}
-    here = {k: _cli(*a, "--workers", "1", "--out", str(tmp_path / f"{k}_local"))
+    # the in-process runs in this process: their shell is not the point, the files are
+    here = {k: vabh_main([*a, "--workers", "1", "--out", str(tmp_path / f"{k}_local")])
             for k, a in runs.items()}
     for k, r in on.items():
         assert r.returncode == 0 and "Traceback" not in r.stderr, (k, r.stdout, r.stderr)
-        assert here[k].returncode == 0, (k, here[k].stderr)
+        assert here[k] == 0, k
         assert r.stdout.strip(), k
     assert "Dask" in on["robust"].stdout, on["robust"].stdout
     rj = {w: json.loads((tmp_path / f"robust_{w}" / "robust.json").read_text())

@@ -10,6 +10,7 @@ from vabh_core.records import bags
 from vabh_core.workflows import simulate
 from vabh_core.workflows.schedule import load_schedule, segment_samples
 from vabh_ros import rig
+from vabh_ros.rig.runs import HEARTBEAT_PROFILE, with_heartbeat_profile
 
 from ..conftest import SCHEDULE, configurations, offline, rel_err
 
@@ -123,3 +124,23 @@ def test_a_clock_sparser_than_the_generators_lead_still_runs_the_loop(small_para
     a_ref, f_ref = offline(cfg, run)
     assert rel_err(run.signals["acceleration"].data, a_ref) < 1e-9
     assert rel_err(run.signals["control_force"].data[:len(f_ref)], f_ref) < 1e-9
+
+
+def test_the_nodes_run_on_the_benchs_heartbeat_profile_and_a_users_is_kept(separate_run,
+                                                                            tmp_path):
+    """The bench's nodes on one host load its Fast DDS profile (its heartbeat makes a
+    node's stop wait for acknowledgements milliseconds, not seconds): written beside the
+    run, named in no node's log as a parse error. A user's own profile, or another RMW,
+    is left as it is."""
+    out = Path(separate_run["bag"]).parent
+    profile = out / "fastdds_one_host.xml"
+    assert profile.read_text() == HEARTBEAT_PROFILE
+    logs = sorted((out / "ros_logs").glob("*.log"))
+    assert len(logs) >= 4
+    for log in logs:
+        assert "XMLPARSER" not in log.read_text(errors="replace"), log
+    ours = with_heartbeat_profile({"ROS_DOMAIN_ID": "7"}, tmp_path)
+    assert ours["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(tmp_path / "fastdds_one_host.xml")
+    for users in ({"FASTRTPS_DEFAULT_PROFILES_FILE": "/their/profile.xml"},
+                  {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}):
+        assert with_heartbeat_profile(dict(users), tmp_path / "u") == users
