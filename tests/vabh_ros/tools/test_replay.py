@@ -60,31 +60,40 @@ def test_replay_acceleration_into_fresh_controller(separate_run, small_params, t
     assert seg["attenuation"] or "0 whole periods" in seg["note"]
 
 
-def _four_time_constants(params_file: Path) -> float:
-    """Four time constants 1 / (xi w) of the slowest plant resonance below 500 Hz (79 Hz
-    at 0.28 %: 0.72 s) and of the slowest closed-loop pole, for ``params_file``'s VABH."""
+BASELINE_SETTLE_S = 2.0
+
+
+def _closed_loop_settling(params_file: Path) -> float:
+    """How long ``params_file``'s closed loop takes to decay as much as the plant does in
+    the baseline's ``BASELINE_SETTLE_S``: the closed loop's slowest pole against the plant's
+    slowest resonance below 500 Hz (79 Hz at 0.28 %: 0.72 s; the nominal VABH's slowest pole
+    0.53 s: 1.5 s), rounded up to 0.1 s. A set's transient decays with the closed loop's
+    poles, the baseline's with the plant's: both segments start as settled."""
     from vabh_core.control.design import design
 
     cfg = params.load(params_file)
     d = design(cfg, delay_search=False)
     low = d.plant.frequency_hz < 500
-    tau = max(float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low]))),
-              -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude)))
-    return float(4 * tau)  # a plain float for the schedule's YAML
+    tau_plant = float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low])))
+    tau_loop = -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude))
+    return float(np.ceil(10 * BASELINE_SETTLE_S * tau_loop / tau_plant) / 10)  # YAML: a float
 
 
 @pytest.fixture(scope="session")
 def long_run(tmp_path_factory, small_params, optimum):
-    """Baseline then the nominal VABH, settled (2 s), over 4 multisine periods each; then
-    `vabh optimize`'s optimum set at runtime, settled four time constants, over 2 periods
-    (one run for both: the baseline is the same plant). Noise off."""
+    """Baseline, settled (2 s), then the nominal VABH, over 4 multisine periods each; then
+    `vabh optimize`'s optimum set at runtime, over 2 periods; each set settled as the
+    baseline (:func:`_closed_loop_settling`). One run for all: the baseline is the same
+    plant. Noise off."""
     out, j = optimum
     sched = tmp_path_factory.mktemp("long") / "s.yaml"
     sched.write_text(yaml.safe_dump([
-        {"name": "plant", "set": {"enabled": False}, "settle_s": 2.0, "periods": 4},
-        {"name": "vabh", "set": {"enabled": True}, "settle_s": 2.0, "periods": 4},
+        {"name": "plant", "set": {"enabled": False}, "settle_s": BASELINE_SETTLE_S,
+         "periods": 4},
+        {"name": "vabh", "set": {"enabled": True},
+         "settle_s": _closed_loop_settling(small_params), "periods": 4},
         {"name": "optimum", "set": dict(j["optimum"]["values"]),
-         "settle_s": _four_time_constants(out / "optimum.yaml"), "periods": 2}]))
+         "settle_s": _closed_loop_settling(out / "optimum.yaml"), "periods": 2}]))
     run_out = tmp_path_factory.mktemp("long_run")
     s = rig.run(small_params, schedule_file=sched, out=run_out, progress=False, analyze=False)
     assert "error" not in s, s
@@ -95,12 +104,13 @@ def long_run(tmp_path_factory, small_params, optimum):
 # but a resonance's attenuation is read on the 10 Hz line grid, where the prediction is
 # evaluated on the same lines; what is left is the transient that the settling leaves
 # (e^-(2 pi f xi t): 0.28 % at 79 Hz after 2 s gives 6 % of a line's amplitude in the worst
-# case, 0.5 dB).
+# case, 0.5 dB; each set is settled as long as its slowest pole takes to decay as much).
 ATTENUATION_DB = 0.5
 
 
 def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
-    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), settle_s=2.0)
+    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params))
+    assert r["settle_from"] == "recorded with the run"
     seg = [s for s in r["segments"] if s["attenuation"]]
     assert len(seg) == 2 and seg[0]["periods"] == 4  # the nominal VABH, then the optimum
     att = seg[0]["attenuation"]
@@ -212,15 +222,17 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     """Cut inside the VABH segment's settling: the baseline and its resonances are still
     reported, and the cut segment says why it has no table."""
     cfg = params.load(small_params)
-    # 1 s into the VABH's 2 s settling, from where its set landed (the messages are
+    fs = cfg.sample_rate_hz
+    # 1 s into the VABH's settling (1.5 s), from where its set landed (the messages are
     # interleaved in time: the bytes go with the samples)
-    on_at = long_run["events"]["sets"][0]["effective_from_sample"]
-    cut = _cut_copy(long_run["bag"], tmp_path, (on_at + cfg.sample_rate_hz) / long_run["samples"])
+    on_at, next_at = (e["effective_from_sample"] for e in long_run["events"]["sets"])
+    settle_s = (next_at - on_at) / fs - 4 * cfg.excitation.period_s
+    cut = _cut_copy(long_run["bag"], tmp_path, (on_at + fs) / long_run["samples"])
     run = bags.read_run(cut)
     on_id, on_from, _ = configurations(run)[1]
     assert on_from == on_at
-    left_s = (len(run.signals["acceleration"].data) - on_from) / cfg.sample_rate_hz
-    assert 0 < left_s < 2.0  # the cut is inside the second segment's settling
+    left_s = (len(run.signals["acceleration"].data) - on_from) / fs
+    assert 0 < left_s < settle_s  # the cut is inside the second segment's settling
     r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
     _check_resonances_found(r["resonances"], small_params)
     base, cut_seg = r["segments"]
