@@ -13,7 +13,13 @@
    not seen, and the whole bench's 0.30x with start-up was printed instead).
 3. The realtime pace for ``--realtime-s`` seconds: the share of samples more than
    one period late, the lateness figures (cyclictest's: min, mean, p99, max,
-   overflow), compute time per sample, ring drops.
+   overflow), compute time per sample, ring drops; then at a slow DAQ's rate
+   (``--daq-hz``, default 5 kHz, for ``--daq-s``), where the pace sleeps until 100 us
+   before each deadline: the same figures and the process's CPU over the run's wall
+   (a loop that waits busy takes 1.0 of a core). Measured on a shared 2-core VM at
+   5 kHz for 10 s: 0.33-0.39 of a core against 1.0 when it waited busy; more than a
+   period late 0.05-0.07 % of samples (0.002-0.014 % busy), with a busy core beside
+   0.14-0.16 % (0.36-0.38 % busy: a spinning loop is the one the scheduler preempts).
 
 0. The loop's C without Python (bench/rt_loop_bench.c, built here from the loop's
    sources): the C loop alone (vabh_rt_run, plant twin, free pace) against a bare loop
@@ -41,6 +47,7 @@ give. Run inside a loopback-only namespace (part 2 speaks DDS):
 from __future__ import annotations
 
 import argparse
+import resource
 import shutil
 import subprocess
 import tempfile
@@ -169,6 +176,39 @@ def realtime(cfg: params.Config, seconds: float) -> dict:
     return {**loop.stats(), "drained": drained, "warnings": warnings}
 
 
+def daq_rate(params_file: Path, fs: float) -> params.Config:
+    """``params_file``'s setup at a slow DAQ's sample rate ``fs``: the plant's modes, the
+    excitation and the wedge's low-pass under its Nyquist, a coarser wedge (a quick
+    synthesis)."""
+    doc = yaml.safe_load(params_file.read_text())
+    sp = doc["/**"]["ros__parameters"]
+    sp["loop"]["sample_rate_hz"] = fs
+    sp["plant"]["f_max_hz"] = min(sp["plant"]["f_max_hz"], fs / 2.5)
+    doc["excitation_generator"]["ros__parameters"].update(
+        f_min_hz=0.5, f_max_hz=min(500.0, fs / 10), period_s=2.0)
+    ctrl = doc["vabh_controller"]["ros__parameters"]
+    ctrl["f_lp_hz"] = min(ctrl["f_lp_hz"], fs / 5)
+    ctrl["abh"]["n_elements"] = 300
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "daq.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+        return params.load(Path(d) / "daq.yaml")
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _realtime_line(r: dict, seconds: float) -> str:
+    kept = "kept" if r["late"] == 0 and r["ring_drops"] == 0 else "NOT kept on this machine"
+    return (f"realtime pace ({kept}), {seconds:g} s: {r['samples']} samples, "
+            f"{100 * r['late_share']:.3f} % more than one period late ({r['late']}); lateness "
+            f"min {r['late_min_us']:.2f} / mean {r['late_mean_us']:.2f} / p99 "
+            f"{r['late_p99_us']} / max {r['late_max_us']:.0f} us, overflow (>= 1 ms) "
+            f"{r['late_overflow']}; compute median {r['compute_median_ns']:.0f} ns; ring drops "
+            f"{r['ring_drops']}; drained {r['drained']}; warnings {r['warnings'] or 'none'}")
+
+
 def benches(seconds: dict[str, float], out: Path) -> dict:
     """``vabh bench`` of each loop (``seconds``: loop -> simulated seconds), no analysis."""
     from vabh_ros import rig
@@ -199,6 +239,9 @@ def main() -> int:
     ap.add_argument("--rt-bench-s", type=float, default=20.0,
                     help="part 2: simulated seconds of the hard loop (beyond its ring)")
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
+    ap.add_argument("--daq-hz", type=float, default=5000.0,
+                    help="part 3: a slow DAQ's sample rate, paced with sleeps")
+    ap.add_argument("--daq-s", type=float, default=10.0, help="part 3: seconds at --daq-hz")
     ap.add_argument("--arithmetic-only", action="store_true",
                     help="part 1 in each arithmetic only")
     ap.add_argument("--rounds", type=int, default=3, help="parts 0, 1: rounds")
@@ -247,14 +290,14 @@ def main() -> int:
     if rtf["rt"] and rtf["block"]:
         print(f"   ratio of the loops over ROS, rt / block: {rtf['rt'] / rtf['block']:.1f}")
     r = realtime(cfg, args.realtime_s)
-    late = r["late_share"]
-    kept = "kept" if r["late"] == 0 and r["ring_drops"] == 0 else "NOT kept on this machine"
-    print(f"3. realtime pace ({kept}), {args.realtime_s:g} s: {r['samples']} samples, "
-          f"{100 * late:.3f} % more than one period late ({r['late']}); lateness min "
-          f"{r['late_min_us']:.2f} / mean {r['late_mean_us']:.2f} / p99 {r['late_p99_us']} / "
-          f"max {r['late_max_us']:.0f} us, overflow (>= 1 ms) {r['late_overflow']}; compute "
-          f"median {r['compute_median_ns']:.0f} ns; ring drops {r['ring_drops']}; "
-          f"drained {r['drained']}; warnings {r['warnings'] or 'none'}")
+    print(f"3. {_realtime_line(r, args.realtime_s)}")
+    daq = daq_rate(ROOT / "params" / "nominal.yaml", args.daq_hz)
+    cpu0, t0 = _cpu_s(), time.monotonic()
+    r = realtime(daq, args.daq_s)
+    share = (_cpu_s() - cpu0) / (time.monotonic() - t0)
+    print(f"   at {args.daq_hz:g} Hz (sleeping until 100 us before each deadline): "
+          f"{share:.2f} of a core (1.0: a loop waiting busy), set-up included; "
+          f"{_realtime_line(r, args.daq_s)}")
     return 0
 
 
