@@ -58,7 +58,7 @@ class DiscretePlant:
         """Discrete accelerance on the unit circle (closed-form 2x2 inverses)."""
         return self.D + np.sum(self.mode_responses(f_hz), axis=1)
 
-    def on_margin_grid(self, n_grid: int, f_min_hz: float) -> Array:
+    def on_margin_grid(self, n_grid: int = 20000, f_min_hz: float = 0.1) -> Array:
         """:meth:`freqresp` on :func:`margin_grid`, computed once per plant and grid: a
         node checks every set against one plant, and the plant's modes on 20 000 lines
         are most of a check's cost."""

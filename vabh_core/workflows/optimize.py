@@ -47,7 +47,7 @@ from tqdm import tqdm
 
 from ..control.controller import DiscreteVabh, synthesize
 from ..control.design import Design, attenuation, design
-from ..control.loop import Bounds, discretize_plant, margin_grid, margins, max_pole_magnitude
+from ..control.loop import Bounds, discretize_plant, margins, max_pole_magnitude
 from ..errors import ParamsError, VabhError
 from ..model.structures import experimental_plant
 from ..params import CONTROLLER_SPECS, SAFETY_SPECS, Config, controller_values
@@ -206,9 +206,9 @@ class Problem:
         self.plant = experimental_plant(cfg)
         self.plant_d = discretize_plant(self.plant, fs)
         self.constraints = constraints or default_constraints(cfg)
-        # margins: the plant on the search grid
-        self.grid = margin_grid(fs, SEARCH_GRID)
-        self.P_grid = self.plant_d.freqresp(self.grid)
+        # margins: the plant on the search grid (an array: it travels with the problem to
+        # Dask's workers, where the plant's own cache does not)
+        self.P_grid = self.plant_d.on_margin_grid(SEARCH_GRID)
         # the bench's multisine: force spectrum on its lines, in the band for the objective
         ex = cfg.excitation
         period = multisine_period(ex, fs) * cfg.plant.force_gain_n_per_v
@@ -247,7 +247,7 @@ class Problem:
         for i in range(n):
             pd = discretize_plant(smp.plant(self.plant, i), fs)
             d = int(smp.delay[i])
-            self.samples.append((pd, pd.freqresp(self.grid), pd.freqresp(self.f_lines),
+            self.samples.append((pd, pd.on_margin_grid(SEARCH_GRID), pd.freqresp(self.f_lines),
                                  np.exp(-2j * np.pi * self.f_lines * d / fs), d))
 
     def robust_check(self, q: DiscreteVabh) -> dict[str, Any]:
