@@ -13,13 +13,15 @@
    not seen, and the whole bench's 0.30x with start-up was printed instead).
 3. The realtime pace for ``--realtime-s`` seconds: the share of samples more than
    one period late, the lateness figures (cyclictest's: min, mean, p99, max,
-   overflow), compute time per sample, ring drops; then at a slow DAQ's rate
-   (``--daq-hz``, default 5 kHz, for ``--daq-s``), where the pace sleeps until 100 us
-   before each deadline: the same figures and the process's CPU over the run's wall
-   (a loop that waits busy takes 1.0 of a core). Measured on a shared 2-core VM at
-   5 kHz for 10 s: 0.33-0.39 of a core against 1.0 when it waited busy; more than a
-   period late 0.05-0.07 % of samples (0.002-0.014 % busy), with a busy core beside
-   0.14-0.16 % (0.36-0.38 % busy: a spinning loop is the one the scheduler preempts).
+   overflow), compute time per sample, ring drops, and the process's CPU over the
+   loop's wall (``cpu_share``: 1.0 is a core, which the pace's busy wait takes); then
+   the same at a slow DAQ's rate (``--daq-hz``, default 5 kHz, for ``--daq-s``), where
+   the wait is most of a period. A sleep until 100 us before each deadline further off
+   was measured at 5 kHz for 10 s on a shared 2-core VM: 0.32-0.40 of a core instead
+   of 1.0, but 0.04-0.92 % of samples more than a period late on the idle VM (0.19-0.92
+   % in the later runs) against 0.002-0.014 % waiting busy (interleaved runs: an idle
+   virtual CPU is slow to wake),
+   0.14-0.16 % against 0.36-0.38 % beside a busy core. The pace waits busy.
 
 0. The loop's C without Python (bench/rt_loop_bench.c, built here from the loop's
    sources): the C loop alone (vabh_rt_run, plant twin, free pace) against a bare loop
@@ -160,20 +162,25 @@ def c_loop_alone(cfg: params.Config, n: int, arithmetic: str = "float64") -> dic
 
 
 def realtime(cfg: params.Config, seconds: float) -> dict:
+    """The loop at realtime pace for ``seconds``, drained as the supervisor drains it; its
+    stats, and ``cpu_share``: the process's CPU over the wall from start to stop (the loop
+    thread and the drain; the synthesis before it left out)."""
     plant_d = discretize_plant(experimental_plant(cfg), cfg.sample_rate_hz)
     q = synthesize(cfg)
     first = hardloop.loop_controller(0, q, enabled=True, safety=hardloop.safety_of(
         cfg.raw["vabh_controller"]), sample_rate_hz=cfg.sample_rate_hz, apply_from=0)
     n = int(seconds * cfg.sample_rate_hz)
     loop = hardloop.HardLoop(cfg, first, plant_d=plant_d, pace="realtime", end_sample=n)
+    cpu0, t0 = _cpu_s(), time.monotonic()
     warnings = loop.start()
     drained = 0
     while not loop.finished:
         drained += len(loop.drain().sample)  # a consumer, as the supervisor is
         time.sleep(0.01)
     loop.stop()
+    share = (_cpu_s() - cpu0) / (time.monotonic() - t0)
     drained += len(loop.drain().sample)
-    return {**loop.stats(), "drained": drained, "warnings": warnings}
+    return {**loop.stats(), "drained": drained, "warnings": warnings, "cpu_share": share}
 
 
 def daq_rate(params_file: Path, fs: float) -> params.Config:
@@ -240,7 +247,7 @@ def main() -> int:
                     help="part 2: simulated seconds of the hard loop (beyond its ring)")
     ap.add_argument("--realtime-s", type=float, default=60.0, help="part 3: seconds")
     ap.add_argument("--daq-hz", type=float, default=5000.0,
-                    help="part 3: a slow DAQ's sample rate, paced with sleeps")
+                    help="part 3: a slow DAQ's sample rate")
     ap.add_argument("--daq-s", type=float, default=10.0, help="part 3: seconds at --daq-hz")
     ap.add_argument("--arithmetic-only", action="store_true",
                     help="part 1 in each arithmetic only")
@@ -291,12 +298,10 @@ def main() -> int:
         print(f"   ratio of the loops over ROS, rt / block: {rtf['rt'] / rtf['block']:.1f}")
     r = realtime(cfg, args.realtime_s)
     print(f"3. {_realtime_line(r, args.realtime_s)}")
+    print(f"   the process took {r['cpu_share']:.2f} of a core")
     daq = daq_rate(ROOT / "params" / "nominal.yaml", args.daq_hz)
-    cpu0, t0 = _cpu_s(), time.monotonic()
     r = realtime(daq, args.daq_s)
-    share = (_cpu_s() - cpu0) / (time.monotonic() - t0)
-    print(f"   at {args.daq_hz:g} Hz (sleeping until 100 us before each deadline): "
-          f"{share:.2f} of a core (1.0: a loop waiting busy), set-up included; "
+    print(f"   at {args.daq_hz:g} Hz: the process took {r['cpu_share']:.2f} of a core; "
           f"{_realtime_line(r, args.daq_s)}")
     return 0
 

@@ -3,7 +3,6 @@
 #define _POSIX_C_SOURCE 200809L
 #include "rt_loop.h"
 
-#include <errno.h>
 #include <math.h>
 #include <stdatomic.h>
 #include <stdio.h>
@@ -309,23 +308,6 @@ void vabh_rt_end(vabh_rt *rt, int64_t sample) { atomic_store(&rt->end, sample); 
 int64_t vabh_rt_sample(vabh_rt *rt) { return atomic_load(&rt->sample); }
 int vabh_rt_finished(vabh_rt *rt) { return atomic_load(&rt->finished); }
 
-/* The realtime pace sleeps only when its deadline is more than this far: a wake-up
- * on a loaded VM takes 20-100 us (a 100 kHz period is 10 us: it never sleeps). */
-#define VABH_SLEEP_MARGIN_S 100e-6
-
-static void sleep_until(double t_s)
-{
-    struct timespec t;
-    t.tv_sec = (time_t)t_s;
-    t.tv_nsec = (long)((t_s - (double)t.tv_sec) * 1e9);
-    if (t.tv_nsec >= 1000000000L) {
-        t.tv_sec += 1;
-        t.tv_nsec -= 1000000000L;
-    }
-    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, NULL) == EINTR) {
-    }
-}
-
 static void pause_briefly(void)
 {
     struct timespec d = {0, 50000}; /* 50 us: a waiting loop gives its core away */
@@ -399,12 +381,8 @@ int64_t vabh_rt_run(vabh_rt *rt)
                 deadline = t;
                 first = 0;
             }
-            if (deadline - t > VABH_SLEEP_MARGIN_S) {
-                /* a long period (a slow DAQ's): the core given away until shortly before */
-                sleep_until(deadline - VABH_SLEEP_MARGIN_S);
-            }
             while ((t = now_s()) < deadline) {
-                /* busy: a sleep's wake-up takes longer than a short period on these machines */
+                /* busy: a sleep's wake-up takes longer than a period on these machines */
             }
             t_c0 = t;
             late = (t - deadline) * 1e6;
