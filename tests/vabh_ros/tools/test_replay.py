@@ -1,5 +1,6 @@
 """Replay into a fresh controller; analysis of real bench bags; cut and foreign bags."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -64,27 +65,37 @@ BASELINE_SETTLE_S = 2.0
 
 
 def _closed_loop_settling(params_file: Path) -> float:
-    """How long ``params_file``'s closed loop takes to decay as much as the plant does in
-    the baseline's ``BASELINE_SETTLE_S``: the closed loop's slowest pole against the plant's
-    slowest resonance below 500 Hz (79 Hz at 0.28 %: 0.72 s; the nominal VABH's slowest pole
-    0.53 s: 1.5 s), rounded up to 0.1 s. A set's transient decays with the closed loop's
-    poles, the baseline's with the plant's: both segments start as settled."""
+    """How long ``params_file``'s closed loop takes for a set's transient to decay as much
+    as the plant's does in the baseline's ``BASELINE_SETTLE_S``: its slowest pole against
+    the plant's slowest resonance below 500 Hz (79 Hz at 0.28 %: 0.72 s; the nominal VABH's
+    slowest pole 0.53 s: 1.5 s), rounded up to 0.1 s. A set's transient starts from the
+    loop's previous steady state, up to |P / T| times the attenuated one it is measured
+    against, so the rule is checked, not derived: `vabh simulate` of this schedule gives
+    the same attenuation errors to 1e-3 dB as one settling 2 s after each set."""
     from vabh_core.control.design import design
 
     cfg = params.load(params_file)
     d = design(cfg, delay_search=False)
+    assert d.max_pole_magnitude < 1, d.max_pole_magnitude
     low = d.plant.frequency_hz < 500
     tau_plant = float(np.max(1 / (d.plant.xi[low] * d.plant.omega[low])))
     tau_loop = -1 / (cfg.sample_rate_hz * np.log(d.max_pole_magnitude))
     return float(np.ceil(10 * BASELINE_SETTLE_S * tau_loop / tau_plant) / 10)  # YAML: a float
 
 
+def _planned(bag: str) -> list[dict]:
+    """The segments the run recorded in its bag's metadata (name, from_sample, settle_s,
+    periods)."""
+    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
+    return json.loads(meta["rosbag2_bagfile_information"]["custom_data"][bags.SCHEDULE_KEY])
+
+
 @pytest.fixture(scope="session")
 def long_run(tmp_path_factory, small_params, optimum):
     """Baseline, settled (2 s), then the nominal VABH, over 4 multisine periods each; then
-    `vabh optimize`'s optimum set at runtime, over 2 periods; each set settled as the
-    baseline (:func:`_closed_loop_settling`). One run for all: the baseline is the same
-    plant. Noise off."""
+    `vabh optimize`'s optimum set at runtime, over 2 periods; each set settled until its
+    transient has decayed as much as the baseline's in 2 s (:func:`_closed_loop_settling`).
+    One run for all: the baseline is the same plant. Noise off."""
     out, j = optimum
     sched = tmp_path_factory.mktemp("long") / "s.yaml"
     sched.write_text(yaml.safe_dump([
@@ -111,6 +122,8 @@ ATTENUATION_DB = 0.5
 def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
     r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params))
     assert r["settle_from"] == "recorded with the run"
+    assert [s["settle_s"] for s in r["segments"]] == \
+        [seg["settle_s"] for seg in _planned(long_run["bag"])]  # each segment its own
     seg = [s for s in r["segments"] if s["attenuation"]]
     assert len(seg) == 2 and seg[0]["periods"] == 4  # the nominal VABH, then the optimum
     att = seg[0]["attenuation"]
@@ -223,23 +236,25 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     reported, and the cut segment says why it has no table."""
     cfg = params.load(small_params)
     fs = cfg.sample_rate_hz
-    # 1 s into the VABH's settling (1.5 s), from where its set landed (the messages are
+    # halfway into the VABH's settling, from where its set landed (the messages are
     # interleaved in time: the bytes go with the samples)
-    on_at, next_at = (e["effective_from_sample"] for e in long_run["events"]["sets"])
-    settle_s = (next_at - on_at) / fs - 4 * cfg.excitation.period_s
-    cut = _cut_copy(long_run["bag"], tmp_path, (on_at + fs) / long_run["samples"])
+    settle_s = _planned(long_run["bag"])[1]["settle_s"]
+    on_at = long_run["events"]["sets"][0]["effective_from_sample"]
+    cut = _cut_copy(long_run["bag"], tmp_path,
+                    (on_at + settle_s / 2 * fs) / long_run["samples"])
     run = bags.read_run(cut)
     on_id, on_from, _ = configurations(run)[1]
     assert on_from == on_at
     left_s = (len(run.signals["acceleration"].data) - on_from) / fs
     assert 0 < left_s < settle_s  # the cut is inside the second segment's settling
-    r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=2.0)
+    # the cut bag lost its metadata.yaml, and the schedule with it: the settling is given
+    r = analyze_bag(cut, out=tmp_path / "a", cfg=cfg, settle_s=settle_s)
     _check_resonances_found(r["resonances"], small_params)
     base, cut_seg = r["segments"]
     assert base["periods"] >= 4 and "baseline" in base["note"]  # the switch lands when it lands
     assert cut_seg["periods"] == 0 and not cut_seg["attenuation"]
     assert cut_seg["note"].startswith(f"config {on_id} (on): 0 whole periods of 0.1 s "
-                                      "after 2 s settling")
+                                      f"after {settle_s:g} s settling")
     text = table(r)
     assert cut_seg["note"] in text and "baseline resonances (Hz)" in text
     assert cut_seg["note"] in (tmp_path / "a" / "report.md").read_text()
