@@ -20,8 +20,8 @@
    was measured at 5 kHz for 10 s on a shared 2-core VM: 0.32-0.40 of a core instead
    of 1.0, but 0.04-0.92 % of samples more than a period late on the idle VM (0.19-0.92
    % in the later runs) against 0.002-0.014 % waiting busy (interleaved runs: an idle
-   virtual CPU is slow to wake),
-   0.14-0.16 % against 0.36-0.38 % beside a busy core. The pace waits busy.
+   virtual CPU is slow to wake), 0.14-0.16 % against 0.36-0.38 % beside a busy core.
+   The pace waits busy.
 
 0. The loop's C without Python (bench/rt_loop_bench.c, built here from the loop's
    sources): the C loop alone (vabh_rt_run, plant twin, free pace) against a bare loop
@@ -196,9 +196,8 @@ def daq_rate(params_file: Path, fs: float) -> params.Config:
     ctrl = doc["vabh_controller"]["ros__parameters"]
     ctrl["f_lp_hz"] = min(ctrl["f_lp_hz"], fs / 5)
     ctrl["abh"]["n_elements"] = 300
-    with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "daq.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-        return params.load(Path(d) / "daq.yaml")
+    return params.parse(yaml.safe_dump(doc, sort_keys=False),
+                        source=f"{params_file} at {fs:g} Hz")
 
 
 def _cpu_s() -> float:

@@ -1,6 +1,5 @@
 """Replay into a fresh controller; analysis of real bench bags; cut and foreign bags."""
 
-import json
 import shutil
 import subprocess
 import sys
@@ -83,13 +82,6 @@ def _closed_loop_settling(params_file: Path) -> float:
     return float(np.ceil(10 * BASELINE_SETTLE_S * tau_loop / tau_plant) / 10)  # YAML: a float
 
 
-def _planned(bag: str) -> list[dict]:
-    """The segments the run recorded in its bag's metadata (name, from_sample, settle_s,
-    periods)."""
-    meta = yaml.safe_load((Path(bag) / "metadata.yaml").read_text())
-    return json.loads(meta["rosbag2_bagfile_information"]["custom_data"][bags.SCHEDULE_KEY])
-
-
 @pytest.fixture(scope="session")
 def long_run(tmp_path_factory, small_params, optimum):
     """Baseline, settled (2 s), then the nominal VABH, over 4 multisine periods each; then
@@ -120,10 +112,11 @@ ATTENUATION_DB = 0.5
 
 
 def test_analysis_recovers_predicted_attenuation(long_run, small_params, tmp_path):
-    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params))
+    run = bags.read_run(long_run["bag"])
+    r = analyze_bag(long_run["bag"], out=tmp_path, cfg=params.load(small_params), run=run)
     assert r["settle_from"] == "recorded with the run"
     assert [s["settle_s"] for s in r["segments"]] == \
-        [seg["settle_s"] for seg in _planned(long_run["bag"])]  # each segment its own
+        [seg["settle_s"] for seg in run.schedule]  # each segment its own
     seg = [s for s in r["segments"] if s["attenuation"]]
     assert len(seg) == 2 and seg[0]["periods"] == 4  # the nominal VABH, then the optimum
     att = seg[0]["attenuation"]
@@ -238,7 +231,7 @@ def test_analysis_of_a_bag_cut_in_the_second_segment_says_why(long_run, small_pa
     fs = cfg.sample_rate_hz
     # halfway into the VABH's settling, from where its set landed (the messages are
     # interleaved in time: the bytes go with the samples)
-    settle_s = _planned(long_run["bag"])[1]["settle_s"]
+    settle_s = bags.read_run(long_run["bag"]).schedule[1]["settle_s"]
     on_at = long_run["events"]["sets"][0]["effective_from_sample"]
     cut = _cut_copy(long_run["bag"], tmp_path,
                     (on_at + settle_s / 2 * fs) / long_run["samples"])
