@@ -55,8 +55,10 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
     # gain 0: the VABH off and stable at this delay (a configuration is checked even off)
     sched = _schedule(tmp_path, [{"name": "open loop", "set": {"enabled": False, "gain": 0.0},
                                   "settle_s": 4.0, "periods": 3}], "identify.yaml")
-    s = rig.run(pf, schedule_file=sched, out=tmp_path / "bench", progress=False,
-                  analyze=False)
+    # the nodes composed in one process (the same samples as separate ones, test_runs.py):
+    # the identification is the point here
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "bench", composed=True,
+                progress=False, analyze=False)
     assert "error" not in s, s
     simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)
     ros, sim = bags.read_run(s["bag"]), bags.read_run(tmp_path / "sim")
@@ -88,8 +90,8 @@ def test_identify_a_bag_recorded_over_ros_then_run_the_nodes_on_its_plant(tmp_pa
     sched2 = _schedule(tmp_path, [
         {"name": "off", "set": {"enabled": False}, "settle_s": 0.05, "periods": 1},
         {"name": "on", "set": {"enabled": True}, "settle_s": 0.05, "periods": 1}], "on.yaml")
-    s2 = rig.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", progress=False,
-                   analyze=False)
+    s2 = rig.run(modal, schedule_file=sched2, out=tmp_path / "bench_modal", composed=True,
+                 progress=False, analyze=False)
     assert "error" not in s2 and all(e["accepted"] for e in s2["events"]["sets"]), \
         (s2.get("reason"), s2.get("error"))
     simulate.run(cfg_m, load_schedule(sched2, cfg_m), tmp_path / "sim_modal", progress=False)

@@ -176,7 +176,9 @@ def test_divergence_guard_disables_a_loop_beyond_its_delay_margin(small_params, 
     # 0.4 s after: 0.8 s holds both and the last 0.2 s to compare
     sf.write_text(yaml.safe_dump([{"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0,
                                    "periods": 8}]))
-    s = rig.run(pf, schedule_file=sf, out=tmp_path / "run", progress=False, analyze=False)
+    # composed: the guard is the point, not the processes (one process, less CPU)
+    s = rig.run(pf, schedule_file=sf, out=tmp_path / "run", composed=True, progress=False,
+                analyze=False)
     assert "error" not in s
     run = bags.read_run(s["bag"])
     off = [st for st in run.states if "diverging" in st.status]

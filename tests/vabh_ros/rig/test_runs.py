@@ -106,7 +106,8 @@ def test_a_clock_sparser_than_the_generators_lead_still_runs_the_loop(small_para
     """clock_every_blocks x block_size beyond the generator's lead_samples (1000 blocks of
     20 against 4000 samples): the generator waits for a /clock the plant would only send
     after excitation it has not got; the plant says its time when it waits for
-    excitation, so the loop runs, and is the discrete loop."""
+    excitation, so the loop runs, and is the discrete loop. (The nodes composed: over
+    the same topics, in one process and one executor.)"""
     doc = yaml.safe_load(small_params.read_text())
     doc.setdefault("plant_simulator", {"ros__parameters": {}})["ros__parameters"][
         "clock_every_blocks"] = 1000
@@ -116,7 +117,8 @@ def test_a_clock_sparser_than_the_generators_lead_still_runs_the_loop(small_para
     sched.write_text(yaml.safe_dump([
         {"name": "plant", "set": {"enabled": False}, "settle_s": 0.0, "periods": 3},
         {"name": "vabh", "set": {"enabled": True}, "settle_s": 0.0, "periods": 3}]))
-    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", composed=True, progress=False,
+                analyze=False)
     assert "error" not in s, s
     cfg = params.load(pf)
     run = bags.read_run(s["bag"])

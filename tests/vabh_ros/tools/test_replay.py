@@ -87,7 +87,9 @@ def long_run(tmp_path_factory, small_params, optimum):
     """Baseline, settled (2 s), then the nominal VABH, over 4 multisine periods each; then
     `vabh optimize`'s optimum set at runtime, over 2 periods; each set settled until its
     transient has decayed as much as the baseline's in 2 s (:func:`_closed_loop_settling`).
-    One run for all: the baseline is the same plant. Noise off."""
+    One run for all: the baseline is the same plant. Noise off. The nodes composed in one
+    process: the analysis is the point here, and the composed bench's samples are the
+    separate processes' (tests/vabh_ros/rig/test_runs.py), for ~1/3 less CPU."""
     out, j = optimum
     sched = tmp_path_factory.mktemp("long") / "s.yaml"
     sched.write_text(yaml.safe_dump([
@@ -98,7 +100,8 @@ def long_run(tmp_path_factory, small_params, optimum):
         {"name": "optimum", "set": dict(j["optimum"]["values"]),
          "settle_s": _closed_loop_settling(out / "optimum.yaml"), "periods": 2}]))
     run_out = tmp_path_factory.mktemp("long_run")
-    s = rig.run(small_params, schedule_file=sched, out=run_out, progress=False, analyze=False)
+    s = rig.run(small_params, schedule_file=sched, out=run_out, composed=True, progress=False,
+                analyze=False)
     assert "error" not in s, s
     return s
 
@@ -185,9 +188,11 @@ def _schedule(tmp_path: Path, settle_s: float, periods: int) -> Path:
 
 def test_the_plant_nodes_sensor_noise_is_the_simulated_one(small_params, tmp_path):
     """Over ROS the plant adds the same seeded noise, block by block, as `vabh simulate`
-    over the whole run: the controller acts on it and the bags agree bit for bit."""
+    over the whole run: the controller acts on it and the bags agree bit for bit. (The
+    nodes composed in one process: the plant's noise is the point, not the processes.)"""
     pf, sched = _noisy(small_params, tmp_path), _schedule(tmp_path, 0.05, 1)
-    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", progress=False, analyze=False)
+    s = rig.run(pf, schedule_file=sched, out=tmp_path / "run", composed=True, progress=False,
+                analyze=False)
     assert "error" not in s
     cfg = params.load(pf)
     simulate.run(cfg, load_schedule(sched, cfg), tmp_path / "sim", progress=False)

@@ -1,8 +1,10 @@
 /* test_spsc_ring.c -- spsc_ring.h, the one ring of the loop's samples and events: its
  * capacity rounded up to a power of two, full and empty as counted, entries in order
  * across the wrap, of any size; and under two threads every entry arrives once, in
- * order, whole. */
+ * order, whole. A side that finds the ring full (or empty) yields its core: on a loaded
+ * machine the other thread may be off the CPU, and a spin would only wait for it. */
 #include <pthread.h>
+#include <sched.h>
 #include <stdint.h>
 
 #include "check.h"
@@ -52,6 +54,7 @@ static void *producer(void *arg)
     for (int64_t n = 0; n < ENTRIES; ++n) {
         sample *s;
         while ((s = vabh_ring_claim(&ring)) == NULL) {
+            sched_yield();
         }
         *s = (sample){n, 0.5 * (double)n, -(double)n, (double)(n * 3)};
         vabh_ring_commit(&ring);
@@ -68,6 +71,9 @@ static void two_threads(void)
     while (next < ENTRIES) {
         const long ready = vabh_ring_count(&ring);
         CHECK(ready >= 0 && ready <= ring.cap);
+        if (ready == 0) {
+            sched_yield();
+        }
         for (long k = 0; k < ready; ++k) {
             const sample *s = vabh_ring_at(&ring, k);
             CHECK(s->n == next && s->x == 0.5 * (double)next && s->y == -(double)next
