@@ -153,6 +153,9 @@ def _align8(off: int) -> int:
 # encapsulation (CDR_LE), stamp, frame_id's length; then first_sample, sample_rate, len(data)
 _CDR_HEAD = struct.Struct("<4siII")
 _CDR_BLOCK = struct.Struct("<QdI")
+# an MCAP Message record's opcode and length, then channel, sequence, log and publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+_MCAP_CHUNK_BYTES = 2**20  # where rosbags' MCAP writer closes a chunk
 
 
 class BagWriter:
@@ -169,6 +172,8 @@ class BagWriter:
             raise BagError(f"compression {compression!r} is not one of none, zstd")
         self._w.open()
         self._conns: dict[str, Connection] = {}
+        st: Any = getattr(self._w, "storage", None)
+        self._mcap = st if type(st).__name__ == "McapWriter" else None
 
     def connection(self, topic: str, msgtype: str) -> Connection:
         if topic not in self._conns:
@@ -176,7 +181,31 @@ class BagWriter:
         return self._conns[topic]
 
     def write_raw(self, topic: str, msgtype: str, t_ns: int, data: bytes | memoryview) -> None:
-        self._w.write(self.connection(topic, msgtype), t_ns, data)
+        conn = self.connection(topic, msgtype)
+        st = self._mcap
+        if st is None:
+            self._w.write(conn, t_ns, data)
+            return
+        # rosbags' Writer.write and McapWriter.write (pinned 0.11.9), the record packed at
+        # once instead of in six writes to a BytesIO of its own: 11-13 -> 6.5 us a message
+        # (a run writes 10 000 a second), byte for byte the same file and metadata.yaml
+        # (tests/vabh_core/records/test_bags.py)
+        cid = conn.id
+        st.message_start_time = min(t_ns, st.message_start_time)
+        st.message_end_time = max(t_ns, st.message_end_time)
+        st.channel_stats[cid] += 1
+        ch = st.chunk
+        ch.message_start_time = min(t_ns, ch.message_start_time)
+        ch.message_end_time = max(t_ns, ch.message_end_time)
+        ch.msgs[cid].append((t_ns, ch.bio.tell()))
+        ch.bio.write(_MCAP_MESSAGE.pack(5, 22 + len(data), cid, 0, t_ns, t_ns))
+        ch.bio.write(data)
+        if ch.bio.tell() > _MCAP_CHUNK_BYTES:
+            st.close_chunk()
+        w = self._w
+        w.counts[cid] += 1
+        w.min_timestamp = min(w.min_timestamp, t_ns)
+        w.max_timestamp = max(w.max_timestamp, t_ns)
 
     def write_block(self, topic: str, first_sample: int, sample_rate: float, data: Array) -> None:
         t = first_sample / sample_rate

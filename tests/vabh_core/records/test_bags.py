@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 
 from vabh_core import params
@@ -113,6 +114,28 @@ def test_shipped_bag_analyzes_as_predicted():
 
 def _blocks_of(messages, topic):
     return sum(t == topic for t, *_ in messages)
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_the_writers_packed_records_are_rosbags_own_file_byte_for_byte(compression, tmp_path):
+    """BagWriter packs each MCAP message record itself (bags.py: for speed): the file and
+    metadata.yaml are the ones rosbags' own ``Writer.write`` gives for the same messages,
+    over explicit flushes and over the chunks rosbags closes at 1 MiB on its own."""
+    ours = write_bag(tmp_path / "a" / "bag", compression=compression, n_blocks=3000,
+                     flush_every=2500, framed=True)
+    with ours.mcap.open("rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None  # chunks closed by their size too, not only by the flushes
+    assert len(summary.chunk_indexes) > len(ours.flushed) + 1
+    theirs = tmp_path / "b" / "bag"
+    with bags.BagWriter(theirs, compression=compression) as w:
+        w._mcap = None  # every message through rosbags' Writer.write
+        for i, (topic, kind, t_ns, cdr) in enumerate(ours.messages):
+            w.write_raw(topic, kind, t_ns, cdr)
+            if i + 1 in ours.flushed:
+                w.flush()
+    for name in (ours.mcap.name, "metadata.yaml"):
+        assert (theirs / name).read_bytes() == (ours.path / name).read_bytes(), name
 
 
 def test_a_bag_cut_short_reads_to_its_last_whole_message(written, tmp_path):
