@@ -57,8 +57,10 @@ demo: setup
 
 # pytest-xdist workers (0: one process). Each speaks DDS on its own ROS domain
 # (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay
-# on one worker. Two workers of one BLAS thread each (tests/conftest.py) on two cores.
-TEST_WORKERS ?= 2
+# on one worker. One BLAS thread each (tests/conftest.py), one worker more than cores:
+# with two, the CPU counted to the tests filled 74 % of two cores (the rest mostly tests
+# waiting on discovery, a service, a process's start); three took ~12 % less time.
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 # more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
 PYTEST_ARGS ?=
 

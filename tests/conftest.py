@@ -16,8 +16,8 @@ from vabh_core import params
 
 
 def _one_domain_per_worker() -> None:
-    """Under pytest-xdist (``make test`` runs two workers) each worker speaks DDS on its own
-    ROS domain: the nodes one test starts never meet another test's."""
+    """Under pytest-xdist (``make test`` runs one worker more than cores) each worker speaks
+    DDS on its own ROS domain: the nodes one test starts never meet another test's."""
     worker = os.environ.get("PYTEST_XDIST_WORKER", "")
     if worker.startswith("gw") and "ROS_DOMAIN_ID" in os.environ:
         base = int(os.environ["ROS_DOMAIN_ID"])
