@@ -27,6 +27,7 @@ from rosbags.rosbag2 import (
     StoragePlugin,
     Writer,
 )
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -172,8 +173,8 @@ class BagWriter:
             raise BagError(f"compression {compression!r} is not one of none, zstd")
         self._w.open()
         self._conns: dict[str, Connection] = {}
-        st: Any = getattr(self._w, "storage", None)
-        self._mcap = st if type(st).__name__ == "McapWriter" else None
+        st = getattr(self._w, "storage", None)
+        self._mcap: Any = st if isinstance(st, McapWriter) else None  # write_raw's fast path
 
     def connection(self, topic: str, msgtype: str) -> Connection:
         if topic not in self._conns:

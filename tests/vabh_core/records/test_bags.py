@@ -129,7 +129,8 @@ def test_the_writers_packed_records_are_rosbags_own_file_byte_for_byte(compressi
     assert len(summary.chunk_indexes) > len(ours.flushed) + 1
     theirs = tmp_path / "b" / "bag"
     with bags.BagWriter(theirs, compression=compression) as w:
-        w._mcap = None  # every message through rosbags' Writer.write
+        assert w._mcap is not None  # write_bag's writer took the packed path
+        w._mcap = None  # this one: every message through rosbags' Writer.write
         for i, (topic, kind, t_ns, cdr) in enumerate(ours.messages):
             w.write_raw(topic, kind, t_ns, cdr)
             if i + 1 in ours.flushed:
