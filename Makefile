@@ -59,7 +59,7 @@ demo: setup
 # (tests/conftest.py); the two-host tests, which share the namespace's interfaces, stay
 # on one worker. One BLAS thread each (tests/conftest.py), one worker more than cores:
 # with two, the CPU counted to the tests filled 74 % of two cores (the rest mostly tests
-# waiting on discovery, a service, a process's start); three took ~12 % less time.
+# waiting on discovery, a service, a process's start); three took 4-11 % less time.
 TEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 # more pytest options, e.g. PYTEST_ARGS=--durations=0 for every test's time
 PYTEST_ARGS ?=
