@@ -174,7 +174,8 @@ class BagWriter:
         self._w.open()
         self._conns: dict[str, Connection] = {}
         st = getattr(self._w, "storage", None)
-        self._mcap: Any = st if isinstance(st, McapWriter) else None  # write_raw's fast path
+        # rosbags' MCAP storage while open: write_raw's packed path, flush's chunk
+        self._mcap: Any = st if isinstance(st, McapWriter) else None
 
     def connection(self, topic: str, msgtype: str) -> Connection:
         if topic not in self._conns:
@@ -251,15 +252,15 @@ class BagWriter:
         recorder that is killed would lose them. This closes the pending chunk
         and flushes the file (rosbags' MCAP writer internals, pinned 0.11.9).
         """
-        st: Any = getattr(self._w, "storage", None)
-        chunk = getattr(st, "chunk", None)
-        if st is None or chunk is None:
+        st = self._mcap
+        if st is None:  # an sqlite3 bag, or closed
             return
-        if chunk.bio.tell():
+        if st.chunk.bio.tell():
             st.close_chunk()
         st.bio.flush()
 
     def close(self) -> None:
+        self._mcap = None  # a write after this goes to rosbags, which refuses it
         self._w.close()
 
     def __enter__(self) -> BagWriter:

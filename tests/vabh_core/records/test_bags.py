@@ -19,7 +19,7 @@ from vabh_core.records import bags, mcap_fast
 from vabh_core.workflows.analysis import analyze_bag
 from vabh_core.workflows.schedule import load_schedule, segment_samples
 
-from .conftest import BLOCK, write_bag
+from .conftest import BLOCK, RATE_HZ, write_bag
 
 ROOT = Path(__file__).resolve().parents[3]
 BAG = ROOT / "bags" / "nominal_off_on"
@@ -130,13 +130,25 @@ def test_the_writers_packed_records_are_rosbags_own_file_byte_for_byte(compressi
     theirs = tmp_path / "b" / "bag"
     with bags.BagWriter(theirs, compression=compression) as w:
         assert w._mcap is not None  # write_bag's writer took the packed path
-        w._mcap = None  # this one: every message through rosbags' Writer.write
         for i, (topic, kind, t_ns, cdr) in enumerate(ours.messages):
-            w.write_raw(topic, kind, t_ns, cdr)
+            w._w.write(w.connection(topic, kind), t_ns, cdr)  # rosbags' Writer.write
             if i + 1 in ours.flushed:
                 w.flush()
     for name in (ours.mcap.name, "metadata.yaml"):
         assert (theirs / name).read_bytes() == (ours.path / name).read_bytes(), name
+
+
+def test_a_write_after_close_is_refused_not_lost(tmp_path):
+    """The packed path ends with the bag: a block written after close is rosbags' error
+    (it once went into the closed writer's pending chunk, never to disk)."""
+    from rosbags.rosbag2 import WriterError
+
+    w = bags.BagWriter(tmp_path / "bag")
+    w.write_block("acceleration", 0, RATE_HZ, np.zeros(BLOCK))
+    w.close()
+    w.flush()  # nothing left to flush: no error
+    with pytest.raises(WriterError, match="not opened"):
+        w.write_block("acceleration", BLOCK, RATE_HZ, np.zeros(BLOCK))
 
 
 def test_a_bag_cut_short_reads_to_its_last_whole_message(written, tmp_path):
