@@ -89,7 +89,8 @@ def long_run(tmp_path_factory, small_params, optimum):
     transient has decayed as much as the baseline's in 2 s (:func:`_closed_loop_settling`).
     One run for all: the baseline is the same plant. Noise off. The nodes composed in one
     process: the analysis is the point here, and the composed bench's samples are the
-    separate processes' (tests/vabh_ros/rig/test_runs.py), for ~1/3 less CPU."""
+    separate processes' (tests/vabh_ros/rig/test_runs.py), for less CPU (measured with
+    its first test: 60 against 109 CPU-s)."""
     out, j = optimum
     sched = tmp_path_factory.mktemp("long") / "s.yaml"
     sched.write_text(yaml.safe_dump([
